@@ -1,0 +1,221 @@
+"""Quaternion and Euler-angle utilities (numpy).
+
+Quaternions are Hamilton, ``w`` first, shape ``(..., 4)``. All functions
+broadcast over leading dimensions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+EPS = 1e-9
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions; a zero quaternion becomes the identity."""
+    q = np.asarray(q, dtype=np.float64)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    out = np.where(n > EPS, q / np.maximum(n, EPS), 0.0)
+    out[..., 0] = np.where(n[..., 0] > EPS, out[..., 0], 1.0)
+    return out
+
+
+def identity(shape: tuple[int, ...] = ()) -> np.ndarray:
+    """Identity quaternions of the given leading shape."""
+    q = np.zeros(shape + (4,))
+    q[..., 0] = 1.0
+    return q
+
+
+def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def conjugate(q: np.ndarray) -> np.ndarray:
+    """Conjugate (the inverse of a unit quaternion)."""
+    q = np.asarray(q, dtype=np.float64)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``."""
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Quaternion of a rotation by ``angle`` (rad) about unit ``axis``."""
+    axis = np.asarray(axis, dtype=np.float64)
+    angle = np.asarray(angle, dtype=np.float64)[..., None]
+    half = 0.5 * angle
+    return np.concatenate([np.cos(half), np.sin(half) * axis], axis=-1)
+
+
+def to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of unit quaternions."""
+    w, x, y, z = np.moveaxis(normalize(q), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def from_matrix(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w >= 0) of rotation matrices ``(..., 3, 3)``."""
+    m = np.asarray(m, dtype=np.float64)
+    shape = m.shape[:-2]
+    m = m.reshape(-1, 3, 3)
+    q = np.empty((m.shape[0], 4))
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    for i in range(m.shape[0]):
+        r = m[i]
+        if tr[i] > 0:
+            s = np.sqrt(tr[i] + 1.0) * 2
+            q[i] = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+        elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+            s = np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
+            q[i] = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
+        elif r[1, 1] > r[2, 2]:
+            s = np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
+            q[i] = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
+        else:
+            s = np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
+            q[i] = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
+    q = normalize(q)
+    q = np.where(q[:, :1] < 0, -q, q)
+    return q.reshape(shape + (4,))
+
+
+def _check_order(order: str) -> str:
+    order = order.upper()
+    if len(order) != 3 or any(c not in _AXES for c in order):
+        raise ValueError(f"rotation order must be three of X, Y, Z, got {order!r}")
+    return order
+
+
+def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
+    """Quaternions of intrinsic Euler angles in BVH channel order.
+
+    ``order`` is the channel order as written in a BVH file, e.g. ``"ZXY"``
+    for ``Zrotation Xrotation Yrotation``: the rotation is
+    ``R = R_Z(a0) @ R_X(a1) @ R_Y(a2)``. Repeated axes (``"ZXZ"``) work too.
+    """
+    order = _check_order(order)
+    angles = np.asarray(angles, dtype=np.float64)
+    if degrees:
+        angles = np.deg2rad(angles)
+    q = identity(angles.shape[:-1])
+    for i, c in enumerate(order):
+        axis = np.zeros(3)
+        axis[_AXES[c]] = 1.0
+        q = multiply(q, from_axis_angle(axis, angles[..., i]))
+    return q
+
+
+def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
+    """Intrinsic Euler angles in BVH channel order (inverse of :func:`from_euler`).
+
+    Works for the six Tait-Bryan orders (all three axes distinct). The
+    result reproduces the rotation exactly, also at gimbal lock.
+    """
+    order = _check_order(order)
+    if len(set(order)) != 3:
+        raise ValueError(f"to_euler needs three distinct axes, got {order!r}")
+    m = to_matrix(q)
+    i, j, k = (_AXES[c] for c in order)
+    # sign of the permutation (i, j, k): +1 for cyclic orders
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    # R = R_i(a) R_j(b) R_k(c); for cyclic orders m[i, k] = sin(b)
+    sb = np.clip(sign * m[..., i, k], -1.0, 1.0)
+    b = np.arcsin(sb)
+    cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
+    regular = cb > 1e-7
+    a = np.where(regular, np.arctan2(-sign * m[..., j, k], m[..., k, k]), 0.0)
+    c = np.where(regular, np.arctan2(-sign * m[..., i, j], m[..., i, i]), 0.0)
+    # gimbal lock: put all of the remaining rotation into the first angle
+    a_lock = np.arctan2(sign * m[..., k, j], m[..., j, j])
+    a = np.where(regular, a, a_lock)
+    out = np.stack([a, b, c], axis=-1)
+    return np.rad2deg(out) if degrees else out
+
+
+def make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Flip quaternion signs along ``axis`` (time) so neighbours have dot >= 0."""
+    q = np.array(q, dtype=np.float64, copy=True)
+    q = np.moveaxis(q, axis, 0)
+    for t in range(1, q.shape[0]):
+        dot = np.sum(q[t] * q[t - 1], axis=-1, keepdims=True)
+        q[t] = np.where(dot < 0, -q[t], q[t])
+    return np.moveaxis(q, 0, axis)
+
+
+def swing_twist(q: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split ``q = swing * twist`` where ``twist`` rotates about unit ``axis``.
+
+    Returns ``(swing, twist)``. Where the twist is undefined (a rotation of
+    pi about an axis perpendicular to ``axis``) the twist is the identity.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    axis = np.asarray(axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    proj = np.sum(q[..., 1:] * axis, axis=-1, keepdims=True)
+    twist = np.concatenate([q[..., :1], proj * axis * np.ones_like(q[..., 1:])], axis=-1)
+    twist = normalize(twist)
+    swing = multiply(q, conjugate(twist))
+    return swing, twist
+
+
+def twist_angle(q: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Signed angle (rad, in (-pi, pi]) of the twist of ``q`` about ``axis``."""
+    q = np.asarray(q, dtype=np.float64)
+    axis = np.asarray(axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    proj = np.sum(q[..., 1:] * axis, axis=-1)
+    w = q[..., 0]
+    flip = w < 0
+    w = np.where(flip, -w, w)
+    proj = np.where(flip, -proj, proj)
+    return 2.0 * np.arctan2(proj, w)
+
+
+def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Spherical interpolation between unit quaternions (shortest path)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    dot = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(dot < 0, -b, b)
+    dot = np.abs(dot)
+    close = dot > 0.9995
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(theta)
+    safe = np.where(close, 1.0, sin)
+    wa = np.where(close, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(close, t, np.sin(t * theta) / safe)
+    return normalize(wa * a + wb * b)
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation angle (rad) of ``conj(a) * b``."""
+    d = np.abs(np.sum(normalize(a) * normalize(b), axis=-1))
+    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
