@@ -1,0 +1,54 @@
+"""BVH file source: reads a BVH clip (mocopi, Bandai or any profiled skeleton)."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from retargetkit.bvh import read_bvh
+from retargetkit.config import Checker
+from retargetkit.context import BuildContext
+from retargetkit.hookspecs import hookimpl
+from retargetkit.motion import Motion
+from retargetkit.profiles import with_profile
+from retargetkit.skeleton import Skeleton
+from retargetkit.source import MotionSource
+
+
+class BVHFileSource(MotionSource):
+    """A BVH file, optionally cut (``start``/``stop`` seconds) and resampled (``fps``)."""
+
+    def __init__(self, path: str, profile: str | None = None, start: float = 0.0, stop: float | None = None,
+                 fps: float | None = None):
+        motion = read_bvh(path)
+        motion = motion.with_skeleton(with_profile(motion.skeleton, profile))
+        if fps:
+            motion = motion.resample(fps)
+        a = int(round(start * motion.fps))
+        b = None if stop is None else int(round(stop * motion.fps))
+        self._motion = motion.slice(a, b)
+        self.path = path
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return self._motion.skeleton
+
+    def read(self) -> Motion:
+        return self._motion
+
+
+def build_bvh_source(config: Mapping[str, Any], context: BuildContext) -> BVHFileSource:
+    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
+    c.only(("type", "path", "profile", "start", "stop", "fps"))
+    path = c.get("path", types=str)
+    return BVHFileSource(
+        str(context.resolve(path)),
+        profile=c.get("profile", None),
+        start=c.number("start", 0.0, minimum=0.0),
+        stop=c.number("stop", None, minimum=0.0),
+        fps=c.number("fps", None, minimum=1.0),
+    )
+
+
+@hookimpl
+def retargetkit_register_sources(register):
+    register("bvh", build_bvh_source, description="BVH motion file (profile auto-detected)")

@@ -1,0 +1,254 @@
+"""The ``retargetkit`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import __version__
+from .errors import RetargetkitError
+
+
+def _print_json(obj: Any) -> None:
+    json.dump(obj, sys.stdout, indent=2, sort_keys=False)
+    sys.stdout.write("\n")
+
+
+# -- plugins / robots ----------------------------------------------------------
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from . import registry
+    from .plugins import plugin_infos
+
+    infos = plugin_infos()
+    dist_of = {i.name: (i.distribution, i.version) for i in infos}
+    by_kind: dict[str, list[dict[str, str]]] = {}
+    for kind in registry.KINDS:
+        for name, reg in sorted(registry.all_registered(kind).items()):
+            dist, version = dist_of.get(reg.plugin, ("?", "?"))
+            by_kind.setdefault(kind, []).append(
+                {"name": name, "plugin": reg.plugin, "distribution": dist, "version": version, "description": reg.description}
+            )
+    failed = [{"plugin": i.name, "distribution": i.distribution, "error": i.error} for i in infos if not i.loaded]
+    problems = registry.problems()
+    if args.json:
+        _print_json({
+            "plugins": [i.__dict__ | {"traceback": None} for i in infos],
+            "registered": by_kind,
+            "failed": failed,
+            "problems": problems,
+        })
+        return 0
+    titles = {"source": "sources", "retargeter": "retargeters", "sink": "sinks", "robot": "robots", "human_profile": "human profiles"}
+    for kind in registry.KINDS:
+        entries = by_kind.get(kind, [])
+        print(f"{titles[kind]}:")
+        if not entries:
+            print("  (none)")
+        for e in entries:
+            desc = f"  {e['description']}" if e["description"] else ""
+            print(f"  {e['name']:<12} {e['distribution']} {e['version']}{desc}")
+    if failed:
+        print("failed to load:")
+        for f in failed:
+            print(f"  {f['plugin']} ({f['distribution']}): {f['error']}")
+    for p in problems:
+        print(f"warning: {p}")
+    return 0
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    from . import registry
+    from .robot import get_robot
+
+    rows = []
+    for name, reg in sorted(registry.all_registered("robot").items()):
+        try:
+            b = get_robot(name)
+            rows.append({"name": name, "distribution": reg.distribution, "joints": b.n_joints, "height_m": b.height,
+                         "model": str(b.model_path), "end_effectors": sorted(b.end_effectors), "error": None})
+        except RetargetkitError as e:
+            rows.append({"name": name, "distribution": reg.distribution, "error": str(e)})
+    if args.json:
+        _print_json({"robots": rows})
+        return 0
+    if not rows:
+        print("no robot bundles installed (pip install retargetkit-robot-<name>)")
+    for r in rows:
+        if r["error"]:
+            print(f"{r['name']:<10} {r['distribution']}  BROKEN: {r['error']}")
+        else:
+            print(f"{r['name']:<10} {r['distribution']}  {r['joints']} joints, height {r['height_m']} m, "
+                  f"end effectors: {', '.join(r['end_effectors'])}")
+    return 0
+
+
+# -- BVH inspection ---------------------------------------------------------------
+def _read_with_profile(path: str, profile: str | None):
+    from .bvh import read_bvh
+    from .errors import ProfileError
+    from .profiles import detect_profile, get_profile
+
+    motion = read_bvh(path)
+    prof = get_profile(profile) if profile else detect_profile(motion.skeleton)
+    if prof is not None:
+        try:
+            motion = motion.with_skeleton(prof.apply(motion.skeleton))
+        except ProfileError:
+            pass
+    return motion, prof
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    motion, prof = _read_with_profile(args.file, args.profile)
+    sk = motion.skeleton
+    info = {
+        "file": args.file,
+        "profile": prof.name if prof else None,
+        "joints": list(sk.names),
+        "n_joints": sk.n_joints,
+        "frames": motion.n_frames,
+        "fps": round(motion.fps, 6),
+        "duration_s": round(motion.duration, 6),
+        "units": sk.units,
+        "roles": dict(sk.roles) if prof else {},
+        "end_effectors": dict(sk.end_effectors) if prof else {},
+    }
+    if args.json:
+        _print_json(info)
+        return 0
+    print(f"{args.file}")
+    print(f"  profile:  {info['profile'] or 'unknown (no installed profile matches)'}")
+    print(f"  joints:   {sk.n_joints}  ({', '.join(sk.names)})")
+    print(f"  frames:   {motion.n_frames} at {motion.fps:.3f} fps = {motion.duration:.2f} s")
+    if prof:
+        print(f"  end effectors: " + ", ".join(f"{k}={v}" for k, v in sk.end_effectors.items()))
+    return 0
+
+
+def cmd_fk(args: argparse.Namespace) -> int:
+    from .bvh import read_bvh
+
+    motion = read_bvh(args.file)
+    n = motion.n_frames
+    if not -n <= args.frame < n:
+        raise RetargetkitError(f"{args.file}: --frame {args.frame} out of range (the file has {n} frames: 0..{n - 1})")
+    pos = motion.slice(args.frame % n, args.frame % n + 1).positions()[0]
+    out = {"file": args.file, "frame": args.frame % n, "units": motion.skeleton.units,
+           "positions": {name: [float(v) for v in pos[j]] for j, name in enumerate(motion.skeleton.names)}}
+    if args.json:
+        _print_json(out)
+    else:
+        for name, p in out["positions"].items():
+            print(f"{name:<16} {p[0]:10.4f} {p[1]:10.4f} {p[2]:10.4f}")
+    return 0
+
+
+def _parse_q(text: str) -> dict[str, float]:
+    try:
+        q = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise RetargetkitError(f"--q: invalid JSON ({e.msg} at column {e.colno}); expected e.g. '{{\"torso/joint_1\": 0.3}}'") from None
+    if not isinstance(q, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in q.values()):
+        raise RetargetkitError("--q: expected a JSON object of joint name -> number")
+    return {str(k): float(v) for k, v in q.items()}
+
+
+def cmd_robot_fk(args: argparse.Namespace) -> int:
+    from .robot import get_robot
+
+    bundle = get_robot(args.name)
+    values = _parse_q(args.q) if args.q else {}
+    try:
+        q = bundle.q_from_mapping(values)
+    except KeyError as e:
+        raise RetargetkitError(f"--q: {e.args[0]}") from None
+    if not np.all(np.isfinite(q)):
+        raise RetargetkitError("--q: joint values must be finite")
+    kin = bundle.kinematics
+    bodies = kin.body_positions(q)
+    ee = kin.end_effector_positions(q)
+    out = {"robot": bundle.name, "q": {n: float(v) for n, v in zip(bundle.joint_names, q)},
+           "bodies": {k: [float(x) for x in v] for k, v in bodies.items()},
+           "end_effectors": {k: [float(x) for x in v] for k, v in ee.items()}}
+    if args.json:
+        _print_json(out)
+    else:
+        for k, v in out["bodies"].items():
+            print(f"{k:<36} {v[0]:8.4f} {v[1]:8.4f} {v[2]:8.4f}")
+        for k, v in out["end_effectors"].items():
+            print(f"end effector {k:<23} {v[0]:8.4f} {v[1]:8.4f} {v[2]:8.4f}")
+    return 0
+
+
+# -- parser ---------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="retargetkit", description="Human motion capture to humanoid-robot motion.")
+    parser.add_argument("--version", action="version", version=f"retargetkit {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("plugins", help="list installed plugins by kind")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_plugins)
+
+    p = sub.add_parser("robots", help="list installed robot bundles")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("info", help="describe a BVH file (profile, joints, frames, fps)")
+    p.add_argument("file")
+    p.add_argument("--profile", help="human profile to apply (default: detect)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("fk", help="world joint positions of one frame of a BVH file")
+    p.add_argument("file")
+    p.add_argument("--frame", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_fk)
+
+    p = sub.add_parser("robot", help="robot bundle tools")
+    rsub = p.add_subparsers(dest="robot_command", metavar="ROBOT_COMMAND")
+    rp = rsub.add_parser("fk", help="body and end-effector positions for joint values")
+    rp.add_argument("name")
+    rp.add_argument("--q", help='joint values as JSON, e.g. \'{"torso/joint_1": 0.3}\' (missing joints 0)')
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_robot_fk)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+    from .commands import add_core_commands
+
+    add_core_commands(sub)
+    from .plugins import get_plugin_manager
+
+    try:
+        get_plugin_manager().hook.retargetkit_register_commands(subparsers=sub)
+    except Exception as e:  # a broken plugin command must not break the CLI
+        print(f"warning: a plugin failed to add commands: {e}", file=sys.stderr)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: returns the exit code; user errors print one line."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        return int(args.func(args) or 0)
+    except RetargetkitError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

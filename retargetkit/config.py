@@ -1,0 +1,108 @@
+"""Helpers to read YAML safely and validate plain-data configuration.
+
+Errors name the file and the dotted key path (``retargeters[1].weights.head``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import yaml
+
+from .errors import ConfigError
+
+
+def load_yaml(path: str | os.PathLike, error_cls: type[ConfigError] = ConfigError) -> Any:
+    """``yaml.safe_load`` a file; any problem is a one-line ``error_cls``."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error_cls("file not found", str(p)) from None
+    except IsADirectoryError:
+        raise error_cls("is a directory, expected a YAML file", str(p)) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise error_cls(f"cannot read: {e}", str(p)) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"{p}:{mark.line + 1}" if mark is not None else str(p)
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise error_cls(f"invalid YAML: {problem}", where) from None
+
+
+def join_key(prefix: str, key: str | int) -> str:
+    if isinstance(key, int):
+        return f"{prefix}[{key}]"
+    return f"{prefix}.{key}" if prefix else str(key)
+
+
+class Checker:
+    """Typed access into a nested mapping that raises :class:`ConfigError` with key paths."""
+
+    def __init__(self, data: Any, path: str | None = None, key: str = "", error_cls: type[ConfigError] = ConfigError):
+        self.data = data
+        self.path = path
+        self.key = key
+        self.error_cls = error_cls
+
+    def error(self, message: str, key: str | None = None) -> ConfigError:
+        return self.error_cls(message, self.path, key if key is not None else (self.key or None))
+
+    def child(self, key: str | int, data: Any) -> "Checker":
+        return Checker(data, self.path, join_key(self.key, key), self.error_cls)
+
+    def mapping(self) -> Mapping[str, Any]:
+        if not isinstance(self.data, Mapping):
+            raise self.error(f"expected a mapping, got {type(self.data).__name__}")
+        return self.data
+
+    def only(self, allowed: Iterable[str]) -> None:
+        allowed = list(allowed)
+        for k in self.mapping():
+            if k not in allowed:
+                raise self.error(f"unknown key (allowed: {', '.join(allowed)})", join_key(self.key, str(k)))
+
+    def get(self, key: str, default: Any = ..., types: type | tuple[type, ...] | None = None) -> Any:
+        m = self.mapping()
+        if key not in m:
+            if default is ...:
+                raise self.error("missing required key", join_key(self.key, key))
+            return default
+        value = m[key]
+        if types is not None and not isinstance(value, types) or isinstance(value, bool) and types in (int, float, (int, float)):
+            names = types.__name__ if isinstance(types, type) else " or ".join(t.__name__ for t in types)
+            raise self.error(f"expected {names}, got {value!r}", join_key(self.key, key))
+        return value
+
+    def sub(self, key: str, default: Any = ...) -> "Checker":
+        return self.child(key, self.get(key, default))
+
+    def number(self, key: str, default: Any = ..., minimum: float | None = None, maximum: float | None = None) -> float:
+        v = self.get(key, default)
+        if v is default and default is not ...:
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.error(f"expected a number, got {v!r}", join_key(self.key, key))
+        if minimum is not None and v < minimum or maximum is not None and v > maximum:
+            raise self.error(f"expected a number in [{minimum}, {maximum}], got {v!r}", join_key(self.key, key))
+        return float(v)
+
+    def vector(self, key: str, n: int, default: Any = ...) -> list[float]:
+        v = self.get(key, default)
+        if v is default and default is not ...:
+            return v
+        if not isinstance(v, Sequence) or isinstance(v, str) or len(v) != n or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+        ):
+            raise self.error(f"expected a list of {n} numbers, got {v!r}", join_key(self.key, key))
+        return [float(x) for x in v]
+
+    def choice(self, key: str, choices: Sequence[str], default: Any = ...) -> str:
+        v = self.get(key, default)
+        if v not in choices:
+            raise self.error(f"expected one of {', '.join(map(str, choices))}, got {v!r}", join_key(self.key, key))
+        return v

@@ -1,0 +1,37 @@
+"""What a plugin factory gets besides its own config."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .robot import RobotBundle
+    from .skeleton import Skeleton
+
+
+@dataclass
+class BuildContext:
+    """Shared facts for building pipeline stages.
+
+    Attributes:
+        robot: the robot bundle the pipeline drives (None for source-only tools).
+        human: the human skeleton (with roles) once the source is known.
+        fps: the source frame rate.
+        config_path: the pipeline file, for resolving relative paths.
+        key: the key path of the stage being built (for error messages).
+        mode: ``"offline"`` or ``"live"``.
+    """
+
+    robot: "RobotBundle | None" = None
+    human: "Skeleton | None" = None
+    fps: float = 30.0
+    config_path: Path | None = None
+    key: str = ""
+    mode: str = "offline"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def resolve(self, path: str | Path) -> Path:
+        """``path`` relative to the current directory (as users type it)."""
+        return Path(path).expanduser()

@@ -1,0 +1,106 @@
+"""Plugin discovery through the ``retargetkit`` entry-point group.
+
+Built-in plugins register through the same entry points as third-party
+ones; the core never imports a plugin by name. A plugin that fails to
+import is recorded and reported by ``retargetkit plugins``; other commands
+keep working (set ``RETARGETKIT_STRICT_PLUGINS=1`` to make it fatal).
+``RETARGETKIT_LOAD_PLUGINS`` (comma-separated distribution or entry-point
+names; empty = none) limits what is loaded.
+"""
+
+from __future__ import annotations
+
+import os
+import traceback
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+
+import pluggy
+
+from . import hookspecs
+from .errors import RetargetkitError
+
+ENTRY_POINT_GROUP = "retargetkit"
+
+
+@dataclass
+class PluginInfo:
+    """What was found for one entry point."""
+
+    name: str
+    distribution: str
+    version: str
+    module: str
+    loaded: bool = False
+    error: str | None = None
+    hooks: list[str] = field(default_factory=list)
+
+
+_pm: pluggy.PluginManager | None = None
+_infos: list[PluginInfo] = []
+
+
+def _allowed() -> set[str] | None:
+    value = os.environ.get("RETARGETKIT_LOAD_PLUGINS")
+    if value is None:
+        return None
+    return {v.strip() for v in value.split(",") if v.strip()}
+
+
+def get_plugin_manager() -> pluggy.PluginManager:
+    """The plugin manager, with every allowed entry-point plugin loaded (idempotent)."""
+    global _pm
+    if _pm is not None:
+        return _pm
+    pm = pluggy.PluginManager(hookspecs.PROJECT)
+    pm.add_hookspecs(hookspecs)
+    allowed = _allowed()
+    strict = os.environ.get("RETARGETKIT_STRICT_PLUGINS") == "1"
+    seen: set[str] = set()
+    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        dist = ep.dist.name if ep.dist is not None else "?"
+        version = ep.dist.version if ep.dist is not None else "?"
+        if ep.name in seen:
+            continue
+        seen.add(ep.name)
+        info = PluginInfo(ep.name, dist, version, ep.value)
+        _infos.append(info)
+        if allowed is not None and ep.name not in allowed and dist not in allowed:
+            info.error = "not loaded (RETARGETKIT_LOAD_PLUGINS)"
+            continue
+        try:
+            module = ep.load()
+            pm.register(module, name=ep.name)
+            info.loaded = True
+            info.hooks = sorted(h.name for h in pm.get_hookcallers(module) or [])
+        except Exception as e:  # a broken plugin must not take the CLI down
+            if strict:
+                raise RetargetkitError(f"plugin {ep.name!r} ({dist}) failed to load: {e}") from e
+            info.error = f"{type(e).__name__}: {e}"
+            info.traceback = traceback.format_exc()  # type: ignore[attr-defined]
+    try:
+        pm.check_pending()
+    except pluggy.PluginValidationError as e:
+        if strict:
+            raise
+        for info in _infos:
+            if info.name in str(e):
+                info.error = f"invalid hook: {e}"
+    _pm = pm
+    return pm
+
+
+def plugin_infos() -> list[PluginInfo]:
+    """What was found and loaded, in entry-point name order."""
+    get_plugin_manager()
+    return list(_infos)
+
+
+def reset_plugins() -> None:
+    """Forget loaded plugins (tests; a later call loads them again)."""
+    global _pm
+    _pm = None
+    _infos.clear()
+    from . import registry
+
+    registry.reset()

@@ -1,0 +1,58 @@
+"""Retargeters: human motion in, robot joint trajectory out."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .motion import Motion
+from .robot import RobotBundle
+from .skeleton import Skeleton
+from .trajectory import JointTrajectory
+
+
+class Retargeter(ABC):
+    """Maps motion of a human skeleton to joint values of a robot.
+
+    A retargeter is built for one robot and one human skeleton. Offline use
+    calls :meth:`retarget` on a whole clip; live use calls :meth:`reset`
+    once, then :meth:`step` with each new frame. Outputs are always within
+    the robot's joint ranges and finite.
+    """
+
+    #: Roles of the human skeleton this retargeter needs.
+    required_roles: tuple[str, ...] = ()
+
+    def __init__(self, robot: RobotBundle, human: Skeleton):
+        self.robot = robot
+        self.human = human
+        missing = [r for r in self.required_roles if not human.has_role(r)]
+        if missing:
+            from .errors import ProfileError
+
+            raise ProfileError(
+                f"{type(self).__name__} needs human roles {', '.join(missing)} which skeleton "
+                f"profile {human.profile or '(none)'} does not provide"
+            )
+
+    @abstractmethod
+    def reset(self, q0: np.ndarray | None = None) -> None:
+        """Start a new sequence (warm start from ``q0`` or the robot's home)."""
+
+    @abstractmethod
+    def step(self, motion: Motion) -> np.ndarray:
+        """Joint values ``(n,)`` for the last frame of ``motion`` (earlier frames are context)."""
+
+    def retarget(self, motion: Motion) -> JointTrajectory:
+        """Whole-clip retargeting; the default calls :meth:`step` frame by frame."""
+        import time
+
+        self.reset()
+        q = np.empty((motion.n_frames, self.robot.n_joints))
+        dt = np.empty(motion.n_frames)
+        for t in range(motion.n_frames):
+            t0 = time.perf_counter()
+            q[t] = self.step(motion.slice(t, t + 1))
+            dt[t] = time.perf_counter() - t0
+        return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=dt)

@@ -1,0 +1,42 @@
+"""Robot sinks: where joint trajectories and live commands go."""
+
+from __future__ import annotations
+
+from abc import ABC
+from dataclasses import dataclass, field
+from typing import Any
+
+from .motion import Motion
+from .robot import RobotBundle
+from .trajectory import JointCommand, JointTrajectory
+
+
+@dataclass
+class RetargetResult:
+    """One retargeter's output for an offline run."""
+
+    name: str
+    trajectory: JointTrajectory
+    human: Motion
+    robot: RobotBundle
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+class RobotSink(ABC):
+    """Consumes robot motion: offline results or live commands."""
+
+    def open(self, robot: RobotBundle, retargeters: list[str]) -> None:
+        """Called once before any output."""
+
+    def write_result(self, result: RetargetResult) -> None:
+        """Offline: one retargeter's whole result."""
+
+    def send(self, name: str, command: JointCommand) -> None:
+        """Live: one command from retargeter ``name``."""
+
+    def close(self) -> None:
+        """Flush and release resources; called even after an error."""
+
+    def outputs(self) -> list[str]:
+        """Paths (or URLs) this sink produced, for the user to open."""
+        return []

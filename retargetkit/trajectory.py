@@ -1,0 +1,54 @@
+"""Joint trajectories: what a retargeter produces and a sink consumes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class JointTrajectory:
+    """Robot joint values over time.
+
+    Attributes:
+        joint_names: robot joint names, as in the robot model.
+        times: ``(T,)`` seconds.
+        q: ``(T, n)`` radians (or metres for slide joints).
+        compute_s: optional ``(T,)`` seconds spent computing each frame.
+        info: free-form extras (e.g. the intermediate-skeleton motion).
+    """
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    q: np.ndarray
+    compute_s: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.times = np.asarray(self.times, dtype=np.float64)
+        self.q = np.asarray(self.q, dtype=np.float64).reshape(len(self.times), len(self.joint_names))
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.times)
+
+    @property
+    def fps(self) -> float:
+        if len(self.times) < 2:
+            return 0.0
+        return float((len(self.times) - 1) / (self.times[-1] - self.times[0]))
+
+    def column(self, name: str) -> np.ndarray:
+        return self.q[:, self.joint_names.index(name)]
+
+
+@dataclass(frozen=True)
+class JointCommand:
+    """One command for a robot: joint values at a time, with a sequence number."""
+
+    seq: int
+    time: float
+    joint_names: tuple[str, ...]
+    q: np.ndarray
