@@ -13,13 +13,21 @@ from .trajectory import JointCommand, JointTrajectory
 
 @dataclass
 class RetargetResult:
-    """One retargeter's output for an offline run."""
+    """One retargeter's output for an offline run.
+
+    ``metrics`` is shared by the sinks in pipeline order: a sink may add its
+    own figures (the MuJoCo sink adds physics tracking errors) and the
+    ``files`` sink writes them all to ``metrics.json`` when it closes.
+    ``targets`` are the scaled human targets (robot world, metres) used by
+    metrics and viewers.
+    """
 
     name: str
     trajectory: JointTrajectory
     human: Motion
     robot: RobotBundle
     metrics: dict[str, Any] = field(default_factory=dict)
+    targets: Any = None
 
 
 class RobotSink(ABC):
@@ -34,8 +42,12 @@ class RobotSink(ABC):
     def send(self, name: str, command: JointCommand) -> None:
         """Live: one command from retargeter ``name``."""
 
-    def close(self) -> None:
-        """Flush and release resources; called even after an error."""
+    def close(self, error: BaseException | None = None) -> None:
+        """Flush and release resources; always called, with the error if the run failed.
+
+        A sink must not leave a half-written result where a finished one is
+        expected when ``error`` is set.
+        """
 
     def outputs(self) -> list[str]:
         """Paths (or URLs) this sink produced, for the user to open."""
