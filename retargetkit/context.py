@@ -33,5 +33,11 @@ class BuildContext:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resolve(self, path: str | Path) -> Path:
-        """``path`` relative to the current directory (as users type it)."""
-        return Path(path).expanduser()
+        """An input path: as typed (relative to the current directory), or else
+        relative to the pipeline file's folder when only that exists."""
+        p = Path(path).expanduser()
+        if not p.is_absolute() and not p.exists() and self.config_path is not None:
+            alt = Path(self.config_path).parent / p
+            if alt.exists():
+                return alt
+        return p

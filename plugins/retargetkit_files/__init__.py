@@ -1,1 +1,140 @@
-"""placeholder: being written."""
+"""The ``files`` sink: one folder per retargeter with joints.csv, motion.bvh and metrics.json.
+
+These file names and the CSV columns (``time`` in seconds, then one column
+per robot joint in radians, named as in the robot model) are a public
+contract. Offline results are written into a hidden staging folder and moved
+into place when the run succeeds, so a failed run never leaves a
+half-written result where a finished one is expected.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import json
+import shutil
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from retargetkit.bvh import write_bvh
+from retargetkit.config import Checker
+from retargetkit.context import BuildContext
+from retargetkit.hookspecs import hookimpl
+from retargetkit.motion import Motion
+from retargetkit.robot import RobotBundle
+from retargetkit.sink import RetargetResult, RobotSink
+from retargetkit.trajectory import JointCommand, JointTrajectory
+
+
+def write_joints_csv(path: Path, traj: JointTrajectory) -> None:
+    """``time,<joint...>`` rows, radians, 6 decimals."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", *traj.joint_names])
+        for t, row in zip(traj.times, traj.q):
+            w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
+
+
+def read_joints_csv(path: str | Path) -> JointTrajectory:
+    """Read a ``joints.csv`` back."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header, data = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    return JointTrajectory(tuple(header[1:]), data[:, 0], data[:, 1:])
+
+
+def robot_motion(robot: RobotBundle, traj: JointTrajectory, fps: float) -> Motion:
+    """The trajectory as a motion of the robot's intermediate BVH skeleton."""
+    inter = robot.intermediate
+    rotations = inter.rotations_from_q(traj.q, list(traj.joint_names))
+    root = np.broadcast_to(inter.skeleton.offsets[0], (traj.n_frames, 3))
+    return Motion(inter.skeleton, rotations, root, fps if fps > 0 else 30.0)
+
+
+class FilesSink(RobotSink):
+    """Writes each retargeter's result into ``dir/<retargeter>/``."""
+
+    def __init__(self, directory: Path, bvh: bool = True):
+        self.dir = directory
+        self.bvh = bvh
+        self._staging = self.dir / ".retargetkit-partial"
+        self._results: list[RetargetResult] = []
+        self._written: list[str] = []
+        self._live: dict[str, Any] = {}
+
+    def open(self, robot: RobotBundle, retargeters: list[str]) -> None:
+        self.robot = robot
+        if self._staging.exists():
+            shutil.rmtree(self._staging)
+        self._staging.mkdir(parents=True)
+
+    def write_result(self, result: RetargetResult) -> None:
+        folder = self._staging / result.name
+        folder.mkdir(parents=True, exist_ok=True)
+        write_joints_csv(folder / "joints.csv", result.trajectory)
+        if self.bvh:
+            write_bvh(robot_motion(result.robot, result.trajectory, result.human.fps), folder / "motion.bvh")
+        self._results.append(result)
+
+    # -- live -------------------------------------------------------------------
+    def send(self, name: str, command: JointCommand) -> None:
+        entry = self._live.get(name)
+        if entry is None:
+            folder = self.dir / name
+            folder.mkdir(parents=True, exist_ok=True)
+            f = open(folder / "joints.csv", "w", newline="")
+            w = csv.writer(f)
+            w.writerow(["time", *command.joint_names, "seq"])
+            entry = self._live[name] = (f, w)
+            self._written.append(str(folder / "joints.csv"))
+        f, w = entry
+        w.writerow([f"{command.time:.6f}", *(f"{v:.6f}" for v in command.q), command.seq])
+        f.flush()
+
+    def close(self, error: BaseException | None = None) -> None:
+        for f, _ in self._live.values():
+            f.close()
+        self._live.clear()
+        if not self._staging.exists():
+            return
+        if error is not None:
+            shutil.rmtree(self._staging, ignore_errors=True)
+            return
+        for result in self._results:
+            folder = self._staging / result.name
+            with open(folder / "metrics.json", "w") as f:
+                json.dump(_jsonable(result.metrics), f, indent=2)
+            final = self.dir / result.name
+            final.mkdir(parents=True, exist_ok=True)  # other sinks may write there too
+            for item in sorted(folder.iterdir()):
+                os.replace(item, final / item.name)
+                self._written.append(str(final / item.name))
+        shutil.rmtree(self._staging, ignore_errors=True)
+
+    def outputs(self) -> list[str]:
+        return list(self._written)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def build_files_sink(config: Mapping[str, Any], context: BuildContext) -> FilesSink:
+    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
+    c.only(("type", "dir", "bvh"))
+    return FilesSink(Path(c.get("dir", "out", types=str)).expanduser(), bool(c.get("bvh", True, types=bool)))
+
+
+@hookimpl
+def retargetkit_register_sinks(register):
+    register("files", build_files_sink, description="joints.csv, motion.bvh, metrics.json per retargeter")

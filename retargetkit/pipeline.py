@@ -1,0 +1,257 @@
+"""Pipeline files and the offline runner: source -> retargeters -> sinks.
+
+A pipeline is YAML::
+
+    source: {type: bvh, path: examples/data/demo.bvh}
+    robot: torobo
+    retargeters: [{type: mink}, {type: placo}]
+    sinks: [{type: files, dir: out/}, {type: mujoco, render: out/render.mp4}]
+
+Every stage is a registered plugin chosen by ``type``; the rest of its
+mapping is the plugin's own configuration. All stages are built (and their
+configs validated) before any work starts, so a bad pipeline fails fast.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import yaml
+
+from . import registry
+from .config import Checker, load_yaml
+from .context import BuildContext
+from .errors import ConfigError, RetargetkitError, UnknownNameError
+from .metrics import evaluate
+from .motion import Motion
+from .retargeter import Retargeter
+from .robot import RobotBundle, get_robot
+from .sink import RetargetResult, RobotSink
+from .source import MotionSource
+from .targets import TargetBuilder
+
+TOP_KEYS = ("source", "robot", "retargeters", "sinks", "safety", "teleop", "name", "description")
+
+
+def _parse_key(key: str) -> list[str | int]:
+    parts: list[str | int] = []
+    for piece in key.replace("[", ".").replace("]", "").split("."):
+        if piece == "":
+            continue
+        parts.append(int(piece) if piece.isdigit() else piece)
+    return parts
+
+
+def apply_overrides(data: Any, overrides: Sequence[str]) -> Any:
+    """Apply ``dotted.key=value`` overrides (value parsed as YAML) to a copy of ``data``."""
+    data = copy.deepcopy(data) if data is not None else {}
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected dotted.key=value")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        parts = _parse_key(key)
+        if not parts:
+            raise ConfigError(f"--set {item!r}: empty key")
+        node = data
+        for i, part in enumerate(parts[:-1]):
+            nxt = parts[i + 1]
+            if isinstance(part, int):
+                if not isinstance(node, list) or part >= len(node):
+                    raise ConfigError(f"--set {item!r}: no list item {part} at {'.'.join(map(str, parts[:i])) or 'top'}")
+                node = node[part]
+            else:
+                if not isinstance(node, dict):
+                    raise ConfigError(f"--set {item!r}: {'.'.join(map(str, parts[:i]))} is not a mapping")
+                if part not in node or node[part] is None:
+                    node[part] = [] if isinstance(nxt, int) else {}
+                node = node[part]
+        last = parts[-1]
+        if isinstance(last, int):
+            if not isinstance(node, list):
+                raise ConfigError(f"--set {item!r}: not a list")
+            if last < len(node):
+                node[last] = value
+            elif last == len(node):
+                node.append(value)
+            else:
+                raise ConfigError(f"--set {item!r}: list index {last} out of range")
+        else:
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: not a mapping")
+            node[last] = value
+    return data
+
+
+@dataclass
+class StageSpec:
+    """One stage of a pipeline: its plugin type, display name, config and key path."""
+
+    kind: str
+    type: str
+    name: str
+    config: dict[str, Any]
+    key: str
+
+
+@dataclass
+class PipelineSpec:
+    """A validated pipeline file (plugins not yet built)."""
+
+    path: Path | None
+    robot: str
+    source: StageSpec
+    retargeters: list[StageSpec]
+    sinks: list[StageSpec]
+    raw: dict[str, Any] = field(default_factory=dict)
+
+
+def _stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
+    if isinstance(item, str):
+        item = {"type": item}
+    c = Checker(item, path, key)
+    c.mapping()
+    available = sorted(registry.all_registered(kind))
+    if "type" not in item:
+        raise ConfigError(f"missing 'type' (installed {kind}s: {', '.join(available) or 'none'})", path, f"{key}.type")
+    t = item["type"]
+    if t not in available:
+        raise ConfigError(f"unknown {kind} {t!r} (installed: {', '.join(available) or 'none'})", path, f"{key}.type")
+    name = item.get("name", t)
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ConfigError("name must be a plain folder-safe string", path, f"{key}.name")
+    config = {k: v for k, v in item.items() if k != "name"}
+    return StageSpec(kind, t, name, config, key)
+
+
+def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> PipelineSpec:
+    """Validate the structure of a pipeline mapping and its plugin types."""
+    p = str(path) if path is not None else None
+    c = Checker(data, p, "")
+    if data is None:
+        raise ConfigError("pipeline file is empty", p)
+    c.mapping()
+    c.only(TOP_KEYS)
+    robot = c.get("robot", types=str)
+    available = sorted(registry.all_registered("robot"))
+    if robot not in available:
+        raise ConfigError(f"unknown robot {robot!r} (installed: {', '.join(available) or 'none'}; "
+                          "pip install retargetkit-robot-<name>)", p, "robot")
+    source = _stage("source", c.get("source"), "source", p)
+    rts = c.get("retargeters", types=list)
+    if not rts:
+        raise ConfigError(f"needs at least one retargeter (installed: {', '.join(sorted(registry.all_registered('retargeter')))})",
+                          p, "retargeters")
+    retargeters = [_stage("retargeter", r, f"retargeters[{i}]", p) for i, r in enumerate(rts)]
+    seen: dict[str, int] = {}
+    for r in retargeters:
+        if r.name in seen:
+            raise ConfigError(f"two retargeters named {r.name!r}; give one a 'name:'", p, f"{r.key}.name")
+        seen[r.name] = 1
+    sinks = [_stage("sink", s, f"sinks[{i}]", p) for i, s in enumerate(c.get("sinks", [], types=list))]
+    return PipelineSpec(Path(p) if p else None, robot, source, retargeters, sinks, dict(data))
+
+
+def load_pipeline(path: str | os.PathLike, overrides: Sequence[str] = ()) -> PipelineSpec:
+    """Read, override and validate a pipeline file."""
+    data = load_yaml(path)
+    data = apply_overrides(data, overrides)
+    return parse_pipeline(data, path)
+
+
+@dataclass
+class BuiltPipeline:
+    """A pipeline with every stage constructed."""
+
+    spec: PipelineSpec
+    robot: RobotBundle
+    source: MotionSource
+    retargeters: dict[str, Retargeter]
+    sinks: list[RobotSink]
+    context: BuildContext
+
+
+def _build(kind: str, stage: StageSpec, context: BuildContext) -> Any:
+    context.key = stage.key
+    return registry.build(kind, stage.type, stage.config, context)
+
+
+def build_pipeline(spec: PipelineSpec, mode: str = "offline") -> BuiltPipeline:
+    """Construct source, retargeters and sinks (validating each plugin's config)."""
+    robot = get_robot(spec.robot)
+    ctx = BuildContext(robot=robot, config_path=spec.path, mode=mode)
+    source = _build("source", spec.source, ctx)
+    ctx.human = source.skeleton
+    retargeters = {}
+    try:
+        for r in spec.retargeters:
+            retargeters[r.name] = _build("retargeter", r, ctx)
+        sinks = [_build("sink", s, ctx) for s in spec.sinks]
+    except Exception:
+        source.close()
+        raise
+    return BuiltPipeline(spec, robot, source, retargeters, sinks, ctx)
+
+
+def _retarget(retargeter: Retargeter, motion: Motion, progress: Callable[[int], None] | None):
+    try:
+        params = inspect.signature(retargeter.retarget).parameters
+    except (TypeError, ValueError):
+        params = {}
+    if "progress" in params:
+        return retargeter.retarget(motion, progress=progress)
+    traj = retargeter.retarget(motion)
+    if progress:
+        progress(motion.n_frames)
+    return traj
+
+
+def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[RetargetResult]:
+    """Run every retargeter on the whole source motion and hand results to the sinks."""
+    from tqdm import tqdm
+
+    motion = built.source.read()
+    human = motion.skeleton
+    targets = TargetBuilder(built.robot, human).build(motion)
+    results: list[RetargetResult] = []
+    error: BaseException | None = None
+    opened: list[RobotSink] = []
+    try:
+        for sink in built.sinks:
+            sink.open(built.robot, list(built.retargeters))
+            opened.append(sink)
+        total = motion.n_frames * len(built.retargeters)
+        with tqdm(total=total, disable=not show_progress, unit="frame", dynamic_ncols=True,
+                  desc="retargeting") as bar:
+            for name, retargeter in built.retargeters.items():
+                bar.set_postfix_str(name)
+                traj = _retarget(retargeter, motion, bar.update)
+                metrics = evaluate(built.robot, traj, targets)
+                result = RetargetResult(name, traj, motion, built.robot, metrics, targets)
+                for sink in built.sinks:
+                    sink.write_result(result)
+                results.append(result)
+    except BaseException as e:
+        error = e
+        raise
+    finally:
+        for sink in opened:
+            try:
+                sink.close(error)
+            except Exception:
+                if error is None:
+                    raise
+        built.source.close()
+    return results
+
+
+__all__ = ["load_pipeline", "parse_pipeline", "build_pipeline", "run_offline", "apply_overrides", "UnknownNameError",
+           "RetargetkitError", "Mapping"]
