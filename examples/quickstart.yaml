@@ -1,0 +1,12 @@
+# retargetkit quickstart: the shipped demo clip (mocopi skeleton, made by
+# examples/make_demo.py) retargeted onto Torobo by both IK retargeters.
+# Run:  retargetkit run examples/quickstart.yaml
+# Then open out/quickstart/<retargeter>/contact_sheet.png or render.mp4.
+source: {type: bvh, path: examples/data/demo.bvh}
+robot: torobo
+retargeters:
+  - {type: mink}
+  - {type: placo}
+sinks:
+  - {type: files, dir: out/quickstart}
+  - {type: mujoco, render: out/quickstart/render.mp4}
