@@ -44,8 +44,94 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+TELEOP_KEYS = ("rate", "record", "duration", "loop")
+
+
+def cmd_teleop(args: argparse.Namespace) -> int:
+    import json
+    import signal
+    import time
+    from datetime import datetime
+
+    from .config import Checker
+    from .pipeline import build_pipeline, load_pipeline
+    from .recording import RecordingWriter
+    from .safety import SafetyConfig, SafetyFilter
+    from .teleop import ReplayAsLive, TeleopLoop
+
+    spec = load_pipeline(args.pipeline, args.set or [])
+    path = str(spec.path) if spec.path else None
+    tc = Checker(spec.raw.get("teleop") or {}, path, "teleop")
+    tc.only(TELEOP_KEYS)
+    rate = args.rate or tc.number("rate", 25.0, minimum=1.0, maximum=1000.0)
+    safety_cfg = SafetyConfig.from_mapping(spec.raw.get("safety"), path)
+    built = build_pipeline(spec, mode="live")
+    source = built.source
+    if not hasattr(source, "latest"):
+        source = ReplayAsLive(source, loop=bool(tc.get("loop", False, types=bool)))
+    record = args.record or tc.get("record", None)
+    if record is None:
+        record = f"recordings/teleop-{datetime.now().strftime('%Y%m%d-%H%M%S')}.jsonl"
+    recorder = None if args.no_record else RecordingWriter(
+        record, getattr(source, "skeleton", None) if not hasattr(source, "latest") or isinstance(source, ReplayAsLive) else None,
+        built.robot.name, built.robot.joint_names)
+    safety = {n: SafetyFilter(built.robot, safety_cfg) for n in built.retargeters}
+    loop = TeleopLoop(source, built.robot, built.retargeters, built.sinks, safety, rate=rate, recorder=recorder)
+    duration = args.duration if args.duration is not None else tc.get("duration", None)
+    last_print = [time.monotonic()]
+
+    def on_tick(lp: TeleopLoop) -> None:
+        now = time.monotonic()
+        if args.quiet or now - last_print[0] < 1.0:
+            return
+        last_print[0] = now
+        st = lp.stats
+        lat = sorted(st.latencies_ms[-50:])
+        src = source.stats() if hasattr(source, "stats") else {}
+        print(f"\rcommands {st.commands}  inputs {src.get('accepted', st.inputs_used)}  lost {src.get('lost', 0)}  "
+              f"latency p50 {lat[len(lat) // 2] if lat else float('nan'):.1f} ms  misses {st.deadline_misses}   ",
+              end="", file=sys.stderr, flush=True)
+
+    finished = getattr(source, "finished", None)
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda *a: loop.stop())
+    try:
+        summary = loop.run(duration=duration, on_tick=on_tick,
+                           until=(lambda: finished.is_set()) if finished is not None else None)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        source.close()
+    if not args.quiet:
+        print(file=sys.stderr)
+    if recorder is not None:
+        summary["recording"] = str(record)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"teleop: {summary['commands']} commands at {summary['command_rate_hz'] or 0:.2f} Hz "
+              f"(target {rate:g}), latency p99 {summary['latency_ms_p99'] or float('nan'):.1f} ms, "
+              f"deadline misses {summary['deadline_misses']}")
+        for n, st in summary["safety"].items():
+            print(f"  safety[{n}]: " + ", ".join(f"{k} {v}" for k, v in sorted(st.items())))
+        if "source" in summary:
+            print("  source: " + ", ".join(f"{k} {v}" for k, v in summary["source"].items()))
+        if recorder is not None:
+            print(f"  recorded to {record}")
+    return 0
+
+
 def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     """Add the pipeline commands to the CLI."""
+    p = sub.add_parser("teleop", help="run a pipeline live: source -> retargeters -> safety -> sinks at the command rate")
+    p.add_argument("pipeline")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the pipeline")
+    p.add_argument("--rate", type=float, help="command rate in Hz (default: teleop.rate or 25)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    p.add_argument("--record", help="recording file (default recordings/teleop-<time>.jsonl)")
+    p.add_argument("--no-record", action="store_true", help="do not record")
+    p.add_argument("--quiet", action="store_true", help="no live stats line")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_teleop)
     p = sub.add_parser("run", help="run a pipeline file offline (source -> retargeters -> sinks)")
     p.add_argument("pipeline", help="pipeline YAML, e.g. examples/quickstart.yaml")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
