@@ -180,7 +180,7 @@ def _load_model_joints(model_path: Path, error) -> tuple[list[str], np.ndarray, 
         raise error(f"cannot load MJCF model: {str(e).splitlines()[0]}", "model") from None
     names, ranges = [], []
     for j in range(model.njnt):
-        if model.jnt_type[j] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+        if int(model.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
             continue
         names.append(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j))
         if model.jnt_limited[j]:
