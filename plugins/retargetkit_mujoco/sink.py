@@ -1,0 +1,256 @@
+"""The ``mujoco`` sink: kinematic playback video, contact sheet, physics tracking, live simulation."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from retargetkit.errors import RetargetkitError
+from retargetkit.robot import RobotBundle
+from retargetkit.sink import RetargetResult, RobotSink
+from retargetkit.trajectory import JointCommand, JointTrajectory
+
+from . import render as rd
+from .config import MujocoSinkConfig
+from .physics import LiveSim, track
+from .scene import RobotModel, build_overlay, interpolate, self_collisions
+
+
+def _note(message: str) -> None:
+    print(f"mujoco sink: {message}", file=sys.stderr)
+
+
+def display_available() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
+
+
+class MujocoSink(RobotSink):
+    """Renders each result, measures physics tracking, and simulates live commands.
+
+    Files go to ``<dir>/<retargeter>/<name>`` for a configured ``<dir>/<name>``;
+    each is written under a temporary name and renamed when complete.
+    """
+
+    def __init__(self, config: MujocoSinkConfig, robot: RobotBundle | None = None):
+        self.config = config
+        self.robot = robot
+        self.rm: RobotModel | None = None
+        self._renderer = None
+        self.backend: str | None = None
+        self._written: list[Path] = []
+        self._pending: list[Path] = []  # temporary files being written
+        self._live: dict[str, LiveSim] = {}
+        self._viewers: dict[str, object] = {}
+        self._viewer_noted = False
+        self.timings: dict[str, float] = {}
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def open(self, robot: RobotBundle, retargeters: list[str]) -> None:
+        self.robot = robot
+        self.rm = RobotModel(robot.model_path)
+        self.rm.set_base_body(getattr(robot, "base_body", None))
+
+    def _model(self, robot: RobotBundle | None = None) -> RobotModel:
+        if self.rm is None:
+            robot = robot or self.robot
+            if robot is None:
+                raise RetargetkitError("mujoco sink used before open() and without a robot")
+            self.open(robot, [])
+        return self.rm
+
+    def close(self, error: BaseException | None = None) -> None:
+        for p in self._pending:
+            p.unlink(missing_ok=True)
+        self._pending.clear()
+        for v in self._viewers.values():
+            try:
+                v.close()
+            except Exception:
+                pass
+        self._viewers.clear()
+        self._live.clear()
+        if self._renderer is not None:
+            try:
+                self._renderer.close()
+            except Exception:
+                pass
+            self._renderer = None
+
+    def outputs(self) -> list[str]:
+        return [str(p) for p in self._written]
+
+    # -- offline --------------------------------------------------------------------------------
+    def write_result(self, result: RetargetResult) -> None:
+        cfg = self.config
+        rm = self._model(result.robot)
+        traj = result.trajectory
+        qpos_adr = rm.addresses(traj.joint_names)
+        metrics: dict = {"mode": cfg.mode}
+        data = mujoco.MjData(rm.model)
+
+        t = time.perf_counter()
+        coll = self_collisions(rm, data, qpos_adr, traj.q)
+        metrics["self_collision_frames"] = coll.frames
+        metrics["self_collision_pairs"] = dict(sorted(coll.pairs.items(), key=lambda kv: -kv[1]))
+        metrics["frames"] = coll.total_frames
+        self.timings["collisions_s"] = time.perf_counter() - t
+
+        shown = traj
+        if cfg.physics:
+            phys, cmd_times, actual = track(rm, traj, cfg.command_rate)
+            metrics.update(phys)
+            if cfg.mode == "physics":  # the video shows what the simulated robot did
+                shown = JointTrajectory(traj.joint_names, cmd_times, actual)
+        result.metrics["mujoco"] = metrics
+
+        video, sheet = cfg.video_path(result.name), cfg.sheet_path(result.name)
+        if video is not None or sheet is not None:
+            self._render(result, shown, qpos_adr, data, video, sheet, metrics)
+        if cfg.viewer:
+            self._play_in_viewer(result.name, shown, qpos_adr)
+
+    def _get_renderer(self, extra_geoms: int):
+        if self._renderer is None:
+            cfg = self.config
+            self._renderer, self.backend = rd.make_renderer(self.rm.model, cfg.width, cfg.height,
+                                                            max_geom=10000 + extra_geoms)
+        return self._renderer
+
+    def _camera(self, data):
+        rm = self.rm
+        if rm.front_camera is not None:
+            return rm.front_camera
+        m = rm.model
+        bodies = np.flatnonzero(rm.robot_body)
+        pts = data.xpos[bodies] if len(bodies) else np.zeros((1, 3))
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return rd.free_camera(m, data, 0.5 * (lo + hi), float(max(np.max(hi - lo), 0.5)))
+
+    def _render(self, result: RetargetResult, traj: JointTrajectory, qpos_adr, data, video: Path | None,
+                sheet: Path | None, metrics: dict) -> None:
+        cfg = self.config
+        m = self.rm.model
+        overlay = build_overlay(result) if cfg.show_human else None
+        renderer = self._get_renderer(overlay.n_geoms if overlay else 0)
+        t0, t1 = float(traj.times[0]), float(traj.times[-1])
+
+        def frame(t: float, q: np.ndarray, camera) -> np.ndarray:
+            data.qpos[:] = m.qpos0
+            data.qpos[qpos_adr] = q
+            mujoco.mj_kinematics(m, data)
+            mujoco.mj_comPos(m, data)
+            mujoco.mj_camlight(m, data)
+            renderer.update_scene(data, camera=camera)
+            if overlay is not None:
+                overlay.add_to(renderer.scene, t)
+            return renderer.render()
+
+        # camera from the first pose (a free camera is placed once so the video does not shake)
+        data.qpos[:] = m.qpos0
+        data.qpos[qpos_adr] = traj.q[0]
+        mujoco.mj_kinematics(m, data)
+        camera = self._camera(data)
+        kind = "physics" if cfg.mode == "physics" else "kinematic"
+        writer = None
+        try:
+            if video is not None:
+                fps = cfg.video_fps(result.trajectory.fps)
+                times = rd.sample_times(t0, t1, fps)
+                qs = interpolate(traj, times)
+                writer = rd.VideoWriter(video, fps)
+                self._pending.append(writer.tmp)
+                start = time.perf_counter()
+                for t, q in zip(times, qs):
+                    img = frame(t, q, camera)
+                    writer.append(rd.label(img, [f"{result.name}  t = {t - t0:5.2f} s", kind]))
+                elapsed = time.perf_counter() - start
+                writer.finish()
+                self._pending.remove(writer.tmp)
+                self._written.append(video)
+                writer = None
+                metrics["video_frames"] = len(times)
+                metrics["video_fps"] = fps
+                metrics["render_s_per_frame"] = elapsed / max(1, len(times))
+                self.timings["render_s_per_frame"] = metrics["render_s_per_frame"]
+            if sheet is not None:
+                times = rd.evenly_spaced(t0, t1, cfg.frames)
+                qs = interpolate(traj, times)
+                frames = [frame(t, q, camera) for t, q in zip(times, qs)]
+                img = rd.contact_sheet(frames, [f"t = {t - t0:.2f} s" for t in times], title=f"{result.name} ({kind})")
+                rd.write_png(sheet, img)
+                self._written.append(sheet)
+        except BaseException:
+            if writer is not None:
+                writer.abort()
+                if writer.tmp in self._pending:
+                    self._pending.remove(writer.tmp)
+            raise
+
+    def _viewer_ok(self) -> bool:
+        if display_available():
+            return True
+        if not self._viewer_noted:
+            _note("viewer: true but no display (DISPLAY is not set); carrying on without the viewer")
+            self._viewer_noted = True
+        return False
+
+    def _open_viewer(self, name: str, data):
+        if name in self._viewers:
+            return self._viewers[name]
+        if not self._viewer_ok():
+            return None
+        try:
+            import mujoco.viewer
+
+            v = mujoco.viewer.launch_passive(self.rm.model, data)
+        except Exception as e:
+            _note(f"cannot open the viewer ({rd._first_line(e)}); carrying on without it")
+            self._viewer_noted = True
+            self.config = type(self.config)(**{**self.config.__dict__, "viewer": False})
+            return None
+        self._viewers[name] = v
+        return v
+
+    def _play_in_viewer(self, name: str, traj: JointTrajectory, qpos_adr) -> None:
+        """Play the trajectory once, in real time, in the passive viewer."""
+        m = self.rm.model
+        data = mujoco.MjData(m)
+        v = self._open_viewer(f"offline:{name}", data)
+        if v is None:
+            return
+        start = time.perf_counter()
+        t0 = float(traj.times[0])
+        for t, q in zip(traj.times, traj.q):
+            if not v.is_running():
+                break
+            delay = (t - t0) - (time.perf_counter() - start)
+            if delay > 0:
+                time.sleep(delay)
+            with v.lock():
+                data.qpos[:] = m.qpos0
+                data.qpos[qpos_adr] = q
+                mujoco.mj_forward(m, data)
+            v.sync()
+
+    # -- live -----------------------------------------------------------------------------------
+    def send(self, name: str, command: JointCommand) -> None:
+        rm = self._model()
+        sim = self._live.get(name)
+        if sim is None:
+            sim = self._live[name] = LiveSim(rm)
+        viewer = self._open_viewer(name, sim.data) if self.config.viewer else None
+        if viewer is not None:
+            with viewer.lock():
+                sim.command(command.time, command.joint_names, command.q)
+            viewer.sync()
+        else:
+            sim.command(command.time, command.joint_names, command.q)
+
+    def live_state(self, name: str) -> np.ndarray:
+        """Current simulated joint positions of retargeter ``name`` (trajectory order of its commands)."""
+        return self._live[name].joint_positions()
