@@ -11,4 +11,4 @@ BUNDLE_DIR = Path(__file__).parent
 
 @hookimpl
 def retargetkit_register_robots(register):
-    register("torobo", BUNDLE_DIR / "robot.yaml", description="Torobo upper body, 22 joints (Tokyo Robotics)")
+    register("torobo", BUNDLE_DIR / "robot.yaml", description="Torobo upper body, 20 joints (Tokyo Robotics)")
