@@ -72,9 +72,8 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     record = args.record or tc.get("record", None)
     if record is None:
         record = f"recordings/teleop-{datetime.now().strftime('%Y%m%d-%H%M%S')}.jsonl"
-    recorder = None if args.no_record else RecordingWriter(
-        record, getattr(source, "skeleton", None) if not hasattr(source, "latest") or isinstance(source, ReplayAsLive) else None,
-        built.robot.name, built.robot.joint_names)
+    # the header (skeleton) is written with the first input frame
+    recorder = None if args.no_record else RecordingWriter(record, None, built.robot.name, built.robot.joint_names)
     safety = {n: SafetyFilter(built.robot, safety_cfg) for n in built.retargeters}
     loop = TeleopLoop(source, built.robot, built.retargeters, built.sinks, safety, rate=rate, recorder=recorder)
     duration = args.duration if args.duration is not None else tc.get("duration", None)
