@@ -1,0 +1,406 @@
+"""The live ``mocopi`` motion source: a UDP receiver thread.
+
+Security: the mocopi stream is plain UDP with no authentication, so anyone
+who can reach the port can inject poses. The source therefore binds to
+loopback by default and drops datagrams whose sender address is not on the
+``allow`` list (default: the bind address when it is a loopback address;
+for any other bind address ``allow`` must be given).
+
+Datagrams are decoded on the receiver thread. Frames are ordered by their
+counter ``fnum``: a frame older than the newest one is dropped as ``late``
+(as ``duplicate`` when that number was already seen), and gaps are counted
+as ``lost`` (a late frame that fills a gap is taken off ``lost``). A counter
+that jumps back by more than ``restart_gap`` frames, or jumps back while
+``uttm`` moves forward by more than half a second, is taken as the sender
+restarting its stream (counted as ``restarts``; ``seq`` starts again).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import socket
+import threading
+import time
+from collections import deque
+from typing import Any, Iterator, Mapping, Sequence
+
+from retargetkit.config import Checker, join_key
+from retargetkit.context import BuildContext
+from retargetkit.errors import ProfileError, RetargetkitError
+from retargetkit.profiles import HumanProfile, get_profile
+from retargetkit.skeleton import Skeleton
+from retargetkit.source import MotionSource, SourceFrame
+
+from .convert import PROFILE, BoneLayout, BoneMismatchError, frame_to_motion, skeleton_from_definition
+from .protocol import DEFAULT_PORT, FrameMessage, ProtocolError, SkeletonDefinition, decode
+
+log = logging.getLogger(__name__)
+
+STAT_KEYS = (
+    "received",              # datagrams read from the socket (any sender)
+    "accepted",              # frames delivered (frames() / latest())
+    "dropped_not_allowed",   # datagrams from senders not on the allow-list
+    "duplicates",            # frames whose fnum was already seen
+    "late",                  # frames older than the newest one
+    "lost",                  # fnum gaps never filled
+    "malformed",             # datagrams that do not decode (truncated, garbage)
+    "definitions",           # skeleton definitions received (valid ones)
+    "rejected_definitions",  # definitions that do not fit the profile (old skeleton kept)
+    "skeleton_changes",      # definitions adopted that changed the skeleton (the first included)
+    "before_definition",     # frames that came before any definition (not delivered)
+    "mismatched",            # frames whose bones do not match the current skeleton
+    "restarts",              # sender restarted its frame counter
+    "overrun",               # frames dropped because frames() was not consuming
+    "errors",                # unexpected errors on the receiver thread (logged)
+)
+
+
+class FrameOrder:
+    """Classifies frame counters: ``"new"``, ``"duplicate"`` or ``"late"``.
+
+    Keeps the counts of duplicates, late frames, lost frames and restarts.
+    Only numbers within ``window`` of the newest are remembered.
+    """
+
+    def __init__(self, window: int = 1024, restart_gap: int = 250, restart_uttm: float = 0.5):
+        self.window = window
+        self.restart_gap = restart_gap
+        self.restart_uttm = restart_uttm
+        self.newest: int | None = None
+        self.newest_uttm: float | None = None
+        self._seen: set[int] = set()
+        self._seen_order: deque[int] = deque()
+        self._missing: set[int] = set()
+        self.duplicates = self.late = self.lost = self.restarts = 0
+
+    def _restart(self, fnum: int, uttm: float | None) -> bool:
+        assert self.newest is not None
+        if self.newest - fnum > self.restart_gap:
+            return True
+        return uttm is not None and self.newest_uttm is not None and uttm > self.newest_uttm + self.restart_uttm
+
+    def _accept(self, fnum: int, uttm: float | None) -> str:
+        self.newest, self.newest_uttm = fnum, uttm
+        self._seen.add(fnum)
+        self._seen_order.append(fnum)
+        floor = fnum - self.window
+        while self._seen_order and self._seen_order[0] < floor:
+            self._seen.discard(self._seen_order.popleft())
+        if self._missing and len(self._missing) > self.window:
+            self._missing = {m for m in self._missing if m >= floor}
+        return "new"
+
+    def classify(self, fnum: int, uttm: float | None = None) -> str:
+        if self.newest is None:
+            return self._accept(fnum, uttm)
+        if fnum > self.newest:
+            gap = fnum - self.newest - 1
+            if gap:
+                self.lost += gap
+                if gap <= self.window:
+                    self._missing.update(range(self.newest + 1, fnum))
+            return self._accept(fnum, uttm)
+        if self._restart(fnum, uttm):
+            self.restarts += 1
+            self._seen.clear()
+            self._seen_order.clear()
+            self._missing.clear()
+            return self._accept(fnum, uttm)
+        if fnum in self._seen:
+            self.duplicates += 1
+            return "duplicate"
+        if fnum in self._missing:
+            self._missing.discard(fnum)
+            self.lost -= 1
+        self.late += 1
+        return "late"
+
+
+def _parse_ipv4(text: Any, what: str) -> ipaddress.IPv4Address:
+    try:
+        return ipaddress.IPv4Address(text)
+    except (ipaddress.AddressValueError, ValueError, TypeError):
+        raise ValueError(f"{what}: expected an IPv4 address such as 127.0.0.1, got {text!r}") from None
+
+
+def _parse_network(text: Any) -> ipaddress.IPv4Network:
+    try:
+        return ipaddress.IPv4Network(text, strict=False)
+    except (ipaddress.AddressValueError, ipaddress.NetmaskValueError, ValueError, TypeError):
+        raise ValueError(f"expected an IPv4 address or network (192.168.1.20, 192.168.1.0/24), got {text!r}") from None
+
+
+class MocopiSource(MotionSource):
+    """Receives mocopi UDP datagrams and delivers 1-frame motions.
+
+    Args:
+        bind: IPv4 address to listen on (default loopback).
+        port: UDP port (12351 is mocopi's default; 0 picks a free one, see :attr:`address`).
+        allow: sender addresses or networks accepted; ``None`` = the bind
+            address, which must then be a loopback address.
+        timeout: seconds :attr:`skeleton` waits for the first definition.
+        profile: human profile whose roles the skeleton gets.
+        fps: nominal rate written into each frame's :class:`Motion`.
+        queue: frames kept for :meth:`frames` (oldest dropped when full).
+    """
+
+    live = True
+
+    def __init__(self, bind: str = "127.0.0.1", port: int = DEFAULT_PORT, allow: Sequence[str] | None = None,
+                 timeout: float = 5.0, profile: HumanProfile | str = PROFILE, fps: float = 50.0, queue: int = 256):
+        ip = _parse_ipv4(bind, "bind")
+        if allow is None:
+            if not ip.is_loopback:
+                raise ValueError("allow: required when bind is not a loopback address "
+                                 "(list the senders' addresses; the mocopi stream is unauthenticated)")
+            allow = [str(ip)]
+        self._allow = tuple(_parse_network(a) for a in allow)
+        if not self._allow:
+            raise ValueError("allow: list at least one sender address")
+        self._profile = profile if isinstance(profile, HumanProfile) else get_profile(profile)
+        self.timeout = float(timeout)
+        self.fps = float(fps)
+        self._allowed_cache: dict[str, bool] = {}
+        self._order = FrameOrder()
+        self._counts = dict.fromkeys(STAT_KEYS, 0)
+        self._layout: BoneLayout | None = None
+        self._definition: SkeletonDefinition | None = None
+        self._queue: deque[SourceFrame] = deque(maxlen=max(1, int(queue)))
+        self._latest: SourceFrame | None = None
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self._closed = False
+        self.last_error: str | None = None
+
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)  # bursts over Wi-Fi
+            except OSError:
+                pass
+            sock.bind((str(ip), int(port)))
+        except OSError as e:
+            sock.close()
+            raise RetargetkitError(f"mocopi: cannot listen on UDP {ip}:{port}: {e.strerror or e}") from None
+        sock.settimeout(0.05)
+        self._sock = sock
+        self.address: tuple[str, int] = sock.getsockname()[:2]
+        self._thread = threading.Thread(target=self._run, name=f"mocopi-{self.address[1]}", daemon=True)
+        self._thread.start()
+
+    # -- public API ------------------------------------------------------------------
+    @property
+    def skeleton(self) -> Skeleton:
+        """The current skeleton; waits up to ``timeout`` s for the first definition."""
+        return self.wait_for_skeleton(self.timeout)
+
+    def wait_for_skeleton(self, timeout: float | None = None) -> Skeleton:
+        timeout = self.timeout if timeout is None else timeout
+        with self._cond:
+            self._cond.wait_for(lambda: self._layout is not None or self._closed, timeout)
+            layout = self._layout
+        if layout is None:
+            host, port = self.address
+            if self._closed:
+                raise RetargetkitError(f"mocopi source on {host}:{port} is closed (no skeleton definition was received)")
+            raise RetargetkitError(f"no mocopi skeleton definition received on {host}:{port} within {timeout:g} s")
+        return layout.skeleton
+
+    @property
+    def layout(self) -> BoneLayout | None:
+        """Current skeleton and bone-id order (None before the first definition)."""
+        return self._layout
+
+    def frames(self, idle_timeout: float | None = None) -> Iterator[SourceFrame]:
+        """Frames in arrival order until :meth:`close` (or ``idle_timeout``
+        seconds without a frame)."""
+        while True:
+            with self._cond:
+                deadline = None if idle_timeout is None else time.monotonic() + idle_timeout
+                while not self._queue and not self._closed:
+                    wait = 0.5 if deadline is None else deadline - time.monotonic()
+                    if wait <= 0:
+                        return
+                    self._cond.wait(min(wait, 0.5))
+                if not self._queue:
+                    return
+                frame = self._queue.popleft()
+            yield frame
+
+    def latest(self) -> SourceFrame | None:
+        """The freshest frame (or None), without waiting and without consuming
+        it: a loop at its own rate checks ``seq`` to see whether it is new."""
+        return self._latest
+
+    def stats(self) -> dict[str, int]:
+        """Counters (see ``STAT_KEYS``)."""
+        with self._cond:
+            out = dict(self._counts)
+            out.update(duplicates=self._order.duplicates, late=self._order.late, lost=self._order.lost,
+                       restarts=self._order.restarts)
+        return out
+
+    def is_allowed(self, host: str) -> bool:
+        """Whether datagrams from ``host`` are accepted."""
+        ok = self._allowed_cache.get(host)
+        if ok is None:
+            try:
+                addr = ipaddress.IPv4Address(host)
+            except ValueError:
+                ok = False
+            else:
+                ok = any(addr in net for net in self._allow)
+            if len(self._allowed_cache) < 4096:
+                self._allowed_cache[host] = ok
+        return ok
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def close(self) -> None:
+        """Stop the receiver thread and close the socket (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=5.0)
+        self._sock.close()
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def __repr__(self) -> str:
+        host, port = self.address
+        return f"MocopiSource({host}:{port}, allow={[str(n) for n in self._allow]})"
+
+    # -- receiver thread -------------------------------------------------------------
+    def _run(self) -> None:
+        sock = self._sock
+        while not self._stop.is_set():
+            try:
+                data, addr = sock.recvfrom(65535)
+            except socket.timeout:
+                continue
+            except OSError as e:
+                if self._stop.is_set():
+                    break
+                self._count("errors")
+                self.last_error = f"recvfrom: {e}"
+                time.sleep(0.01)
+                continue
+            try:
+                self.handle_datagram(data, addr)
+            except Exception as e:  # never let one datagram kill the receiver
+                self._count("errors")
+                self.last_error = f"{type(e).__name__}: {e}"
+                log.exception("mocopi: unexpected error handling a datagram")
+
+    def _count(self, key: str, n: int = 1) -> None:
+        with self._cond:
+            self._counts[key] += n
+
+    def handle_datagram(self, data: bytes, addr: tuple[str, int], now: float | None = None) -> None:
+        """Process one datagram from ``addr`` (the receiver thread calls this)."""
+        now = time.monotonic() if now is None else now
+        self._count("received")
+        if not self.is_allowed(addr[0]):
+            self._count("dropped_not_allowed")
+            return
+        try:
+            msg = decode(data)
+        except ProtocolError as e:
+            self._count("malformed")
+            self.last_error = str(e)
+            return
+        if isinstance(msg, SkeletonDefinition):
+            self._on_definition(msg)
+        else:
+            self._on_frame(msg, now)
+
+    def _on_definition(self, d: SkeletonDefinition) -> None:
+        self._count("definitions")
+        if d.same_skeleton(self._definition):
+            return
+        try:
+            layout = skeleton_from_definition(d, self._profile)
+        except (ProfileError, ProtocolError, ValueError) as e:
+            self._count("rejected_definitions")
+            self.last_error = str(e)
+            log.warning("mocopi: skeleton definition rejected (%s); keeping the current skeleton", e)
+            return
+        with self._cond:
+            if self._layout is not None and self._layout.bone_ids != layout.bone_ids:
+                log.info("mocopi: skeleton changed from %d to %d bones", len(self._layout.bone_ids), len(layout.bone_ids))
+            self._definition, self._layout = d, layout
+            self._counts["skeleton_changes"] += 1
+            self._cond.notify_all()
+
+    def _on_frame(self, f: FrameMessage, now: float) -> None:
+        with self._cond:
+            verdict = self._order.classify(f.fnum, f.uttm)
+        if verdict != "new":
+            return
+        layout = self._layout
+        if layout is None:
+            # decodable with the default table, but bone lengths come only from a definition
+            self._count("before_definition")
+            return
+        try:
+            motion = frame_to_motion(f, layout, self.fps)
+        except BoneMismatchError as e:
+            self._count("mismatched")
+            self.last_error = str(e)
+            return
+        frame = SourceFrame(motion, f.fnum, now)
+        with self._cond:
+            if len(self._queue) == self._queue.maxlen:
+                self._counts["overrun"] += 1
+            self._queue.append(frame)
+            self._latest = frame
+            self._counts["accepted"] += 1
+            self._cond.notify_all()
+
+
+def build_mocopi_source(config: Mapping[str, Any], context: BuildContext) -> MocopiSource:
+    """``{type: mocopi, bind: 127.0.0.1, port: 12351, allow: [127.0.0.1], timeout: 5}``."""
+    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
+    c.only(("type", "bind", "port", "allow", "timeout", "profile", "fps", "queue"))
+    bind = c.get("bind", "127.0.0.1", types=str)
+    try:
+        ip = _parse_ipv4(bind, "bind")
+    except ValueError:
+        raise c.error(f"expected an IPv4 address such as 127.0.0.1 (mocopi needs an IPv4 literal), got {bind!r}",
+                      join_key(c.key, "bind")) from None
+    port = c.get("port", DEFAULT_PORT, types=int)
+    if not 0 <= port <= 65535:
+        raise c.error(f"expected a UDP port 0..65535, got {port}", join_key(c.key, "port"))
+    allow = c.get("allow", None, types=list)
+    if allow is None:
+        if not ip.is_loopback:
+            raise c.error("required when bind is not a loopback address: list the senders' IPv4 addresses "
+                          "(the mocopi stream is unauthenticated)", join_key(c.key, "allow"))
+        allow = [bind]
+    if not allow:
+        raise c.error("list at least one sender address", join_key(c.key, "allow"))
+    for i, a in enumerate(allow):
+        try:
+            _parse_network(a)
+        except ValueError as e:
+            raise c.error(str(e), join_key(join_key(c.key, "allow"), i)) from None
+    timeout = c.number("timeout", 5.0, minimum=0.0)
+    fps = c.number("fps", 50.0, minimum=1.0)
+    queue = c.get("queue", 256, types=int)
+    if queue < 1:
+        raise c.error(f"expected a positive integer, got {queue}", join_key(c.key, "queue"))
+    profile = c.get("profile", PROFILE, types=str)
+    try:
+        prof = get_profile(profile)
+    except KeyError as e:
+        raise c.error(str(e), join_key(c.key, "profile")) from None
+    try:
+        return MocopiSource(bind, port, allow, timeout=timeout, profile=prof, fps=fps, queue=queue)
+    except RetargetkitError as e:
+        raise c.error(str(e), join_key(c.key, "port")) from None
+
+
+__all__ = ["MocopiSource", "FrameOrder", "build_mocopi_source", "STAT_KEYS"]
