@@ -1,0 +1,28 @@
+"""The ``gan`` retargeter: the paper's CycleGAN of skeleton-aware networks (Yagi et al.), and its tools.
+
+Registers retargeter ``gan`` and the commands ``retargetkit robot-data``
+and ``retargetkit train``. See ``docs/gan.md`` and this folder's README.
+"""
+
+from __future__ import annotations
+
+from retargetkit.hookspecs import hookimpl
+
+
+def build_gan_retargeter(config, context):
+    from .retargeter import build_gan_retargeter as build
+
+    return build(config, context)
+
+
+@hookimpl
+def retargetkit_register_retargeters(register):
+    register("gan", build_gan_retargeter,
+             description="CycleGAN of skeleton-aware networks (Yagi et al.), offline and streaming")
+
+
+@hookimpl
+def retargetkit_register_commands(subparsers):
+    from .commands import add_commands
+
+    add_commands(subparsers)

@@ -1,0 +1,180 @@
+"""Training data: the clip split, human and robot windows, normalisation statistics.
+
+* **Split** (:func:`make_split`): every clip name is hashed (SHA-256 of the file
+  name, first 8 hex digits, mod 100): ``[0, 10)`` held-out ``eval``, ``[10, 40)``
+  ``robot_source`` (used *only* to make robot motions by IK, never as human
+  training data), ``[40, 100)`` ``human_train``. Deterministic, independent of
+  the order or number of files, and a clip keeps its side when others are
+  added. The split is a JSON file of file names only.
+* **Human windows**: upper body on the T-pose skeleton (:mod:`.human`),
+  heading removed per frame, quaternions made sign-continuous over the clip;
+  each window is then flipped per slot so that its first frame has w >= 0.
+* **Robot windows**: joint values -> intermediate-skeleton rotations, each
+  quaternion canonicalised to w >= 0 (unique for angles in (-pi, pi)).
+* Windows of 64 frames at stride 1 are sampled at random; clips shorter than
+  the window are skipped for training (they are still retargeted at inference,
+  padded). Time reversal with probability 0.5 (SAN's augmentation).
+* **Normalisation**: per channel mean and standard deviation over every frame
+  of the training clips of a domain; a std below 1e-5 becomes 1 (constant
+  channels, e.g. the robot's off-axis quaternion components).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from retargetkit import rotations as rot
+
+SPLIT_NAMES = ("human_train", "robot_source", "eval")
+
+
+# -- split ---------------------------------------------------------------------------
+def split_of(name: str) -> str:
+    h = int(hashlib.sha256(Path(name).name.encode()).hexdigest()[:8], 16) % 100
+    if h < 10:
+        return "eval"
+    if h < 40:
+        return "robot_source"
+    return "human_train"
+
+
+def make_split(names: Iterable[str]) -> dict:
+    out = {k: [] for k in SPLIT_NAMES}
+    for n in sorted(Path(x).name for x in names):
+        out[split_of(n)].append(n)
+    return {
+        "rule": "sha256(file name)[:8] as hex int mod 100: [0,10) eval, [10,40) robot_source, [40,100) human_train",
+        "counts": {k: len(v) for k, v in out.items()},
+        **out,
+    }
+
+
+def load_split(path: str | Path) -> dict:
+    with open(path) as f:
+        return json.load(f)
+
+
+def validation_subset(names: Sequence[str], n: int) -> list[str]:
+    """``n`` names spread evenly over the sorted list (deterministic)."""
+    names = sorted(names)
+    if n >= len(names):
+        return names
+    idx = np.linspace(0, len(names) - 1, n).round().astype(int)
+    return [names[i] for i in idx]
+
+
+# -- sign handling -------------------------------------------------------------------
+def canonical_w(q: np.ndarray) -> np.ndarray:
+    """Flip every quaternion to w >= 0."""
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def window_signs(feat: np.ndarray, n_slots: int) -> np.ndarray:
+    """Flip each slot of a window ``(T, slots*4)`` so that its first frame has w >= 0 (edges only)."""
+    T = feat.shape[0]
+    v = feat.reshape(T, n_slots, 4).copy()
+    flip = v[0, :-1, 0] < 0
+    v[:, :-1][:, flip] *= -1
+    return v.reshape(T, -1)
+
+
+# -- windows --------------------------------------------------------------------------
+@dataclass
+class WindowSet:
+    """Clips of one domain as one float32 array of frames plus valid window starts."""
+
+    frames: np.ndarray  # (N, C)
+    starts: np.ndarray  # (W,) start frame of each valid window
+    clip_of: np.ndarray  # (W,) clip index of each window
+    names: list[str]
+    window: int
+    n_slots: int
+    sign_per_window: bool  # human: flip per window so frame 0 has w >= 0
+
+    @classmethod
+    def from_clips(cls, clips: Sequence[np.ndarray], names: Sequence[str], window: int, n_slots: int,
+                   sign_per_window: bool) -> "WindowSet":
+        frames, starts, clip_of = [], [], []
+        off = 0
+        for i, c in enumerate(clips):
+            c = np.asarray(c, dtype=np.float32)
+            if len(c) >= window:
+                s = np.arange(off, off + len(c) - window + 1)
+                starts.append(s)
+                clip_of.append(np.full(len(s), i))
+            frames.append(c)
+            off += len(c)
+        C = n_slots * 4
+        return cls(
+            np.concatenate(frames) if frames else np.zeros((0, C), np.float32),
+            np.concatenate(starts) if starts else np.zeros(0, int),
+            np.concatenate(clip_of) if clip_of else np.zeros(0, int),
+            list(names), window, n_slots, sign_per_window,
+        )
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def stats(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-channel mean and std over every frame (std < 1e-5 -> 1)."""
+        x = self.frames.astype(np.float64)
+        if self.sign_per_window and len(self.starts):
+            # the statistics of what the network sees: windows after the per-window sign rule
+            idx = self.starts[:: max(1, len(self.starts) // 4000)]
+            x = np.concatenate([window_signs(self.frames[s:s + self.window], self.n_slots) for s in idx])
+        mean = x.mean(0)
+        std = x.std(0)
+        std[std < 1e-5] = 1.0
+        return mean.astype(np.float32), std.astype(np.float32)
+
+    def sample(self, rng: np.random.Generator, batch: int, reverse_p: float = 0.5) -> np.ndarray:
+        """``(B, C, T)`` raw (un-normalised) windows."""
+        idx = self.starts[rng.integers(0, len(self.starts), batch)]
+        out = np.empty((batch, self.window, self.frames.shape[1]), np.float32)
+        rev = rng.random(batch) < reverse_p
+        for b, s in enumerate(idx):
+            w = self.frames[s:s + self.window]
+            if rev[b]:
+                w = w[::-1]
+            out[b] = window_signs(w, self.n_slots) if self.sign_per_window else w
+        return out.transpose(0, 2, 1)
+
+
+# -- per-clip feature extraction -----------------------------------------------------
+def human_clip_features(path: str | Path, upper, domain, profile: str = "bandai", fps: float | None = None) -> np.ndarray:
+    """``(T, C)`` features of one human BVH clip (sign-continuous over time)."""
+    from retargetkit.bvh import read_bvh
+    from retargetkit.profiles import with_profile
+
+    m = read_bvh(str(path))
+    m = m.with_skeleton(with_profile(m.skeleton, profile))
+    if fps and abs(m.fps - fps) > 1e-3:
+        m = m.resample(fps)
+    hm = upper.convert(m)
+    q = rot.make_continuous(hm.rotations)
+    root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
+    return domain.features(q, root)
+
+
+def robot_clip_features(q: np.ndarray, joint_names: Sequence[str], robot, domain) -> np.ndarray:
+    """``(T, C)`` features of a robot joint trajectory ``(T, n)``."""
+    r = robot.intermediate.rotations_from_q(np.asarray(q), list(joint_names))
+    return domain.features(canonical_w(r))
+
+
+def save_arrays(path: Path, **arrays) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(path)
+
+
+def load_arrays(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
