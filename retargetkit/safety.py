@@ -23,7 +23,7 @@ from .robot import RobotBundle
 log = logging.getLogger("retargetkit.safety")
 
 SAFETY_KEYS = ("enabled", "margin", "velocity_scale", "acceleration_scale", "watchdog_s", "hold_s",
-               "home_speed", "startup_speed_scale")
+               "home_speed", "startup_speed_scale", "startup_s")
 
 
 @dataclass
@@ -38,6 +38,7 @@ class SafetyConfig:
     hold_s: float = 1.0  # hold this long, then ramp home
     home_speed: float = 0.3  # rad/s while ramping home
     startup_speed_scale: float = 0.25  # of the velocity limit until the first command is reached
+    startup_s: float = 5.0  # the start-up ramp ends after this long at the latest
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, path: str | None = None, key: str = "safety") -> "SafetyConfig":
@@ -52,6 +53,7 @@ class SafetyConfig:
             hold_s=c.number("hold_s", 1.0, minimum=0.0),
             home_speed=c.number("home_speed", 0.3, minimum=0.01),
             startup_speed_scale=c.number("startup_speed_scale", 0.25, minimum=0.01, maximum=1.0),
+            startup_s=c.number("startup_s", 5.0, minimum=0.0),
         )
 
 
@@ -84,6 +86,7 @@ class SafetyFilter:
         self.have_target = False
         self.stale_since: float | None = None
         self.state = "startup"
+        self.startup_since: float | None = None
         self.last_t: float | None = None
 
     def _event(self, t: float, kind: str) -> None:
@@ -117,7 +120,10 @@ class SafetyFilter:
             if self.state in ("hold", "homing"):
                 self._event(t, "watchdog_resumed")
                 self.started = False  # ramp gently back to the operator
+                self.startup_since = t
             self.state = "tracking" if self.started else "startup"
+            if self.state == "startup" and self.startup_since is None:
+                self.startup_since = t
             self.stale_since = None
             target = np.asarray(q_target, dtype=np.float64)
             clamped = np.clip(target, self.lo, self.hi)
@@ -145,23 +151,30 @@ class SafetyFilter:
         q_new, v_new, limited = self._limit(self.target, dt, speed_limit)
         if limited and self.state == "tracking":
             self._event(t, "velocity_limited")
-        if self.state == "startup" and np.max(np.abs(self.target - q_new)) < 1e-3:
-            self.started = True
-            self.state = "tracking"
+        elif self.state == "startup":
+            self.counts["startup_ramp"] += 1
+            close = np.max(np.abs(self.target - q_new)) < 0.02
+            if close or (self.startup_since is not None and t - self.startup_since >= c.startup_s):
+                self.started = True
+                self.state = "tracking"
         self.q, self.v = q_new, v_new
         return self.q.copy()
 
     def _limit(self, target: np.ndarray, dt: float, vmax: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         err = target - self.q
-        # braking: never faster than what can stop within the remaining distance
-        v_brake = np.sqrt(2.0 * self.amax * np.abs(err))
-        v_des = np.clip(err / dt, -np.minimum(vmax, v_brake + self.amax * dt), np.minimum(vmax, v_brake + self.amax * dt))
+        # braking: never faster than what can stop within the remaining distance (to the target and to the limits)
+        a = self.amax
+
+        def v_stop(d: np.ndarray) -> np.ndarray:  # fastest speed that still stops within d, in steps of dt
+            return a * (np.sqrt(dt * dt / 4 + 2 * np.maximum(d, 0.0) / a) - dt / 2)
+
+        v_cap = np.minimum(vmax, v_stop(np.abs(err)) + a * dt)
+        v_up = np.minimum(v_cap, v_stop(self.hi - self.q))
+        v_down = np.minimum(v_cap, v_stop(self.q - self.lo))
+        v_des = np.clip(err / dt, -v_down, v_up)
         v_new = np.clip(v_des, self.v - self.amax * dt, self.v + self.amax * dt)
-        step = v_new * dt
-        # do not overshoot the target in one step
-        step = np.where(np.abs(step) > np.abs(err), err, step)
-        limited = bool(np.any(np.abs(step - err) > 1e-9))
-        q_new = np.clip(self.q + step, self.lo, self.hi)
+        limited = bool(np.any(np.abs(v_new - err / dt) * dt > 1e-9))
+        q_new = np.clip(self.q + v_new * dt, self.lo, self.hi)
         return q_new, (q_new - self.q) / dt, limited
 
     def stats(self) -> dict[str, int]:

@@ -35,6 +35,8 @@ class ReplayAsLive:
         self.rate = rate or self.motion.fps
         self.loop = loop
         self._latest: SourceFrame | None = None
+        self._pending: list[SourceFrame] = []
+        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._count = 0
         self.finished = threading.Event()
@@ -60,13 +62,23 @@ class ReplayAsLive:
                     self.finished.set()
                     return
                 frame_idx %= n
-            self._latest = SourceFrame(self.motion.slice(frame_idx, frame_idx + 1), i, time.monotonic())
+            frame = SourceFrame(self.motion.slice(frame_idx, frame_idx + 1), i, time.monotonic())
+            with self._lock:
+                self._latest = frame
+                self._pending.append(frame)
+                del self._pending[:-1000]
             self._count += 1
             i += 1
             self._stop.wait(max(0.0, start + i / self.rate - time.monotonic()))
 
     def latest(self) -> SourceFrame | None:
         return self._latest
+
+    def drain(self) -> list[SourceFrame]:
+        """Every frame that arrived since the last call (for recording the whole stream)."""
+        with self._lock:
+            out, self._pending = self._pending, []
+        return out
 
     def stats(self) -> dict[str, int]:
         return {"received": self._count, "accepted": self._count}
@@ -149,14 +161,20 @@ class TeleopLoop:
                 if last_tick is not None:
                     self.stats.periods_ms.append((now - last_tick) * 1e3)
                 last_tick = now
-                frame = self.source.latest()
+                if hasattr(self.source, "drain"):
+                    arrived = self.source.drain()
+                    frame = arrived[-1] if arrived else None
+                else:
+                    frame = self.source.latest()
+                    arrived = [frame] if frame is not None and frame.seq != last_seq else []
                 fresh = frame is not None and frame.seq != last_seq
+                if self.recorder:
+                    for f in arrived:
+                        self.recorder.input(f.arrival - t0, f.seq, f.motion)
                 if fresh:
                     last_seq = frame.seq
                     last_arrival = frame.arrival
                     self.stats.inputs_used += 1
-                    if self.recorder:
-                        self.recorder.input(frame.arrival - t0, frame.seq, frame.motion)
                 age = (now - last_arrival) if last_arrival is not None else float("inf")
                 for name, r in self.retargeters.items():
                     target = None
