@@ -16,8 +16,11 @@ from __future__ import annotations
 
 import os
 
-# mujoco chooses its GL backend when first imported: headless EGL unless the user chose one.
-os.environ.setdefault("MUJOCO_GL", "egl")
+from .glselect import default_backend
+
+# mujoco chooses its GL backend when first imported (and PyOpenGL binds one platform per
+# process): headless EGL unless the user chose one, OSMesa when only its library is installed.
+os.environ.setdefault("MUJOCO_GL", default_backend())
 
 from retargetkit.hookspecs import hookimpl  # noqa: E402
 

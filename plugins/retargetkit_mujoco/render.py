@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from retargetkit.errors import RetargetkitError
+
+from .glselect import LIBRARIES, has_library
 
 BACKENDS = ("egl", "osmesa")
 INSTALL_HINT = ("install libegl1 + libgl1-mesa-dri (EGL) or libosmesa6 (OSMesa), "
@@ -59,6 +62,14 @@ def make_renderer(model, width: int, height: int, max_geom: int = 10000):
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
     errors = []
     for backend in order:
+        bound = os.environ.get("PYOPENGL_PLATFORM", "").lower()
+        if "OpenGL.platform" in sys.modules and bound and bound != backend and backend in BACKENDS:
+            # PyOpenGL binds one platform per process
+            errors.append(f"{backend}: not tried (this process already uses {bound}; run with MUJOCO_GL={backend})")
+            continue
+        if not has_library(backend):
+            errors.append(f"{backend}: {' / '.join(LIBRARIES[backend])} not found")
+            continue
         try:
             cls = _context_class(backend)
             if getattr(glc, "GLContext", None) is not cls:
@@ -107,7 +118,7 @@ def label(image: np.ndarray, lines: Sequence[str], size: int | None = None) -> n
     except ImportError:
         return image
     h = image.shape[0]
-    size = size or max(10, h // 26)
+    size = size or max(11, h // 24)
     pil = Image.fromarray(image)
     draw = ImageDraw.Draw(pil)
     font = _font(size)
@@ -184,7 +195,7 @@ def contact_sheet(frames: Sequence[np.ndarray], captions: Sequence[str], title: 
         else:
             tile = frame[::downscale, ::downscale][:th, :tw]
         lines = [title, caption] if (title and i == 0) else [caption]
-        tile = label(np.ascontiguousarray(tile), lines)
+        tile = label(np.ascontiguousarray(tile), lines, size=max(11, th // 14))
         r, c = divmod(i, cols)
         sheet[r * th:(r + 1) * th, c * tw:(c + 1) * tw] = tile
         # one-pixel separators

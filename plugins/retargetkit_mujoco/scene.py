@@ -11,10 +11,11 @@ from retargetkit.errors import RetargetkitError
 from retargetkit.targets import HANDS, SEGMENTS
 from retargetkit.trajectory import JointTrajectory
 
-#: scaled human targets drawn over the robot (RGBA)
-TARGET_RGBA = np.array([1.0, 0.45, 0.05, 0.65], dtype=np.float32)
+# Opaque on purpose: transparent geoms about double the software (llvmpipe) render time.
+#: scaled human targets drawn over the robot (RGBA); they show where the robot is not
+TARGET_RGBA = np.array([1.0, 0.55, 0.0, 1.0], dtype=np.float32)
 #: the whole (scaled) human skeleton drawn beside the robot
-HUMAN_RGBA = np.array([0.1, 0.75, 1.0, 0.9], dtype=np.float32)
+HUMAN_RGBA = np.array([0.1, 0.75, 1.0, 1.0], dtype=np.float32)
 
 
 class RobotModel:
@@ -97,7 +98,7 @@ def self_collisions(rm: RobotModel, data, qpos_adr: np.ndarray, q: np.ndarray) -
         data.qpos[:] = m.qpos0
         data.qpos[qpos_adr] = row
         mujoco.mj_fwdPosition(m, data)
-        hit = False
+        touching: set[str] = set()
         for i in range(data.ncon):
             c = data.contact[i]
             if c.dist > 0:
@@ -105,10 +106,10 @@ def self_collisions(rm: RobotModel, data, qpos_adr: np.ndarray, q: np.ndarray) -
             b1, b2 = int(m.geom_bodyid[c.geom[0]]), int(m.geom_bodyid[c.geom[1]])
             if b1 == b2 or not (rm.robot_body[b1] and rm.robot_body[b2]):
                 continue
-            hit = True
-            key = " / ".join(sorted((rm.body_names[b1], rm.body_names[b2])))
+            touching.add(" / ".join(sorted((rm.body_names[b1], rm.body_names[b2]))))
+        for key in touching:  # frames per body pair
             pairs[key] = pairs.get(key, 0) + 1
-        frames += hit
+        frames += bool(touching)
     return CollisionReport(frames, len(q), pairs)
 
 

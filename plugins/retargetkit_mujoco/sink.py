@@ -157,6 +157,7 @@ class MujocoSink(RobotSink):
         camera = self._camera(data)
         kind = "physics" if cfg.mode == "physics" else "kinematic"
         writer = None
+        done: list[Path] = []  # this result's finished files, removed again if a later one fails
         try:
             if video is not None:
                 fps = cfg.video_fps(result.trajectory.fps)
@@ -171,7 +172,7 @@ class MujocoSink(RobotSink):
                 elapsed = time.perf_counter() - start
                 writer.finish()
                 self._pending.remove(writer.tmp)
-                self._written.append(video)
+                done.append(video)
                 writer = None
                 metrics["video_frames"] = len(times)
                 metrics["video_fps"] = fps
@@ -183,13 +184,17 @@ class MujocoSink(RobotSink):
                 frames = [frame(t, q, camera) for t, q in zip(times, qs)]
                 img = rd.contact_sheet(frames, [f"t = {t - t0:.2f} s" for t in times], title=f"{result.name} ({kind})")
                 rd.write_png(sheet, img)
-                self._written.append(sheet)
+                done.append(sheet)
         except BaseException:
+            # a result is written whole or not at all
             if writer is not None:
                 writer.abort()
                 if writer.tmp in self._pending:
                     self._pending.remove(writer.tmp)
+            for p in done:
+                p.unlink(missing_ok=True)
             raise
+        self._written.extend(done)
 
     def _viewer_ok(self) -> bool:
         if display_available():
