@@ -1,0 +1,172 @@
+"""Configuration of the IK retargeters (shared by ``mink`` and ``placo``).
+
+A retargeter entry of a pipeline file, all keys optional::
+
+    - type: mink              # or placo
+      weights:                # task costs (position tasks: per metre; orientation: per radian)
+        head: 8.0
+        left_hand: 10.0
+        right_hand: 10.0
+        left_elbow: 1.0
+        right_elbow: 1.0
+        left_wrist: 0.0       # any TargetBuilder frame; 0 disables its task
+        right_wrist: 0.0
+        torso: 2.0            # torso orientation task
+        hand_orientation: 0.0 # orientation of the hand frames' bodies from the human hands
+        posture: 0.1          # regularisation toward the robot's home pose (per radian)
+        velocity: 0.0         # cost of q - q_prev (per radian): smoothing against the previous frame
+        acceleration: 0.0     # cost of q - (2 q_prev - q_prev2) (per radian): penalises velocity changes
+      gains: {position: 1.0, orientation: 1.0, posture: 1.0}
+      iterations: 4           # IK iterations per frame (warm-started from the previous frame)
+      first_frame_iterations: 50  # the first frame after reset: converged from the start pose, no velocity limit
+      first_frame_damping: null  # damping of the first frame (null: the same as damping)
+      tolerance: 1.0e-4       # stop iterating once the largest joint step (rad) is below this
+      damping: 5.0            # Levenberg-Marquardt damping of every iteration's step (per rad^2)
+      solver: daqp            # mink only: a qpsolvers backend
+      velocity_scale: 1.0     # fraction of the bundle's velocity limits to use
+      limit_margin: 0.0       # rad kept away from the joint limits
+      heading: per_frame      # passed to TargetBuilder: per_frame, first_frame or keep
+      scale: {all: 1.0}       # TargetBuilder scale overrides (spine, neck, shoulder, upper_arm, forearm, all)
+      up: Y                   # the human files' axes
+      forward: Z
+
+The costs mean the same for both back ends: a task contributes
+``(weight * error)^2`` to the objective.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from retargetkit.config import Checker
+from retargetkit.context import BuildContext
+from retargetkit.errors import ConfigError
+from retargetkit.targets import HANDS, SCALE_KEYS, SEGMENTS
+
+#: Default task costs. Frames of the TargetBuilder not named here default to 0 (no task).
+DEFAULT_WEIGHTS: dict[str, float] = {
+    "head": 8.0,
+    "left_hand": 10.0,
+    "right_hand": 10.0,
+    "left_elbow": 1.0,
+    "right_elbow": 1.0,
+    "left_wrist": 0.0,
+    "right_wrist": 0.0,
+    "left_shoulder": 0.0,
+    "right_shoulder": 0.0,
+    "torso": 2.0,
+    "hand_orientation": 0.0,
+    "posture": 0.1,
+    "velocity": 0.0,
+    "acceleration": 0.0,
+}
+#: Weight keys that are not position tasks.
+SPECIAL_WEIGHTS = ("torso", "hand_orientation", "posture", "velocity", "acceleration")
+#: Frames that can carry a position task (``torso`` is an orientation task instead).
+POSITION_FRAMES = tuple(f for f in list(SEGMENTS) + list(HANDS) if f != "torso")
+
+DEFAULT_GAINS = {"position": 1.0, "orientation": 1.0, "posture": 1.0}
+
+COMMON_KEYS = ("type", "weights", "gains", "iterations", "first_frame_iterations", "first_frame_damping", "tolerance", "damping",
+               "velocity_scale", "limit_margin", "heading", "scale", "up", "forward")
+
+_AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
+
+
+@dataclass
+class IKConfig:
+    """Validated IK retargeter settings (see the module docstring for the meaning)."""
+
+    weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
+    gains: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_GAINS))
+    iterations: int = 4
+    first_frame_iterations: int = 50
+    first_frame_damping: float | None = None
+    tolerance: float = 1e-4
+    damping: float = 5.0
+    solver: str = "daqp"
+    velocity_scale: float = 1.0
+    limit_margin: float = 0.0
+    heading: str = "per_frame"
+    scale: dict[str, float] = field(default_factory=dict)
+    up: str = "Y"
+    forward: str = "Z"
+
+    def damping_for(self, first: bool) -> float:
+        """Damping of a frame's solve (the first frame after reset may use its own)."""
+        if first and self.first_frame_damping is not None:
+            return self.first_frame_damping
+        return self.damping
+
+    def position_weights(self) -> dict[str, float]:
+        """Frame -> cost for the position tasks with a positive cost."""
+        return {k: v for k, v in self.weights.items() if k not in SPECIAL_WEIGHTS and v > 0}
+
+
+def _int(c: Checker, key: str, default: int, minimum: int, maximum: int) -> int:
+    v = c.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int) or not minimum <= v <= maximum:
+        raise c.error(f"expected an integer in [{minimum}, {maximum}], got {v!r}", f"{c.key}.{key}" if c.key else key)
+    return v
+
+
+def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | None = None,
+                    extra_keys: tuple[str, ...] = (), solvers: tuple[str, ...] | None = None) -> IKConfig:
+    """Validate a retargeter config mapping; errors name the key path (``retargeters[0].weights.hed``).
+
+    Args:
+        config: the plugin's mapping (``type`` allowed and ignored).
+        context: gives the key prefix (``context.key``) and the file (``context.config_path``).
+        extra_keys: back-end specific top-level keys that are also allowed.
+        solvers: allowed values of ``solver`` when it is among ``extra_keys``.
+    """
+    context = context or BuildContext()
+    path = str(context.config_path) if context.config_path else None
+    c = Checker({} if config is None else config, path, context.key)
+    c.mapping()
+    c.only(COMMON_KEYS + extra_keys)
+    out = IKConfig()
+
+    w = c.sub("weights", {})
+    w.mapping()
+    w.only(list(DEFAULT_WEIGHTS) + [f for f in POSITION_FRAMES if f not in DEFAULT_WEIGHTS])
+    for k in w.mapping():
+        out.weights[k] = w.number(k, minimum=0.0)
+
+    g = c.sub("gains", {})
+    g.mapping()
+    g.only(DEFAULT_GAINS)
+    for k in g.mapping():
+        out.gains[k] = g.number(k, minimum=0.0, maximum=1.0)
+
+    out.iterations = _int(c, "iterations", out.iterations, 1, 1000)
+    out.first_frame_iterations = _int(c, "first_frame_iterations", out.first_frame_iterations, 1, 10000)
+    out.tolerance = c.number("tolerance", out.tolerance, minimum=0.0)
+    out.damping = c.number("damping", out.damping, minimum=0.0)
+    out.first_frame_damping = c.number("first_frame_damping", None, minimum=0.0)
+    out.velocity_scale = c.number("velocity_scale", out.velocity_scale, minimum=1e-6, maximum=1.0)
+    out.limit_margin = c.number("limit_margin", out.limit_margin, minimum=0.0, maximum=0.5)
+    out.heading = c.choice("heading", ("per_frame", "first_frame", "keep"), out.heading)
+    out.up = c.choice("up", _AXES, out.up)
+    out.forward = c.choice("forward", _AXES, out.forward)
+    if out.up.lstrip("+-") == out.forward.lstrip("+-"):
+        raise c.error(f"up {out.up!r} and forward {out.forward!r} must be different axes",
+                      f"{c.key}.forward" if c.key else "forward")
+    s = c.sub("scale", {})
+    s.mapping()
+    s.only(SCALE_KEYS + ("all",))
+    out.scale = {k: s.number(k, minimum=1e-3, maximum=100.0) for k in s.mapping()}
+    if "solver" in extra_keys:
+        out.solver = c.choice("solver", solvers or (out.solver,), out.solver)
+    return out
+
+
+def require_context(context: BuildContext, name: str):
+    """The robot and human of the context, or a ConfigError saying what is missing."""
+    path = str(context.config_path) if context.config_path else None
+    if context.robot is None:
+        raise ConfigError(f"the {name} retargeter needs a robot", path, context.key or None)
+    if context.human is None:
+        raise ConfigError(f"the {name} retargeter needs the human skeleton of the source", path, context.key or None)
+    return context.robot, context.human

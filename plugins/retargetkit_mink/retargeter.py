@@ -1,0 +1,128 @@
+"""The ``mink`` retargeter: differential IK on the bundle's MJCF through mink.
+
+Per frame, warm-started from the previous frame's solution, a few QP
+iterations minimise
+
+    sum_frames (w_f * |p_f(q) - p_f*|)^2            (head, hands, elbows, ...)
+  + (w_torso * |log(R_torso(q)^T R_torso*)|)^2
+  + (w_posture * |q - q_home|)^2 + damping * |dq|^2
+
+subject to the joint ranges (mink ConfigurationLimit) and the per-frame
+velocity limit (|q - q_prev| <= v_max / fps, summed over the iterations).
+"""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+
+from retargetkit.robot import RobotBundle
+from retargetkit.skeleton import Skeleton
+
+from .common import FrameTargets, IKRetargeter
+from .config import IKConfig
+from .model import joint_addresses, model_with_frame_sites, site_name
+from .tasks import FrameVelocityLimit, SitePositionsTask
+
+
+
+def available_solvers() -> tuple[str, ...]:
+    """qpsolvers back ends installed here (the config's ``solver`` must be one of them)."""
+    import qpsolvers
+
+    return tuple(qpsolvers.available_solvers)
+
+
+class MinkRetargeter(IKRetargeter):
+    """Retargets through mink (MuJoCo kinematics, qpsolvers QP)."""
+
+    backend = "mink"
+
+    def __init__(self, robot: RobotBundle, human: Skeleton, config: IKConfig | None = None, fps: float = 30.0):
+        super().__init__(robot, human, config, fps)
+        cfg = self.config
+        self.model = model_with_frame_sites(robot)
+        self.configuration = mink.Configuration(self.model)
+        self.data = self.configuration.data
+        self.qadr, self.dofadr = joint_addresses(self.model, robot)
+        gp, go = cfg.gains["position"], cfg.gains["orientation"]
+        self.position_task = None
+        if self.position_frames:
+            self.position_task = SitePositionsTask(self.model, [site_name(f) for f in self.position_frames],
+                                                   [self.position_weights[f] for f in self.position_frames], gain=gp)
+        self.torso_task = None
+        if self.use_torso:
+            self.torso_task = mink.FrameTask(robot.frames["torso"].body, "body", position_cost=0.0,
+                                             orientation_cost=cfg.weights["torso"], gain=go)
+        self.hand_tasks = {
+            f: mink.FrameTask(robot.frames[f].body, "body", position_cost=0.0,
+                              orientation_cost=cfg.weights["hand_orientation"], gain=go)
+            for f in self.hand_frames
+        }
+        self.posture_task = None
+        if cfg.weights.get("posture", 0.0) > 0:
+            self.posture_task = mink.PostureTask(self.model, cost=cfg.weights["posture"], gain=cfg.gains["posture"])
+            q_home = self.model.qpos0.copy()
+            q_home[self.qadr] = self.home
+            self.posture_task.set_target(q_home)
+        wv, wa = cfg.weights.get("velocity", 0.0), cfg.weights.get("acceleration", 0.0)
+        self.velocity_task = mink.PostureTask(self.model, cost=wv) if wv > 0 else None
+        self.acceleration_task = mink.PostureTask(self.model, cost=wa) if wa > 0 else None
+        self._q_full = self.model.qpos0.copy()
+        self.config_limit = mink.ConfigurationLimit(self.model, gain=0.95, min_distance_from_limits=cfg.limit_margin)
+        self.velocity_limit = FrameVelocityLimit(self.model, dict(zip(robot.joint_names, self.vmax)))
+        self.tasks = [t for t in (self.position_task, self.torso_task, self.posture_task) if t is not None]
+        self.tasks += list(self.hand_tasks.values())
+        self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
+        self._zero = np.zeros(3)
+        self.reset()
+
+    def _set_state(self, q: np.ndarray) -> None:
+        self.data.qpos[:] = self.model.qpos0
+        self.data.qpos[self.qadr] = q
+        self.configuration.update()
+
+    def _set_targets(self, targets: FrameTargets) -> None:
+        if self.position_task is not None:
+            for i, f in enumerate(self.position_frames):
+                self.position_task.set_target(i, targets.positions[f])
+        if self.torso_task is not None and targets.torso_rotation is not None:
+            self.torso_task.set_target(mink.SE3.from_rotation_and_translation(
+                mink.SO3.from_matrix(targets.torso_rotation), self._zero))
+        for f, task in self.hand_tasks.items():
+            task.set_target(mink.SE3.from_rotation_and_translation(
+                mink.SO3.from_matrix(targets.hand_rotations[f]), self._zero))
+
+    def _full(self, q: np.ndarray) -> np.ndarray:
+        full = self._q_full.copy()
+        full[self.qadr] = q
+        return full
+
+    def _solve(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None, dt: float | None,
+               iterations: int) -> np.ndarray:
+        cfg = self.config
+        self._set_targets(targets)
+        tasks = self.tasks
+        if dt is not None and self.smoothing_tasks:
+            tasks = list(tasks)
+            if self.velocity_task is not None:
+                self.velocity_task.set_target(self._full(q_prev))
+                tasks.append(self.velocity_task)
+            if self.acceleration_task is not None and q_pred is not None:
+                self.acceleration_task.set_target(self._full(q_pred))
+                tasks.append(self.acceleration_task)
+        data = self.data
+        if not np.array_equal(data.qpos[self.qadr], q_prev):
+            self._set_state(q_prev)
+        self.velocity_limit.start_frame(data.qpos, dt)
+        limits = [self.config_limit, self.velocity_limit]
+        damping = cfg.damping_for(dt is None)
+        for _ in range(iterations):
+            dq = mink.solve_ik(self.configuration, tasks, 1.0, cfg.solver, damping=damping, limits=limits)
+            mujoco.mj_integratePos(self.model, data.qpos, dq, 1.0)
+            data.qpos[self.qadr] = np.clip(data.qpos[self.qadr], self.lo, self.hi)
+            self.configuration.update()
+            if np.max(np.abs(dq)) < cfg.tolerance:
+                break
+        return data.qpos[self.qadr].copy()

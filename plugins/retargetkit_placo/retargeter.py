@@ -1,0 +1,177 @@
+"""The ``placo`` retargeter: the same tasks and limits as ``mink``, through placo's KinematicsSolver.
+
+The bundle's MJCF is exported to URDF (:mod:`retargetkit_placo.urdf`) and
+loaded from the string. placo always has a floating base; it is masked.
+Per frame, warm-started from the previous solution, a few QP iterations
+minimise the same weighted sum as the mink retargeter (placo weights are the
+squared mink costs, its regularisation is the damping), under placo's joint
+limits and velocity limits (``dt = 1/fps``) plus a hard joint-space box
+``|q - q_prev| <= v_max / fps`` that keeps the *frame's* total motion within
+the velocity limit when several iterations are run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import placo
+
+from retargetkit.robot import RobotBundle
+from retargetkit.skeleton import Skeleton
+from retargetkit_mink.common import FrameTargets, IKRetargeter
+from retargetkit_mink.config import IKConfig
+
+from .urdf import bundle_to_urdf
+
+_FREE = 1e6  # a box bound that never binds
+
+
+class PlacoRetargeter(IKRetargeter):
+    """Retargets through placo (pinocchio kinematics, eiquadprog QP)."""
+
+    backend = "placo"
+
+    def __init__(self, robot: RobotBundle, human: Skeleton, config: IKConfig | None = None, fps: float = 30.0):
+        super().__init__(robot, human, config, fps)
+        cfg = self.config
+        text, self.frame_links = bundle_to_urdf(robot)
+        self.urdf = text
+        self.wrapper = placo.RobotWrapper(str(robot.root), 0, text)
+        w = self.wrapper
+        for name, v in zip(robot.joint_names, self.vmax):
+            w.set_velocity_limit(name, float(v))
+        for name, lo, hi in zip(robot.joint_names, self.lo, self.hi):
+            w.set_joint_limits(name, float(lo), float(hi))
+        self.q_index = np.array([w.get_joint_offset(n) for n in robot.joint_names], dtype=int)
+        nq = len(w.state.q)
+        self.solver = s = placo.KinematicsSolver(w)
+        s.mask_fbase(True)
+        s.enable_joint_limits(True)
+        s.enable_velocity_limits(True)
+        s.dt = 1.0 / self.fps
+        self.gains = dict(cfg.gains)
+        self.position_tasks = {}
+        for f, weight in self.position_weights.items():
+            task = s.add_position_task(self.frame_links[f], np.zeros(3))
+            task.configure(f"position_{f}", "soft", weight ** 2)
+            self.position_tasks[f] = task
+        self.torso_task = None
+        if self.use_torso:
+            self.torso_task = s.add_orientation_task(robot.frames["torso"].body, np.eye(3))
+            self.torso_task.configure("torso_orientation", "soft", cfg.weights["torso"] ** 2)
+        self.hand_tasks = {}
+        for f in self.hand_frames:
+            task = s.add_orientation_task(robot.frames[f].body, np.eye(3))
+            task.configure(f"orientation_{f}", "soft", cfg.weights["hand_orientation"] ** 2)
+            self.hand_tasks[f] = task
+        self.posture_task = None
+        self._home_map = {n: float(v) for n, v in zip(robot.joint_names, self.home)}
+        if cfg.weights.get("posture", 0.0) > 0:
+            self.posture_task = s.add_joints_task()
+            self.posture_task.set_joints(self._home_map)
+            self.posture_task.configure("posture", "soft", cfg.weights["posture"] ** 2)
+        self.velocity_task = self.acceleration_task = None
+        if cfg.weights.get("velocity", 0.0) > 0:
+            self.velocity_task = s.add_joints_task()
+            self.velocity_task.set_joints(self._home_map)
+            self.velocity_task.configure("velocity", "soft", 0.0)
+        if cfg.weights.get("acceleration", 0.0) > 0:
+            self.acceleration_task = s.add_joints_task()
+            self.acceleration_task.set_joints(self._home_map)
+            self.acceleration_task.configure("acceleration", "soft", 0.0)
+        self.regularization = s.add_regularization_task(1.0)
+        self.regularization.configure("damping", "soft", max(cfg.damping, 1e-12))
+        # hard per-frame velocity box on q: [I; -I] q <= [q_prev + budget; -(q_prev - budget)]
+        n = robot.n_joints
+        A = np.zeros((2 * n, nq))
+        A[np.arange(n), self.q_index] = 1.0
+        A[n + np.arange(n), self.q_index] = -1.0
+        self.box = s.add_joint_space_half_spaces_constraint(A, np.full(2 * n, _FREE))
+        self.box.configure("frame_velocity_box", "hard", 1.0)
+        self.reset()
+
+    def _set_state(self, q: np.ndarray) -> None:
+        state_q = self.wrapper.state.q
+        state_q[:7] = [0, 0, 0, 0, 0, 0, 1]
+        state_q[self.q_index] = q
+        self.wrapper.state.q = state_q
+        self.wrapper.update_kinematics()
+
+    def _current_q(self) -> np.ndarray:
+        return np.asarray(self.wrapper.state.q)[self.q_index]
+
+    def _set_targets(self, targets: FrameTargets) -> None:
+        gp, go = self.gains["position"], self.gains["orientation"]
+        w = self.wrapper
+        for f, task in self.position_tasks.items():
+            p = targets.positions[f]
+            if gp < 1.0:  # mink's task gain: move a fraction of the error per iteration
+                cur = w.get_T_world_frame(self.frame_links[f])[:3, 3]
+                p = cur + gp * (p - cur)
+            task.target_world = p
+        if self.torso_task is not None and targets.torso_rotation is not None:
+            self.torso_task.R_world_frame = self._blend(self.robot.frames["torso"].body, targets.torso_rotation, go)
+        for f, task in self.hand_tasks.items():
+            task.R_world_frame = self._blend(self.robot.frames[f].body, targets.hand_rotations[f], go)
+        if self.posture_task is not None and self.gains["posture"] < 1.0:
+            g = self.gains["posture"]
+            q = self._current_q()
+            self.posture_task.set_joints({n: float(c + g * (h - c)) for n, c, h in
+                                          zip(self.robot.joint_names, q, self.home)})
+
+    def _blend(self, frame: str, target: np.ndarray, gain: float) -> np.ndarray:
+        if gain >= 1.0:
+            return target
+        cur = self.wrapper.get_T_world_frame(frame)[:3, :3]
+        rel = cur.T @ target
+        angle = np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0))
+        if angle < 1e-9:
+            return target
+        axis = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / (2 * np.sin(angle))
+        a = gain * angle
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        return cur @ (np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k)
+
+    def _joint_map(self, q: np.ndarray) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(self.robot.joint_names, q)}
+
+    def _solve(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None, dt: float | None,
+               iterations: int) -> np.ndarray:
+        cfg = self.config
+        wts = cfg.weights
+        self.regularization.configure("damping", "soft", max(cfg.damping_for(dt is None), 1e-12))
+        if self.velocity_task is not None:
+            self.velocity_task.set_joints(self._joint_map(q_prev))
+            self.velocity_task.configure("velocity", "soft", wts["velocity"] ** 2 if dt is not None else 0.0)
+        if self.acceleration_task is not None:
+            on = dt is not None and q_pred is not None
+            if on:
+                self.acceleration_task.set_joints(self._joint_map(q_pred))
+            self.acceleration_task.configure("acceleration", "soft", wts["acceleration"] ** 2 if on else 0.0)
+        if not np.array_equal(self._current_q(), q_prev):
+            self._set_state(q_prev)
+        n = self.robot.n_joints
+        s = self.solver
+        if dt is None:
+            self.box.b = np.full(2 * n, _FREE)
+            s.enable_velocity_limits(False)
+        else:
+            budget = self.vmax * dt
+            self.box.b = np.concatenate([q_prev + budget, -(q_prev - budget)])
+            s.enable_velocity_limits(True)
+            s.dt = dt
+        w = self.wrapper
+        try:
+            for _ in range(iterations):
+                self._set_targets(targets)
+                dq = s.solve(True)
+                q = np.asarray(w.state.q)
+                joints = np.clip(q[self.q_index], self.lo, self.hi)
+                q[self.q_index] = joints
+                q[:7] = [0, 0, 0, 0, 0, 0, 1]
+                w.state.q = q
+                w.update_kinematics()
+                if np.max(np.abs(dq)) < cfg.tolerance:
+                    break
+        finally:
+            s.enable_velocity_limits(True)
+        return self._current_q().copy()

@@ -1,0 +1,156 @@
+"""MJCF -> URDF for kinematics: the compiled MuJoCo model of a bundle as a URDF string.
+
+placo (pinocchio) reads URDF. The exporter walks the *compiled* model, so
+defaults, ``childclass``, euler/axis-angle orientations and ``autolimits``
+have already been resolved by MuJoCo:
+
+* every body becomes a link of the same name, with its inertial;
+* a body's hinge (slide) joints become revolute (prismatic) joints of the
+  same names, with the body offset as origin and the MuJoCo axis. A joint
+  anchored off the body origin, or a second joint in one body, gets
+  intermediate links (``<body>__j<k>``) so that the kinematics match MuJoCo's
+  (each joint rotates the body about its own anchor, in order);
+* a body without joints is attached by a fixed joint;
+* the world is the root link ``world_root`` (placo's floating base is masked,
+  so it stays at the MuJoCo world origin);
+* every bundle frame becomes a fixed child link (``<frame>``, or
+  ``rk_frame_<frame>`` if a body already has that name) at its offset.
+
+Joint limits and velocities are the bundle's. Geometry is not exported.
+Free and ball joints are not supported (raise ValueError).
+"""
+
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+import mujoco
+import numpy as np
+
+from retargetkit.robot import RobotBundle
+
+ROOT_LINK = "world_root"
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q, dtype=np.float64))
+    return m.reshape(3, 3)
+
+
+def matrix_to_rpy(r: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    sy = -r[2, 0]
+    pitch = float(np.arcsin(np.clip(sy, -1.0, 1.0)))
+    if abs(sy) < 1.0 - 1e-9:
+        roll = float(np.arctan2(r[2, 1], r[2, 2]))
+        yaw = float(np.arctan2(r[1, 0], r[0, 0]))
+    else:  # gimbal lock: put everything in yaw
+        roll = 0.0
+        yaw = float(np.arctan2(-r[0, 1], r[1, 1]))
+    return roll, pitch, yaw
+
+
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.12g}" for x in v)
+
+
+def _origin(pos, rot: np.ndarray | None = None) -> str:
+    rpy = (0.0, 0.0, 0.0) if rot is None else matrix_to_rpy(rot)
+    return f'<origin xyz="{_fmt(pos)}" rpy="{_fmt(rpy)}"/>'
+
+
+def frame_link_names(bundle: RobotBundle, body_names: set[str]) -> dict[str, str]:
+    """Bundle frame -> URDF link name (the frame's name unless a body already uses it)."""
+    out = {}
+    for name in bundle.frames:
+        link = name if name not in body_names and name != ROOT_LINK else f"rk_frame_{name}"
+        out[name] = link
+    return out
+
+
+def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None) -> tuple[str, dict[str, str]]:
+    """URDF text of the bundle's model and the frame -> link name map."""
+    if model is None:
+        model = mujoco.MjModel.from_xml_path(str(bundle.model_path))
+    name = lambda kind, i: mujoco.mj_id2name(model, kind, i)
+    body_names = [name(mujoco.mjtObj.mjOBJ_BODY, b) or f"body_{b}" for b in range(model.nbody)]
+    body_names[0] = ROOT_LINK
+    ranges = {n: bundle.joint_ranges[i] for i, n in enumerate(bundle.joint_names)}
+    vel = {n: float(bundle.velocity_limits[i]) for i, n in enumerate(bundle.joint_names)}
+    links: list[str] = []
+    joints: list[str] = []
+
+    def link(lname: str, body: int | None = None) -> None:
+        if body is None or model.body_mass[body] <= 0:
+            links.append(f"  <link name={quoteattr(lname)}/>")
+            return
+        ri = quat_to_matrix(model.body_iquat[body])
+        ix, iy, iz = model.body_inertia[body]
+        links.append(
+            f"  <link name={quoteattr(lname)}>\n    <inertial>\n      {_origin(model.body_ipos[body], ri)}\n"
+            f"      <mass value=\"{float(model.body_mass[body]):.12g}\"/>\n"
+            f"      <inertia ixx=\"{ix:.12g}\" ixy=\"0\" ixz=\"0\" iyy=\"{iy:.12g}\" iyz=\"0\" izz=\"{iz:.12g}\"/>\n"
+            f"    </inertial>\n  </link>")
+
+    def joint(jname: str, jtype: str, parent: str, child: str, pos, rot=None, axis=None, limit=None) -> None:
+        s = f"  <joint name={quoteattr(jname)} type=\"{jtype}\">\n    {_origin(pos, rot)}\n"
+        s += f"    <parent link={quoteattr(parent)}/>\n    <child link={quoteattr(child)}/>\n"
+        if axis is not None:
+            s += f"    <axis xyz=\"{_fmt(axis)}\"/>\n"
+        if limit is not None:
+            lo, hi, v = limit
+            s += f"    <limit lower=\"{lo:.12g}\" upper=\"{hi:.12g}\" effort=\"1000\" velocity=\"{v:.12g}\"/>\n"
+        joints.append(s + "  </joint>")
+
+    link(ROOT_LINK)
+    for b in range(1, model.nbody):
+        parent = body_names[model.body_parentid[b]]
+        bname = body_names[b]
+        pos0 = model.body_pos[b].copy()
+        rot0 = quat_to_matrix(model.body_quat[b])
+        first, count = model.body_jntadr[b], model.body_jntnum[b]
+        if count == 0:
+            link(bname, b)
+            joint(f"{bname}__fixed", "fixed", parent, bname, pos0, rot0)
+            continue
+        prev_link, prev_anchor = parent, None
+        for k in range(count):
+            j = first + k
+            jtype = int(model.jnt_type[j])
+            jname = name(mujoco.mjtObj.mjOBJ_JOINT, j) or f"{bname}__joint{k}"
+            if jtype == int(mujoco.mjtJoint.mjJNT_HINGE):
+                utype = "revolute"
+            elif jtype == int(mujoco.mjtJoint.mjJNT_SLIDE):
+                utype = "prismatic"
+            else:
+                raise ValueError(f"joint {jname!r}: only hinge and slide joints can be exported to URDF")
+            anchor = model.jnt_pos[j].copy() if jtype == int(mujoco.mjtJoint.mjJNT_HINGE) else np.zeros(3)
+            if k == 0:
+                pos, rot = pos0 + rot0 @ anchor, rot0
+            else:
+                pos, rot = anchor - prev_anchor, None
+            last = k == count - 1
+            child = bname if last and not np.any(anchor) else f"{bname}__j{k}"
+            link(child, b if child == bname else None)
+            if jname in ranges:
+                lo, hi = (float(x) for x in ranges[jname])
+                v = vel[jname]
+            elif model.jnt_limited[j]:
+                lo, hi = (float(x) for x in model.jnt_range[j])
+                v = 100.0
+            else:
+                lo, hi, v = -np.pi, np.pi, 100.0
+            joint(jname, utype, prev_link, child, pos, rot, model.jnt_axis[j], (lo, hi, v))
+            prev_link, prev_anchor = child, anchor
+        if prev_link != bname:
+            link(bname, b)
+            joint(f"{bname}__anchor", "fixed", prev_link, bname, -prev_anchor)
+    frames = frame_link_names(bundle, set(body_names))
+    for fname, lname in frames.items():
+        f = bundle.frames[fname]
+        link(lname)
+        joint(f"{lname}__fixed", "fixed", f.body, lname, f.pos)
+    robot = quoteattr(bundle.name or "robot")
+    text = f'<?xml version="1.0"?>\n<robot name={robot}>\n' + "\n".join(links) + "\n" + "\n".join(joints) + "\n</robot>\n"
+    return text, frames
