@@ -477,6 +477,8 @@ def decode(data: bytes) -> Message:
     else:
         btrs = Chunk("btrs", btrs.value, _parse(btrs.value, 0, len(btrs.value), 2, frozenset()))
         _, items = _fields(btrs, "btrs", repeated="btdt")
+        if not items:
+            raise ProtocolError("fram: no bones")
         ids, _, arr = _bones(items, "btrs.btdt", with_parent=False)
     extra = tuple((c.tag, c.value) for c in fram.children or () if c.tag not in _FRAM_KNOWN and not c.is_container)
     return FrameMessage(fnum, tuple(ids), arr, None if raw_time is None else _U32.unpack(raw_time)[0], uttm,
