@@ -1,0 +1,194 @@
+"""The IK retargeters (mink, placo) on the Torobo bundle with real clips: real solvers, no mocks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import shared_path
+
+pytest.importorskip("mink")
+pytest.importorskip("placo")
+
+from retargetkit.bvh import read_bvh  # noqa: E402
+from retargetkit.context import BuildContext  # noqa: E402
+from retargetkit.errors import ConfigError  # noqa: E402
+from retargetkit.profiles import with_profile  # noqa: E402
+from retargetkit.targets import REQUIRED_ROLES  # noqa: E402
+
+EE = ("head", "left_hand", "right_hand")
+#: arm-driven Bandai clips (feasible within Torobo's velocity limits), and mocopi chair.bvh (first 10 s)
+ARM_CLIPS = (
+    "bandai2/dataset-2_raise-up-both-hands_feminine_001.bvh",
+    "bandai2/dataset-2_wave-both-hands_normal_001.bvh",
+    "bandai2/dataset-2_wave-left-hand_feminine_001.bvh",
+)
+CHAIR = "mocopi/chair.bvh"
+BACKENDS = ("mink", "placo")
+
+
+@pytest.fixture(scope="module")
+def robot():
+    from retargetkit.robot import get_robot
+
+    try:
+        return get_robot("torobo")
+    except Exception as e:  # noqa: BLE001 - the bundle is a separate package
+        pytest.skip(f"robot bundle torobo not installed: {e}")
+
+
+def load_clip(rel: str, seconds: float = 10.0):
+    motion = read_bvh(shared_path("data", "human", *rel.split("/")))
+    motion = motion.with_skeleton(with_profile(motion.skeleton))
+    return motion.slice(0, int(round(seconds * motion.fps)))
+
+
+def build(name: str, robot, human, config=None, key: str = "retargeters[0]"):
+    """Through the registered factory, as a pipeline builds it."""
+    from retargetkit import registry
+
+    ctx = BuildContext(robot=robot, human=human, key=key)
+    return registry.build("retargeter", name, dict(config or {"type": name}), ctx)
+
+
+@pytest.fixture(scope="module")
+def results(robot):
+    """clip -> backend -> (trajectory, targets, frame positions (T, 3, 3) of EE)."""
+    out = {}
+    for rel in ARM_CLIPS + (CHAIR,):
+        motion = load_clip(rel)
+        out[rel] = {}
+        for name in BACKENDS:
+            rt = build(name, robot, motion.skeleton)
+            traj = rt.retarget(motion)
+            targets = rt.builder.build(motion)
+            pos = robot.kinematics.trajectory(traj.q, [robot.end_effectors[r] for r in EE])
+            out[rel][name] = (traj, targets, pos, motion)
+    return out
+
+
+def ee_errors(robot, targets, pos) -> dict[str, np.ndarray]:
+    return {r: np.linalg.norm(pos[:, k] - targets.position(robot.end_effectors[r]), axis=-1) for k, r in enumerate(EE)}
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_registered_with_required_roles(robot, name):
+    from retargetkit import registry
+
+    assert name in registry.all_registered("retargeter")
+    rt = build(name, robot, load_clip(ARM_CLIPS[0], 0.2).skeleton)
+    assert rt.required_roles == REQUIRED_ROLES
+
+
+@pytest.mark.parametrize("rel", ARM_CLIPS + (CHAIR,))
+@pytest.mark.parametrize("name", BACKENDS)
+def test_limits_finite_and_timed(robot, results, rel, name):
+    traj, _, _, motion = results[rel][name]
+    q = traj.q
+    assert q.shape == (motion.n_frames, robot.n_joints)
+    assert traj.joint_names == robot.joint_names
+    assert np.all(np.isfinite(q))
+    lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
+    assert int(((q < lo) | (q > hi)).sum()) == 0
+    vel = np.abs(np.diff(q, axis=0)) * motion.fps
+    assert np.all(vel <= robot.velocity_limits * 1.001), f"max velocity ratio {np.max(vel / robot.velocity_limits):.4f}"
+    assert traj.compute_s is not None and traj.compute_s.shape == (motion.n_frames,)
+    assert np.all(traj.compute_s > 0)
+    assert traj.info["solver_failures"] == 0
+
+
+@pytest.mark.parametrize("rel", ARM_CLIPS)
+@pytest.mark.parametrize("name", BACKENDS)
+def test_end_effector_error_below_5cm(robot, results, rel, name):
+    traj, targets, pos, _ = results[rel][name]
+    err = {r: float(e.mean() * 100) for r, e in ee_errors(robot, targets, pos).items()}
+    assert all(v < 5.0 for v in err.values()), err
+
+
+@pytest.mark.parametrize("rel", ARM_CLIPS + (CHAIR,))
+def test_mink_and_placo_agree(robot, results, rel):
+    """The two back ends solve the same problem: their hands are closer to each other than to the targets."""
+    per = results[rel]
+    errs = {n: ee_errors(robot, per[n][1], per[n][2]) for n in BACKENDS}
+    for k, role in enumerate(EE):
+        if role == "head":
+            continue
+        diff = np.linalg.norm(per["mink"][2][:, k] - per["placo"][2][:, k], axis=-1).mean()
+        to_human = min(errs[n][role].mean() for n in BACKENDS)
+        assert diff < to_human, f"{role}: mink-placo {diff * 100:.3f} cm, error to human {to_human * 100:.3f} cm"
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_unreachable_targets_stay_finite_and_in_range(robot, name):
+    motion = load_clip(ARM_CLIPS[1], 3.0)
+    rt = build(name, robot, motion.skeleton, {"type": name, "scale": {"all": 3.0}})
+    traj = rt.retarget(motion)
+    q = traj.q
+    assert np.all(np.isfinite(q))
+    assert np.all((q >= robot.joint_ranges[:, 0]) & (q <= robot.joint_ranges[:, 1]))
+    assert np.all(np.abs(np.diff(q, axis=0)) * motion.fps <= robot.velocity_limits * 1.001)
+    targets = rt.builder.build(motion)
+    assert np.linalg.norm(targets.position("left_hand") - targets.position("torso"), axis=-1).max() > 1.5  # really out of reach
+
+
+@pytest.mark.parametrize("heading", ["per_frame", "first_frame"])
+@pytest.mark.parametrize("name", BACKENDS)
+def test_step_matches_retarget_and_reset(robot, name, heading):
+    """Live stepping (targets from the last frame of each call) reproduces the offline result."""
+    motion = load_clip(ARM_CLIPS[2], 1.0)
+    rt = build(name, robot, motion.skeleton, {"type": name, "heading": heading})
+    offline = rt.retarget(motion).q
+    rt.reset()
+    live = np.stack([rt.step(motion.slice(max(0, t - 4), t + 1)) for t in range(motion.n_frames)])
+    np.testing.assert_allclose(live, offline, atol=1e-6)
+    # reset(q0) warm-starts from q0 (clamped into range), NaN entries fall back to home
+    q0 = robot.joint_ranges[:, 1] + 1.0
+    q0[0] = np.nan
+    rt.reset(q0)
+    q = rt.step(motion.slice(0, 1))
+    assert np.all(np.isfinite(q)) and np.all(q <= robot.joint_ranges[:, 1])
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("config, key", [
+    ({"weights": {"hed": 1.0}}, "retargeters[0].weights.hed"),
+    ({"iteratons": 3}, "retargeters[0].iteratons"),
+    ({"gains": {"position": 2.0}}, "retargeters[0].gains.position"),
+    ({"scale": {"arm": 1.2}}, "retargeters[0].scale.arm"),
+    ({"heading": "sideways"}, "retargeters[0].heading"),
+])
+def test_config_errors_name_the_key(robot, name, config, key):
+    human = load_clip(ARM_CLIPS[0], 0.2).skeleton
+    with pytest.raises(ConfigError) as info:
+        build(name, robot, human, {"type": name, **config})
+    assert info.value.key == key
+    assert key in str(info.value)
+
+
+def test_solver_is_validated_for_mink_only(robot):
+    human = load_clip(ARM_CLIPS[0], 0.2).skeleton
+    with pytest.raises(ConfigError, match=r"retargeters\[0\]\.solver"):
+        build("mink", robot, human, {"type": "mink", "solver": "nosuchsolver"})
+    with pytest.raises(ConfigError, match=r"retargeters\[0\]\.solver"):
+        build("placo", robot, human, {"type": "placo", "solver": "daqp"})
+
+
+def test_urdf_export_matches_mujoco(robot):
+    """placo on the exported URDF puts every bundle frame where MuJoCo does."""
+    import placo
+
+    from retargetkit_placo.urdf import bundle_to_urdf
+
+    text, links = bundle_to_urdf(robot)
+    wrapper = placo.RobotWrapper("", 0, text)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = rng.uniform(robot.joint_ranges[:, 0], robot.joint_ranges[:, 1])
+        for n, v in zip(robot.joint_names, q):
+            wrapper.set_joint(n, float(v))
+        wrapper.update_kinematics()
+        expected = robot.kinematics.frame_positions(q)
+        for frame, link in links.items():
+            np.testing.assert_allclose(wrapper.get_T_world_frame(link)[:3, 3], expected[frame], atol=1e-9)
+        for n, (lo, hi) in zip(robot.joint_names, robot.joint_ranges):
+            np.testing.assert_allclose(wrapper.get_joint_limits(n), [lo, hi])
