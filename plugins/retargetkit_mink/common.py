@@ -164,16 +164,18 @@ class IKRetargeter(Retargeter):
         T = motion.n_frames
         q = np.empty((T, self.robot.n_joints))
         compute = np.empty(T)
+        cpu = np.empty(T)
         dt = 1.0 / motion.fps
         share = build_s / max(T, 1)
         for t in range(T):
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.thread_time()
             q[t] = self._advance(frames[t], dt)
             compute[t] = time.perf_counter() - t1 + share
+            cpu[t] = time.thread_time() - c1 + share
             if progress is not None and (t % 16 == 15 or t == T - 1):
                 progress(16 if t % 16 == 15 else T % 16)
         info = {"retargeter": self.backend, "targets_s": build_s, "solver_failures": self.failures,
-                "scales": dict(self.builder.scales)}
+                "scales": dict(self.builder.scales), "compute_cpu_s": cpu}
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info)
 
     # -- internals ------------------------------------------------------------

@@ -1,0 +1,189 @@
+"""IK retargeter speed on Torobo: per-frame solve time (p50/p99) and offline frames/s, one thread.
+
+Usage::
+
+    python benchmarks/ik.py                 # plain-text table
+    python benchmarks/ik.py --json          # one JSON document
+    python benchmarks/ik.py --pin 1         # also pin the process to CPU 1
+    python benchmarks/ik.py --backends mink --repeat 3
+
+Clips: a few real Bandai and mocopi clips from ``../shared/data/human``
+next to the repository (the benchmark prints a skip message and exits 0
+when that folder is absent). The robot is the installed ``torobo`` bundle.
+
+* per-frame: ``JointTrajectory.compute_s`` of :meth:`retarget` (the IK
+  iterations of one frame, plus its share of the batched target building);
+  the first frame after ``reset`` (converged from home, up to
+  ``first_frame_iterations``) is reported on its own as ``first_ms``;
+* cpu: the same per-frame figures in thread CPU time (``time.thread_time``),
+  which time slices lost to other processes on a busy machine do not inflate;
+* offline fps: frames / wall time of the whole ``retarget`` call.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+             "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+HUMAN = SHARED / "data" / "human"
+CLIPS = (
+    "bandai2/dataset-2_wave-both-hands_normal_001.bvh",
+    "bandai2/dataset-2_raise-up-both-hands_feminine_001.bvh",
+    "bandai2/dataset-2_wave-left-hand_feminine_001.bvh",
+    "bandai2/dataset-2_walk_active_001.bvh",
+    "mocopi/chair.bvh",
+)
+BACKENDS = ("mink", "placo")
+EE = ("head", "left_hand", "right_hand")
+
+
+def cpu_model() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name:"):
+                return line.split(":", 1)[1].strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return platform.processor() or platform.machine()
+
+
+def load_clips(clips):
+    from retargetkit.bvh import read_bvh
+    from retargetkit.profiles import with_profile
+
+    out = []
+    for rel in clips:
+        m = read_bvh(HUMAN / rel)
+        out.append((rel, m.with_skeleton(with_profile(m.skeleton))))
+    return out
+
+
+def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
+    from retargetkit import registry
+    from retargetkit.context import BuildContext
+
+    steady, steady_cpu, first, walls, frames, per_clip = [], [], [], 0.0, 0, []
+    for rel, motion in motions:
+        ctx = BuildContext(robot=robot, human=motion.skeleton, fps=motion.fps, key=name)
+        rt = registry.build("retargeter", name, {"type": name, **config}, ctx)
+        rt.retarget(motion.slice(0, min(10, motion.n_frames)))  # warm-up (imports, caches)
+        best = None
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            traj = rt.retarget(motion)
+            wall = time.perf_counter() - t0
+            if best is None or wall < best[0]:
+                best = (wall, traj)
+        wall, traj = best
+        c = np.asarray(traj.compute_s)
+        cpu = np.asarray(traj.info.get("compute_cpu_s", c))
+        steady.append(c[1:])
+        steady_cpu.append(cpu[1:])
+        first.append(c[0])
+        walls += wall
+        frames += motion.n_frames
+        targets = rt.builder.build(motion)
+        pos = robot.kinematics.trajectory(traj.q, [robot.end_effectors[r] for r in EE])
+        err = {r: float(np.linalg.norm(pos[:, k] - targets.position(robot.end_effectors[r]), axis=-1).mean() * 100)
+               for k, r in enumerate(EE)}
+        vel = np.abs(np.diff(traj.q, axis=0)) * motion.fps / robot.velocity_limits
+        per_clip.append({
+            "clip": rel, "frames": motion.n_frames, "fps": motion.fps,
+            "frame_ms_p50": float(np.percentile(c[1:], 50) * 1e3), "frame_ms_p99": float(np.percentile(c[1:], 99) * 1e3),
+            "cpu_ms_p50": float(np.percentile(cpu[1:], 50) * 1e3), "cpu_ms_p99": float(np.percentile(cpu[1:], 99) * 1e3),
+            "first_ms": float(c[0] * 1e3), "offline_fps": motion.n_frames / wall,
+            "ee_error_cm": err, "max_velocity_ratio": float(vel.max()) if vel.size else 0.0,
+            "solver_failures": int(traj.info.get("solver_failures", 0)),
+        })
+    s = np.concatenate(steady)
+    sc = np.concatenate(steady_cpu)
+    return {
+        "retargeter": name, "frames": frames,
+        "frame_ms_p50": float(np.percentile(s, 50) * 1e3), "frame_ms_p99": float(np.percentile(s, 99) * 1e3),
+        "cpu_ms_p50": float(np.percentile(sc, 50) * 1e3), "cpu_ms_p99": float(np.percentile(sc, 99) * 1e3),
+        "frame_ms_max": float(s.max() * 1e3), "first_ms_max": float(max(first) * 1e3),
+        "offline_fps": frames / walls, "clips": per_clip,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--backends", default=",".join(BACKENDS), help="comma-separated retargeters (default: mink,placo)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per clip; the fastest is kept (default 1)")
+    ap.add_argument("--pin", type=int, default=None, metavar="CPU", help="pin the process to one CPU")
+    ap.add_argument("--config", default="{}", help="JSON retargeter config applied to every back end")
+    args = ap.parse_args(argv)
+    if not HUMAN.is_dir():
+        print(f"skipped: ../shared not found ({HUMAN} is absent; the benchmark clips live next to the repository)")
+        return 0
+    if args.pin is not None:
+        os.sched_setaffinity(0, {args.pin})
+    sys.path.insert(0, str(REPO))
+    from retargetkit.robot import get_robot
+
+    try:
+        robot = get_robot("torobo")
+    except Exception as e:  # noqa: BLE001
+        print(f"skipped: robot bundle torobo not installed ({e})")
+        return 0
+    if "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(1)
+    motions = load_clips([c for c in CLIPS if (HUMAN / c).is_file()])
+    config = json.loads(args.config)
+    results = [run_backend(b.strip(), robot, motions, config, max(1, args.repeat)) for b in args.backends.split(",")]
+    meta = {
+        "robot": robot.name, "joints": robot.n_joints, "cpu": cpu_model(), "cpus": os.cpu_count(),
+        "threads": 1, "pinned_cpu": args.pin, "load_average": os.getloadavg(), "python": platform.python_version(),
+        "config": config,
+    }
+    try:
+        import mink
+        import mujoco
+        import placo  # noqa: F401
+
+        meta["versions"] = {"mujoco": mujoco.__version__, "mink": getattr(mink, "__version__", "?")}
+    except ImportError:
+        pass
+    if args.json:
+        print(json.dumps({"meta": meta, "results": results}, indent=2))
+        return 0
+    print(f"IK retargeters on {robot.name} ({robot.n_joints} joints), 1 thread, {meta['cpu']}, "
+          f"load average {meta['load_average'][0]:.2f}")
+    print(f"{'retargeter':10s} {'frames':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} {'cpu p50':>8s} {'cpu p99':>8s} "
+          f"{'first ms':>9s} {'offline fps':>12s}")
+    for r in results:
+        print(f"{r['retargeter']:10s} {r['frames']:7d} {r['frame_ms_p50']:8.2f} {r['frame_ms_p99']:8.2f} "
+              f"{r['frame_ms_max']:8.2f} {r['cpu_ms_p50']:8.2f} {r['cpu_ms_p99']:8.2f} {r['first_ms_max']:9.1f} "
+              f"{r['offline_fps']:12.0f}")
+    print()
+    print(f"{'retargeter':10s} {'clip':44s} {'frames':>6s} {'p50':>6s} {'p99':>6s} {'fps':>6s}  ee error cm (head/L/R)  vmax ratio")
+    for r in results:
+        for c in r["clips"]:
+            e = c["ee_error_cm"]
+            print(f"{r['retargeter']:10s} {c['clip'][-44:]:44s} {c['frames']:6d} {c['frame_ms_p50']:6.2f} {c['frame_ms_p99']:6.2f} "
+                  f"{c['offline_fps']:6.0f}  {e['head']:5.2f} {e['left_hand']:5.2f} {e['right_hand']:5.2f}        "
+                  f"{c['max_velocity_ratio']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
