@@ -99,7 +99,6 @@ class MocopiSender:
             self._sock.close()
             raise RetargetkitError(f"--to: cannot send to {self.host}:{self.port}: {e.strerror or e}") from None
         self.local_address: str = self._sock.getsockname()[0]
-        self.refused = 0
 
     def sender_info(self) -> SenderInfo:
         return SenderInfo.for_address(self.local_address, self.port)
@@ -110,7 +109,6 @@ class MocopiSender:
             self._sock.send(datagram)
             return True
         except ConnectionRefusedError:
-            self.refused += 1
             return False
         except OSError as e:
             raise RetargetkitError(f"mocopi-replay: sending to {self.host}:{self.port} failed: {e.strerror or e}") from None
