@@ -37,18 +37,31 @@ class _Joint:
     line: int = 0
 
 
+def _split_lines(text: str) -> list[str]:
+    """Physical lines as an editor numbers them: LF or CRLF ends a line (CR alone
+    only in a file without any LF). Other characters that ``str.splitlines``
+    treats as breaks (form feed, U+0085, U+2028, ...) do not end a line."""
+    text = text.replace("\r\n", "\n")
+    sep = "\n" if "\n" in text or "\r" not in text else "\r"
+    lines = text.split(sep)
+    if lines and lines[-1] == "":
+        lines.pop()  # a final line break does not start another line
+    return lines
+
+
 class _Lines:
     """Non-empty lines of a BVH text with their 1-based line numbers."""
 
     def __init__(self, text: str, path: str):
         self.path = path
         self.items: list[tuple[int, list[str]]] = []
-        for no, raw in enumerate(text.splitlines(), start=1):
+        physical = _split_lines(text)
+        for no, raw in enumerate(physical, start=1):
             tokens = raw.split()
             if tokens:
                 self.items.append((no, tokens))
         self.pos = 0
-        self.last_line = len(text.splitlines())
+        self.last_line = max(1, len(physical))
 
     def error(self, message: str, line: int | None = None) -> BVHError:
         return BVHError(message, self.path, line)
@@ -100,7 +113,7 @@ def _parse_channels(lines: _Lines, owner: str) -> tuple[str, ...]:
     names = tokens[2:]
     if n < 0 or n != len(names):
         raise lines.error(f"CHANNELS of {owner!r} declares {n} channels but lists {len(names)}", line)
-    out = []
+    out: list[str] = []
     for c in names:
         canon = _CHANNEL_CANON.get(c.lower())
         if canon is None:
@@ -118,46 +131,57 @@ def _parse_hierarchy(lines: _Lines) -> tuple[list[_Joint], dict[str, tuple[float
     if tokens[0].upper() != "HIERARCHY":
         raise lines.error(f"expected 'HIERARCHY' at the start, got {tokens[0]!r}", line)
     joints: list[_Joint] = []
+    names: set[str] = set()
     end_sites: dict[str, tuple[float, float, float]] = {}
     line, tokens = lines.next()
     if tokens[0].upper() != "ROOT" or len(tokens) < 2:
-        raise lines.error("expected 'ROOT <name>'", line)
+        raise lines.error(f"expected 'ROOT <name>', got {' '.join(tokens)!r}", line)
 
-    def parse_joint(name: str, parent: int, line: int) -> None:
-        if any(j.name == name for j in joints):
+    def open_joint(name: str, parent: int, line: int) -> int:
+        if name in names:
             raise lines.error(f"duplicate joint name {name!r}", line)
+        names.add(name)
         index = len(joints)
         joint = _Joint(name, parent, line=line)
         joints.append(joint)
         l2, t2 = lines.next()
         if t2 != ["{"]:
-            raise lines.error(f"expected '{{' after joint {name!r}", l2)
+            raise lines.error(f"expected '{{' after joint {name!r}, got {' '.join(t2)!r}", l2)
         joint.offset = _parse_offset(lines, name)
         joint.channels = _parse_channels(lines, name)
-        while True:
-            l3, t3 = lines.next()
-            head = t3[0].upper()
-            if t3 == ["}"]:
-                return
-            if head == "JOINT":
-                if len(t3) < 2:
-                    raise lines.error("expected 'JOINT <name>'", l3)
-                parse_joint(" ".join(t3[1:]), index, l3)
-            elif head == "END":
-                if len(t3) < 2 or t3[1].upper() != "SITE":
-                    raise lines.error(f"expected 'End Site', got {' '.join(t3)!r}", l3)
-                l4, t4 = lines.next()
-                if t4 != ["{"]:
-                    raise lines.error("expected '{' after 'End Site'", l4)
-                offset = _parse_offset(lines, f"End Site of {name}")
-                l5, t5 = lines.next()
-                if t5 != ["}"]:
-                    raise lines.error("expected '}' closing 'End Site'", l5)
-                end_sites[name] = offset
-            else:
-                raise lines.error(f"expected JOINT, End Site or '}}' in {name!r}, got {t3[0]!r}", l3)
+        return index
 
-    parse_joint(" ".join(tokens[1:]), -1, line)
+    # iterative (an explicit stack of open joints), so deep trees cannot overflow recursion
+    stack = [open_joint(" ".join(tokens[1:]), -1, line)]
+    while stack:
+        current = stack[-1]
+        name = joints[current].name
+        l3, t3 = lines.next()
+        head = t3[0].upper()
+        if t3 == ["}"]:
+            stack.pop()
+        elif head == "JOINT":
+            if len(t3) < 2:
+                raise lines.error("expected 'JOINT <name>'", l3)
+            stack.append(open_joint(" ".join(t3[1:]), current, l3))
+        elif head == "END":
+            if len(t3) != 2 or t3[1].upper() != "SITE":
+                raise lines.error(f"expected 'End Site', got {' '.join(t3)!r}", l3)
+            if name in end_sites:
+                raise lines.error(f"joint {name!r} has more than one End Site", l3)
+            l4, t4 = lines.next()
+            if t4 != ["{"]:
+                raise lines.error("expected '{' after 'End Site'", l4)
+            offset = _parse_offset(lines, f"End Site of {name}")
+            l5, t5 = lines.next()
+            if t5 != ["}"]:
+                raise lines.error("expected '}' closing 'End Site'", l5)
+            end_sites[name] = offset
+        else:
+            raise lines.error(f"expected JOINT, End Site or '}}' in {name!r}, got {t3[0]!r}", l3)
+
+    if lines.at_end():
+        raise lines.error("missing MOTION section", lines.last_line)
     line, tokens = lines.peek()
     if tokens[0].upper() == "ROOT":
         raise lines.error("files with more than one ROOT are not supported", line)
@@ -175,17 +199,42 @@ def _parse_header_value(lines: _Lines, key: str) -> tuple[int, str]:
     return line, value
 
 
+def _parse_data(rows: list[tuple[int, list[str]]], n_channels: int, lines: _Lines) -> np.ndarray:
+    """The ``(frames, channels)`` table of the MOTION section, every value checked."""
+    for no, tokens in rows:
+        if len(tokens) != n_channels:
+            raise lines.error(f"expected {n_channels} values (the CHANNELS total), got {len(tokens)}", no)
+    flat = [t for _, tokens in rows for t in tokens]
+    try:
+        data = np.array(flat, dtype=np.float64)  # numpy parses the strings (fast path)
+    except (ValueError, TypeError, OverflowError):
+        # find the culprit: raises at the first value that is not a finite number
+        data = np.array([_float(t, lines, no, "motion data") for no, tokens in rows for t in tokens])
+    data = data.reshape(len(rows), n_channels)
+    finite = np.isfinite(data)
+    if not finite.all():
+        r, c = np.argwhere(~finite)[0]
+        no, tokens = rows[int(r)]
+        raise lines.error(f"motion data: value {tokens[int(c)]!r} is not finite (NaN or inf)", no)
+    return data
+
+
 def parse_bvh(text: str, path: str | os.PathLike = "<string>") -> Motion:
-    """Parse BVH ``text``; ``path`` is only used in error messages."""
+    """Parse BVH ``text``; ``path`` is only used in error messages.
+
+    Every problem raises :class:`BVHError` naming ``path`` and the line.
+    """
     path = str(path)
     if not isinstance(text, str):
-        raise BVHError("expected text", path)
+        raise BVHError(f"expected text, got {type(text).__name__}", path)
+    if text.startswith("\ufeff"):
+        text = text[1:]  # byte-order mark
+    if "\x00" in text:
+        raise BVHError("binary data, not a BVH text file", path, text.count("\n", 0, text.index("\x00")) + 1)
     lines = _Lines(text, path)
     if lines.at_end():
         raise BVHError("file is empty", path, 1)
     joints, end_sites = _parse_hierarchy(lines)
-    if lines.at_end():
-        raise lines.error("missing MOTION section", lines.last_line)
     line, tokens = lines.next()
     if tokens[0].upper() != "MOTION":
         raise lines.error(f"expected 'MOTION', got {tokens[0]!r}", line)
@@ -200,60 +249,68 @@ def parse_bvh(text: str, path: str | os.PathLike = "<string>") -> Motion:
     frame_time = _float(value, lines, line, "Frame Time")
     if frame_time <= 0:
         raise lines.error(f"Frame Time must be positive, got {value}", line)
+    fps = 1.0 / frame_time
+    if not math.isfinite(fps):
+        raise lines.error(f"Frame Time {value} is too small (the frame rate overflows)", line)
 
     channels = [j.channels or () for j in joints]
     n_channels = sum(len(c) for c in channels)
     rows = lines.items[lines.pos:]
-    if n_channels == 0 and not rows:
-        return _build_motion(joints, end_sites, channels, np.zeros((n_frames, 0)), 1.0 / frame_time, path)
+    if n_channels == 0:
+        # nothing is animated: each frame is an empty line
+        if rows:
+            raise lines.error("expected 0 values (the CHANNELS total), got " f"{len(rows[0][1])}", rows[0][0])
+        n_blank = lines.last_line - line
+        if n_frames > n_blank:
+            raise lines.error(
+                f"Frames: declares {n_frames} frames but the file has {n_blank} (empty) lines of data",
+                lines.last_line,
+            )
+        return _build_motion(joints, end_sites, channels, np.zeros((n_frames, 0)), fps, path)
     if len(rows) < n_frames:
         last = rows[-1][0] if rows else line
         raise lines.error(f"Frames: declares {n_frames} frames but the file has {len(rows)} (truncated?)", last)
     if len(rows) > n_frames:
         raise lines.error(f"Frames: declares {n_frames} frames but there are more lines of data", rows[n_frames][0])
-    for no, tokens in rows:
-        if len(tokens) != n_channels:
-            raise lines.error(f"expected {n_channels} values (the CHANNELS total), got {len(tokens)}", no)
-    try:
-        data = np.array([t for _, tokens in rows for t in tokens], dtype=np.float64).reshape(n_frames, n_channels)
-    except ValueError:
-        for no, tokens in rows:
-            for t in tokens:
-                _float(t, lines, no, "motion data")
-        raise  # pragma: no cover - the loop above raises first
-    if not np.all(np.isfinite(data)):
-        bad = int(np.argwhere(~np.isfinite(data))[0][0])
-        raise lines.error("motion data: value is not finite (NaN or inf)", rows[bad][0])
-    return _build_motion(joints, end_sites, channels, data, 1.0 / frame_time, path)
+    data = _parse_data(rows, n_channels, lines)
+    return _build_motion(joints, end_sites, channels, data, fps, path)
+
+
+def _complete_order(order: str) -> str:
+    """A rotation order of fewer than three axes completed with the missing ones."""
+    return order + "".join(a for a in "XYZ" if a not in order)
 
 
 def _build_motion(joints, end_sites, channels, data, fps, path) -> Motion:
     names = tuple(j.name for j in joints)
     parents = tuple(j.parent for j in joints)
-    offsets = np.array([j.offset for j in joints], dtype=np.float64)
+    offsets = np.array([j.offset for j in joints], dtype=np.float64).reshape(len(joints), 3)
     skeleton = Skeleton(names, parents, offsets, units="cm", end_sites=end_sites)
     T, J = data.shape[0], len(joints)
     quats = rot.identity((T, J))
     translations = np.broadcast_to(offsets, (T, J, 3)).copy()
     any_position = False
+    # joints grouped by rotation order: one vectorised Euler conversion per order
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
     col = 0
     for j, chans in enumerate(channels):
-        block = data[:, col:col + len(chans)]
-        col += len(chans)
-        rot_order = "".join(c[0] for c in chans if c in ROTATION_CHANNELS)
-        rot_cols = [k for k, c in enumerate(chans) if c in ROTATION_CHANNELS]
+        rot_cols = []
         for k, c in enumerate(chans):
             if c in POSITION_CHANNELS:
-                translations[:, j, POSITION_CHANNELS.index(c)] = block[:, k]
-                if j > 0:
-                    any_position = True
-        if rot_order:
-            q = rot.identity((T,))
-            for axis_name, k in zip(rot_order, rot_cols):
-                axis = np.zeros(3)
-                axis["XYZ".index(axis_name)] = 1.0
-                q = rot.multiply(q, rot.from_axis_angle(axis, np.deg2rad(block[:, k])))
-            quats[:, j] = q
+                translations[:, j, POSITION_CHANNELS.index(c)] = data[:, col + k]
+                any_position = any_position or j > 0
+            else:
+                rot_cols.append(col + k)
+        col += len(chans)
+        order = "".join(c[0] for c in chans if c in ROTATION_CHANNELS)
+        if order:
+            group = by_order.setdefault(order, ([], []))
+            group[0].append(j)
+            group[1].append(rot_cols)
+    for order, (js, cols) in by_order.items():
+        angles = np.zeros((T, len(js), 3))
+        angles[:, :, : len(order)] = data[:, np.array(cols)]  # missing axes: 0 degrees
+        quats[:, js] = rot.from_euler(angles, _complete_order(order))
     return Motion(
         skeleton=skeleton,
         rotations=quats,
@@ -279,68 +336,104 @@ def read_bvh(path: str | os.PathLike) -> Motion:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    if "\x00" in text:
-        raise BVHError("binary data, not a BVH text file", str(p), 1)
     return parse_bvh(text, str(p))
 
 
 # -- writing -----------------------------------------------------------------
-def _writable_channels(chans: Sequence[str], is_root: bool) -> tuple[str, ...]:
-    rot_order = [c for c in chans if c in ROTATION_CHANNELS]
-    if len(rot_order) != 3:
-        pos = [c for c in chans if c in POSITION_CHANNELS]
-        return tuple(pos) + DEFAULT_JOINT_CHANNELS if (pos or not is_root) else DEFAULT_ROOT_CHANNELS
-    return tuple(chans)
+def _writable_channels(chans: Sequence[str], is_root: bool, rotations: np.ndarray) -> tuple[str, ...]:
+    """``chans`` if they can represent ``rotations (T, 4)``, else a layout that can."""
+    for c in chans:
+        if c not in POSITION_CHANNELS + ROTATION_CHANNELS:
+            raise ValueError(f"unknown BVH channel {c!r}")
+    order = "".join(c[0] for c in chans if c in ROTATION_CHANNELS)
+    if len(order) == 3:
+        return tuple(chans)
+    # fewer rotation channels (e.g. none): enough if the other angles are zero
+    if len(rotations) == 0 or np.allclose(
+        rot.to_euler(rotations, _complete_order(order))[:, len(order):], 0.0, rtol=0.0, atol=1e-7
+    ):
+        return tuple(chans)
+    pos = [c for c in chans if c in POSITION_CHANNELS]
+    return tuple(pos) + DEFAULT_JOINT_CHANNELS if (pos or not is_root) else DEFAULT_ROOT_CHANNELS
+
+
+def _check_name(name: str) -> None:
+    if not name or " ".join(name.split()) != name or name in ("{", "}"):
+        raise ValueError(f"joint name {name!r} cannot be written to BVH (empty, or odd whitespace)")
+
+
+def _format_frame_time(fps: float) -> str:
+    ft = 1.0 / fps
+    return f"{ft:.8f}" if ft >= 1e-3 else f"{ft:.10g}"
 
 
 def format_bvh(motion: Motion, channels: Sequence[Sequence[str]] | None = None, precision: int = 6) -> str:
-    """BVH text of ``motion``; channel layout from ``channels``, the motion, or a default."""
+    """BVH text of ``motion``; channel layout from ``channels``, the motion, or a default.
+
+    Position channels are added where the layout has none but the motion
+    moves a joint away from its offset, so that what is written reads back
+    as the same motion (to ``precision`` decimals).
+    """
     sk = motion.skeleton
+    for name in sk.names:
+        _check_name(name)
     if channels is None:
         channels = motion.channels
     if channels is None:
         channels = [DEFAULT_ROOT_CHANNELS] + [DEFAULT_JOINT_CHANNELS] * (sk.n_joints - 1)
-    channels = [_writable_channels(c, j == 0) for j, c in enumerate(channels)]
     if len(channels) != sk.n_joints:
         raise ValueError(f"{len(channels)} channel lists for {sk.n_joints} joints")
+    channels = [_writable_channels(c, j == 0, motion.rotations[:, j]) for j, c in enumerate(channels)]
     if motion.joint_translations is None and any(
         any(c in POSITION_CHANNELS for c in chans) for chans in channels[1:]
     ):
         channels = [channels[0]] + [tuple(c for c in ch if c in ROTATION_CHANNELS) for ch in channels[1:]]
-    if not any(c in POSITION_CHANNELS for c in channels[0]) and not np.allclose(
-        motion.root_translation, sk.offsets[0]
-    ):
-        channels[0] = ("Xposition", "Yposition", "Zposition") + tuple(channels[0])
+    trans = motion.local_translations()
+    if not (np.all(np.isfinite(trans)) and np.all(np.isfinite(motion.rotations))):
+        raise ValueError("cannot write a motion with NaN or infinite values")
+    for j, chans in enumerate(channels):
+        # a joint whose translation leaves its offset on an axis without a channel
+        missing = [a for a, c in enumerate(POSITION_CHANNELS) if c not in chans]
+        if missing and motion.n_frames and not np.allclose(
+            trans[:, j, missing], sk.offsets[j, missing], rtol=0.0, atol=1e-9
+        ):
+            channels[j] = POSITION_CHANNELS + tuple(c for c in chans if c in ROTATION_CHANNELS)
     fmt = f"{{:.{precision}f}}"
     out: list[str] = ["HIERARCHY"]
     children = {j: sk.children(j) for j in range(sk.n_joints)}
 
-    def write_joint(j: int, depth: int) -> None:
+    # depth-first, with an explicit stack (no recursion limit on deep trees)
+    stack: list[tuple[int, int, bool]] = [(0, 0, False)]
+    file_order: list[int] = []  # joints in the order the hierarchy lists them
+    while stack:
+        j, depth, closing = stack.pop()
         ind = "\t" * depth
+        if closing:
+            if not children[j] or sk.names[j] in sk.end_sites:
+                end = sk.end_sites.get(sk.names[j], (0.0, 0.0, 0.0))
+                out.append(f"{ind}\tEnd Site")
+                out.append(f"{ind}\t{{")
+                out.append(f"{ind}\t\tOFFSET " + " ".join(fmt.format(v) for v in end))
+                out.append(f"{ind}\t}}")
+            out.append(f"{ind}}}")
+            continue
+        file_order.append(j)
         kind = "ROOT" if j == 0 else "JOINT"
         out.append(f"{ind}{kind} {sk.names[j]}")
         out.append(f"{ind}{{")
         out.append(f"{ind}\tOFFSET " + " ".join(fmt.format(v) for v in sk.offsets[j]))
         out.append(f"{ind}\tCHANNELS {len(channels[j])} " + " ".join(channels[j]))
-        for c in children[j]:
-            write_joint(c, depth + 1)
-        if not children[j] or sk.names[j] in sk.end_sites:
-            end = sk.end_sites.get(sk.names[j], (0.0, 0.0, 0.0))
-            out.append(f"{ind}\tEnd Site")
-            out.append(f"{ind}\t{{")
-            out.append(f"{ind}\t\tOFFSET " + " ".join(fmt.format(v) for v in end))
-            out.append(f"{ind}\t}}")
-        out.append(f"{ind}}}")
-
-    write_joint(0, 0)
+        stack.append((j, depth, True))
+        stack.extend((c, depth + 1, False) for c in reversed(children[j]))
     out.append("MOTION")
     out.append(f"Frames: {motion.n_frames}")
-    out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
-    trans = motion.local_translations()
+    out.append(f"Frame Time: {_format_frame_time(motion.fps)}")
     cols: list[np.ndarray] = []
-    for j, chans in enumerate(channels):
+    # data columns in the hierarchy's order, which is how a reader assigns them
+    for j in file_order:
+        chans = channels[j]
         order = "".join(c[0] for c in chans if c in ROTATION_CHANNELS)
-        euler = rot.to_euler(motion.rotations[:, j], order) if order else None
+        euler = rot.to_euler(motion.rotations[:, j], _complete_order(order)) if order else None
         k_rot = 0
         for c in chans:
             if c in POSITION_CHANNELS:
@@ -360,7 +453,12 @@ def format_bvh(motion: Motion, channels: Sequence[Sequence[str]] | None = None, 
 def write_bvh(motion: Motion, path: str | os.PathLike, channels: Sequence[Sequence[str]] | None = None) -> None:
     """Write ``motion`` as a BVH file (atomically: a partial file is never left)."""
     p = Path(path)
+    text = format_bvh(motion, channels)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(p.name + ".part")
-    tmp.write_text(format_bvh(motion, channels))
-    os.replace(tmp, p)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, p)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

@@ -241,7 +241,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         return int(args.func(args) or 0)
     except RetargetkitError as e:
-        print(f"error: {e}", file=sys.stderr)
+        message = " ".join(str(e).split("\n"))  # always exactly one line
+        print(f"error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -81,10 +81,18 @@ class Checker:
     def sub(self, key: str, default: Any = ...) -> "Checker":
         return self.child(key, self.get(key, default))
 
+    def _absent_or_null(self, key: str, default: Any) -> bool:
+        """True when ``key`` should take ``default``: it is missing (and a default
+        exists), or it is ``null`` and the default is ``None`` too."""
+        m = self.mapping()
+        if default is ...:
+            return False
+        return key not in m or (m[key] is None and default is None)
+
     def number(self, key: str, default: Any = ..., minimum: float | None = None, maximum: float | None = None) -> float:
-        v = self.get(key, default)
-        if v is default and default is not ...:
-            return v
+        if self._absent_or_null(key, default):
+            return default
+        v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.error(f"expected a number, got {v!r}", join_key(self.key, key))
         if minimum is not None and v < minimum or maximum is not None and v > maximum:
@@ -92,9 +100,9 @@ class Checker:
         return float(v)
 
     def vector(self, key: str, n: int, default: Any = ...) -> list[float]:
-        v = self.get(key, default)
-        if v is default and default is not ...:
-            return v
+        if self._absent_or_null(key, default):
+            return default
+        v = self.get(key)
         if not isinstance(v, Sequence) or isinstance(v, str) or len(v) != n or not all(
             isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
         ):

@@ -42,8 +42,8 @@ class Motion:
             raise ValueError(f"rotations must be (T, {J}, 4), got {r.shape}")
         if t.shape != (r.shape[0], 3):
             raise ValueError(f"root_translation must be ({r.shape[0]}, 3), got {t.shape}")
-        if not self.fps > 0:
-            raise ValueError(f"fps must be positive, got {self.fps}")
+        if not (self.fps > 0 and np.isfinite(self.fps)):
+            raise ValueError(f"fps must be positive and finite, got {self.fps}")
         object.__setattr__(self, "rotations", r)
         object.__setattr__(self, "root_translation", t)
         if self.joint_translations is not None:
@@ -80,7 +80,10 @@ class Motion:
 
     # -- editing -----------------------------------------------------------
     def slice(self, start: int, stop: int | None = None, step: int = 1) -> "Motion":
-        """Frames ``start:stop:step`` (fps divided by ``step``)."""
+        """Frames ``start:stop:step`` (fps divided by ``step``; ``step`` must be positive)."""
+        if step is None or int(step) != step or step < 1:
+            raise ValueError(f"step must be a positive integer, got {step!r}")
+        step = int(step)
         s = slice(start, stop, step)
         jt = None if self.joint_translations is None else self.joint_translations[s]
         return replace(
@@ -94,12 +97,12 @@ class Motion:
     def __getitem__(self, item: slice) -> "Motion":
         if not isinstance(item, slice):
             raise TypeError("index a Motion with a slice; use .rotations for single frames")
-        return self.slice(item.start or 0, item.stop, item.step or 1)
+        return self.slice(0 if item.start is None else item.start, item.stop, 1 if item.step is None else item.step)
 
     def resample(self, fps: float) -> "Motion":
         """The same motion at ``fps``: slerp for rotations, lerp for translations."""
-        if fps <= 0:
-            raise ValueError(f"fps must be positive, got {fps}")
+        if not (fps > 0 and np.isfinite(fps)):
+            raise ValueError(f"fps must be positive and finite, got {fps}")
         if abs(fps - self.fps) < 1e-9 or self.n_frames < 2:
             return replace(self, fps=float(fps))
         t_src = self.times
@@ -123,7 +126,7 @@ class Motion:
         With ``pad`` a clip shorter than ``length`` yields one window padded
         by repeating its last frame; otherwise it yields nothing.
         """
-        stride = stride or length
+        stride = length if stride is None else stride
         if length <= 0 or stride <= 0:
             raise ValueError("length and stride must be positive")
         if self.n_frames < length:
@@ -137,6 +140,8 @@ class Motion:
         """Repeat the last frame until the motion has ``length`` frames."""
         if self.n_frames >= length:
             return self
+        if self.n_frames == 0:
+            raise ValueError("cannot pad a motion with no frames")
         idx = np.concatenate([np.arange(self.n_frames), np.full(length - self.n_frames, self.n_frames - 1)])
         jt = None if self.joint_translations is None else self.joint_translations[idx]
         return replace(self, rotations=self.rotations[idx], root_translation=self.root_translation[idx], joint_translations=jt)

@@ -48,7 +48,8 @@ class HumanProfile:
     def apply(self, skeleton: Skeleton) -> Skeleton:
         """``skeleton`` with this profile's roles; raises if a role's joint is missing."""
         names = set(skeleton.names)
-        missing = sorted({j for j in list(self.roles.values()) + list(self.end_effectors.values()) if j not in names})
+        needed = list(self.roles.values()) + list(self.end_effectors.values()) + list(self.spine_chain)
+        missing = sorted({j for j in needed if j not in names})
         if missing:
             raise ProfileError(f"skeleton does not fit profile {self.name!r}: missing joints {', '.join(missing)}")
         return skeleton.with_roles(self.roles, self.end_effectors, self.spine_chain, self.name)
@@ -63,6 +64,9 @@ def load_profile(path: str | os.PathLike) -> HumanProfile:
     joints = c.get("joints", types=list)
     if not all(isinstance(j, str) for j in joints):
         raise c.error("expected a list of joint names", "joints")
+    dup = sorted({j for j in joints if joints.count(j) > 1})
+    if dup:
+        raise c.error(f"duplicate joint names: {', '.join(dup)}", "joints")
     roles = dict(c.get("roles", types=dict))
     for role, joint in roles.items():
         if role not in BODY_ROLES:
@@ -76,6 +80,9 @@ def load_profile(path: str | os.PathLike) -> HumanProfile:
         if joint not in joints:
             raise c.error(f"joint {joint!r} is not in 'joints'", f"end_effectors.{role}")
     spine = c.get("spine_chain", [], types=list)
+    for k, joint in enumerate(spine):
+        if joint not in joints:
+            raise c.error(f"joint {joint!r} is not in 'joints'", f"spine_chain[{k}]")
     return HumanProfile(
         name=c.get("name", types=str), joints=tuple(joints), roles=roles, end_effectors=ee,
         spine_chain=tuple(spine), units=c.choice("units", ("cm", "m", "mm"), "cm"),

@@ -64,7 +64,9 @@ def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     axis = np.asarray(axis, dtype=np.float64)
     angle = np.asarray(angle, dtype=np.float64)[..., None]
     half = 0.5 * angle
-    return np.concatenate([np.cos(half), np.sin(half) * axis], axis=-1)
+    xyz = np.sin(half) * axis
+    w = np.broadcast_to(np.cos(half), xyz.shape[:-1] + (1,))
+    return np.concatenate([w, xyz], axis=-1)
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
@@ -85,22 +87,22 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
     m = np.asarray(m, dtype=np.float64)
     shape = m.shape[:-2]
     m = m.reshape(-1, 3, 3)
-    q = np.empty((m.shape[0], 4))
-    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    for i in range(m.shape[0]):
-        r = m[i]
-        if tr[i] > 0:
-            s = np.sqrt(tr[i] + 1.0) * 2
-            q[i] = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-        elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-            s = np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-            q[i] = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
-        elif r[1, 1] > r[2, 2]:
-            s = np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-            q[i] = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
-        else:
-            s = np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-            q[i] = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
+    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    tr = m00 + m11 + m22
+    # Shepperd's method: pick the largest of 4w^2, 4x^2, 4y^2, 4z^2 for stability
+    cand = np.stack(
+        [
+            [tr + 1.0, m21 - m12, m02 - m20, m10 - m01],
+            [m21 - m12, 1.0 + m00 - m11 - m22, m01 + m10, m02 + m20],
+            [m02 - m20, m01 + m10, 1.0 + m11 - m00 - m22, m12 + m21],
+            [m10 - m01, m02 + m20, m12 + m21, 1.0 + m22 - m00 - m11],
+        ]
+    )  # (case, component, n); row c is 4 q_c * q
+    diag = np.stack([cand[0, 0], cand[1, 1], cand[2, 2], cand[3, 3]])
+    best = np.argmax(diag, axis=0)
+    q = np.take_along_axis(cand, best[None, None, :], axis=0)[0].T  # (n, 4)
     q = normalize(q)
     q = np.where(q[:, :1] < 0, -q, q)
     return q.reshape(shape + (4,))
@@ -132,11 +134,27 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarr
     return q
 
 
+def _axis_rotation_matrix(axis: int, angle: np.ndarray) -> np.ndarray:
+    """Matrices ``(..., 3, 3)`` of rotations by ``angle`` (rad) about coordinate ``axis``."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.zeros(np.shape(angle) + (3, 3))
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    out[..., axis, axis] = 1.0
+    out[..., i, i] = c
+    out[..., j, j] = c
+    out[..., i, j] = -s
+    out[..., j, i] = s
+    return out
+
+
 def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
     """Intrinsic Euler angles in BVH channel order (inverse of :func:`from_euler`).
 
     Works for the six Tait-Bryan orders (all three axes distinct). The
-    result reproduces the rotation exactly, also at gimbal lock.
+    result reproduces the rotation to machine precision, also at gimbal
+    lock (middle angle +-90 degrees), where the whole remaining rotation is
+    put into the first angle and the last one is (nearly) zero. Angles are
+    in (-180, 180] (first, last) and [-90, 90] (middle).
     """
     order = _check_order(order)
     if len(set(order)) != 3:
@@ -145,16 +163,18 @@ def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
     i, j, k = (_AXES[c] for c in order)
     # sign of the permutation (i, j, k): +1 for cyclic orders
     sign = 1.0 if (j - i) % 3 == 1 else -1.0
-    # R = R_i(a) R_j(b) R_k(c); for cyclic orders m[i, k] = sin(b)
-    sb = np.clip(sign * m[..., i, k], -1.0, 1.0)
-    b = np.arcsin(sb)
-    cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
-    regular = cb > 1e-7
-    a = np.where(regular, np.arctan2(-sign * m[..., j, k], m[..., k, k]), 0.0)
-    c = np.where(regular, np.arctan2(-sign * m[..., i, j], m[..., i, i]), 0.0)
+    # R = R_i(a) R_j(b) R_k(c): row i is (cos b cos c, -s cos b sin c, s sin b) in (i, j, k)
+    cb = np.hypot(m[..., i, i], m[..., i, j])
+    b = np.arctan2(sign * m[..., i, k], cb)
+    regular = cb > 1e-12
+    a_regular = np.arctan2(-sign * m[..., j, k], m[..., k, k])
     # gimbal lock: put all of the remaining rotation into the first angle
     a_lock = np.arctan2(sign * m[..., k, j], m[..., j, j])
-    a = np.where(regular, a, a_lock)
+    a = np.where(regular, a_regular, a_lock)
+    # the last angle from what is left, so that the rotation is reproduced exactly:
+    # R_j(b)^T R_i(a)^T R = R_k(c), whose row j is e_j^T R_k(c)
+    rest = np.swapaxes(_axis_rotation_matrix(i, a), -1, -2) @ m
+    c = np.arctan2(sign * rest[..., j, i], rest[..., j, j])
     out = np.stack([a, b, c], axis=-1)
     return np.rad2deg(out) if degrees else out
 
@@ -195,7 +215,9 @@ def twist_angle(q: np.ndarray, axis: np.ndarray) -> np.ndarray:
     flip = w < 0
     w = np.where(flip, -w, w)
     proj = np.where(flip, -proj, proj)
-    return 2.0 * np.arctan2(proj, w)
+    angle = 2.0 * np.arctan2(proj, w)
+    # w == 0 with proj < 0 gives -pi: the same rotation as pi, which is in range
+    return np.where(angle <= -np.pi, angle + 2.0 * np.pi, angle)
 
 
 def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -216,6 +238,7 @@ def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation angle (rad) of ``conj(a) * b``."""
-    d = np.abs(np.sum(normalize(a) * normalize(b), axis=-1))
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+    """Rotation angle (rad, in [0, pi]) of ``conj(a) * b``."""
+    d = multiply(conjugate(normalize(a)), normalize(b))
+    # atan2 instead of arccos(|w|): accurate for small angles too
+    return 2.0 * np.arctan2(np.linalg.norm(d[..., 1:], axis=-1), np.abs(d[..., 0]))

@@ -61,7 +61,10 @@ class Skeleton:
     def __post_init__(self) -> None:
         names = tuple(self.names)
         parents = tuple(int(p) for p in self.parents)
-        offsets = np.asarray(self.offsets, dtype=np.float64).reshape(len(names), 3)
+        offsets = np.asarray(self.offsets, dtype=np.float64)
+        if offsets.size != 3 * len(names):
+            raise ValueError(f"offsets must be ({len(names)}, 3) for {len(names)} joints, got {offsets.shape}")
+        offsets = offsets.reshape(len(names), 3)
         object.__setattr__(self, "names", names)
         object.__setattr__(self, "parents", parents)
         object.__setattr__(self, "offsets", offsets)
@@ -82,6 +85,9 @@ class Skeleton:
             for role, joint in table.items():
                 if joint not in names:
                     raise ValueError(f"role {role!r} names unknown joint {joint!r}")
+        for joint in self.spine_chain:
+            if joint not in names:
+                raise ValueError(f"spine_chain names unknown joint {joint!r}")
 
     # -- queries -----------------------------------------------------------
     @property
