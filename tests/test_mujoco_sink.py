@@ -145,7 +145,7 @@ def test_physics_tracking_metrics(rendered):
     _, _, result = rendered
     m = result.metrics["mujoco"]
     for key in ("tracking_rms_rad", "tracking_max_rad", "per_joint_rms_rad", "command_rate_hz", "sim_timestep",
-                "realtime_factor", "self_collision_frames"):
+                "realtime_factor", "self_collision_frames", "tracking_lag_s", "tracking_rms_at_lag_rad"):
         assert key in m, key
     assert m["command_rate_hz"] == 25.0
     assert m["sim_timestep"] == pytest.approx(0.002)
@@ -154,6 +154,9 @@ def test_physics_tracking_metrics(rendered):
     assert m["tracking_max_rad"] >= m["tracking_rms_rad"]
     assert m["realtime_factor"] > 1.0
     assert m["self_collision_frames"] == 0
+    # the servos (kv / kp = 0.1 s) lag: the motion is followed closely once the lag is allowed for
+    assert 0.05 <= m["tracking_lag_s"] <= 0.25
+    assert m["tracking_rms_at_lag_rad"] < 0.5 * m["tracking_rms_rad"]
 
 
 def test_physics_is_fast_for_a_long_clip(robot):

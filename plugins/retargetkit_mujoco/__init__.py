@@ -8,8 +8,19 @@ Pipeline use::
         mode: both                  # kinematic video + physics tracking metrics
         command_rate: 25            # Hz, commands held between samples
 
-Rendering is headless (``MUJOCO_GL=egl`` unless set; OSMesa is tried when
-EGL fails). The mujoco module is imported only when the sink is built.
+Per result it adds ``result.metrics["mujoco"]``: ``self_collision_frames``
+(frames of the trajectory where two robot bodies touch; floor and world
+excluded) and ``self_collision_pairs``; with physics (``mode: physics`` or
+``both``) ``tracking_rms_rad``, ``tracking_max_rad``, ``per_joint_rms_rad``
+(actual joint positions at each command time minus that command; the
+servos follow commands held at ``command_rate``), ``tracking_lag_s`` and
+``tracking_rms_at_lag_rad`` (the best-fit servo delay and the error left at
+it), ``command_rate_hz``, ``sim_timestep`` and ``realtime_factor``; with a
+video ``render_s_per_frame``.
+
+Rendering is headless (``MUJOCO_GL=egl`` unless set; OSMesa when only its
+library is installed). The mujoco module is imported only when the sink is
+built. ``send()`` keeps one live simulation per retargeter.
 """
 
 from __future__ import annotations

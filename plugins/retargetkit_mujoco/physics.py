@@ -46,7 +46,10 @@ def track(rm: RobotModel, traj: JointTrajectory, command_rate: float) -> tuple[d
     the model's timestep; each command is held until the next one. The
     actual joint positions are recorded at every command time (just before
     the new command is applied) and compared with that command, so the
-    error includes the servo's lag behind the held commands.
+    error includes the servo's lag behind the held commands; the best-fit
+    lag and the rms that remains at it are reported too.
+
+    Returns ``(metrics, command_times, actual_positions)``.
     """
     m = rm.model
     d = mujoco.MjData(m)
@@ -83,12 +86,15 @@ def track(rm: RobotModel, traj: JointTrajectory, command_rate: float) -> tuple[d
         err = np.zeros((0, len(cols)))
     else:
         err = actual[1:, cols] - commands[1:, cols]
+    lag, lag_rms = _best_lag(traj, cmd_times, actual, cols) if err.size else (0.0, 0.0)
     per_joint = {traj.joint_names[c]: float(np.sqrt(np.mean(err[:, i] ** 2))) if len(err) else 0.0
                  for i, c in enumerate(cols)}
     out = {
         "tracking_rms_rad": float(np.sqrt(np.mean(err ** 2))) if err.size else 0.0,
         "tracking_max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
         "per_joint_rms_rad": per_joint,
+        "tracking_lag_s": lag,
+        "tracking_rms_at_lag_rad": lag_rms,
         "command_rate_hz": float(command_rate),
         "sim_timestep": dt,
         "sim_steps_per_command": steps,
@@ -99,6 +105,24 @@ def track(rm: RobotModel, traj: JointTrajectory, command_rate: float) -> tuple[d
     if unstable:
         out["unstable"] = True
     return out, cmd_times, actual
+
+
+def _best_lag(traj: JointTrajectory, cmd_times: np.ndarray, actual: np.ndarray, cols: np.ndarray,
+              max_lag: float = 0.5, step: float = 0.005) -> tuple[float, float]:
+    """The delay (s) that best explains the actual motion as the commanded one, and the rms left at it.
+
+    Position servos lag (about kv / kp for overdamped gains) and the held
+    commands add half a period; a small rms at the best lag means the
+    robot follows the shape of the motion, only late.
+    """
+    best = (0.0, float("inf"))
+    a = actual[1:, cols]
+    for lag in np.arange(0.0, max_lag + 1e-9, step):
+        ref = interpolate(traj, cmd_times[1:] - lag)[:, cols]
+        rms = float(np.sqrt(np.mean((a - ref) ** 2)))
+        if rms < best[1]:
+            best = (float(lag), rms)
+    return best
 
 
 class LiveSim:

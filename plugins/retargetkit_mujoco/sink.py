@@ -97,7 +97,7 @@ class MujocoSink(RobotSink):
         coll = self_collisions(rm, data, qpos_adr, traj.q)
         metrics["self_collision_frames"] = coll.frames
         metrics["self_collision_pairs"] = dict(sorted(coll.pairs.items(), key=lambda kv: -kv[1]))
-        metrics["frames"] = coll.total_frames
+        metrics["trajectory_frames"] = coll.total_frames
         self.timings["collisions_s"] = time.perf_counter() - t
 
         shown = traj
