@@ -282,8 +282,12 @@ class Discriminators(nn.Module):
         self.human = Discriminator(h_human, n_layers, kernel, window)
         self.robot = Discriminator(h_robot, n_layers, kernel, window)
 
-    def forward(self, name: str, x):
+    def score(self, name: str, x):
         return (self.human if name == "human" else self.robot)(x)
+
+    def forward(self, real_h, fake_h, real_r, fake_r):
+        """One call per D step (DDP-friendly): scores of real and fake inputs of both domains."""
+        return self.human(real_h), self.human(fake_h), self.robot(real_r), self.robot(fake_r)
 
 
 def count_parameters(module: nn.Module, effective: bool = False) -> int:

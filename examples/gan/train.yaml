@@ -1,0 +1,48 @@
+# Train the GAN retargeter (human upper body <-> Torobo). Usage:
+#   retargetkit robot-data examples/gan/robot_data.yaml     # once: the robot motion set
+#   retargetkit train examples/gan/train.yaml [--resume] [--set train.steps=1000]
+# Paths are relative to the current directory (the repository root), or to this file.
+# The paper's weights plus the limb-relative end-effector term (docs/gan.md).
+name: torobo_bandai2
+run_dir: runs/gan/torobo_bandai2
+robot: torobo
+human:
+  dir: ../shared/data/human/bandai2
+  profile: bandai
+  split: null            # default: plugins/retargetkit_gan/splits/bandai2.json
+robot_data: runs/robot_data/torobo
+cache_dir: runs/cache
+model:
+  window: 64
+  kernel: 15
+  pools: [pair, pair, collapse]
+  root: none             # fixed-base robot: no root channels
+  fps: 30.0
+loss:
+  rec1: 5.0
+  rec2: 2000.0
+  rec3: 1000.0
+  ltc: 5.0
+  adv: 3.5
+  ee: 225.0
+  limb: 200.0            # limb-relative end-effector position consistency (not in the paper)
+  ee_velocity: per_frame # displacement per frame ...
+  ee_normalise: chain    # ... divided by each end effector's limb length
+train:
+  steps: 200000
+  batch: 32              # windows per domain
+  lr: 2.0e-4
+  betas: [0.9, 0.999]
+  seed: 0
+  reverse_p: 0.5
+  history: 50
+  threads: 2
+  device: auto
+validate:
+  every: 500
+  clips: 20
+checkpoint:
+  every: 1000
+  keep: 3
+log:
+  every: 25

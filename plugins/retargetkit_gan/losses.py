@@ -1,0 +1,112 @@
+"""The paper's losses (Yagi et al., eq. 1-6) plus the limb-relative end-effector term.
+
+Every term is a mean over its elements (as torch's ``MSELoss``/``L1Loss``);
+the YAML weights are the final multipliers, with none of SAN's hidden
+factors. Positions are metres, root at the origin.
+
+=========  ======================================================================
+rec1       MSE of normalised features, x_hh vs x_h and x_rr vs x_r
+rec2       MSE of FK positions / height, same pairs (height: root->head chain)
+rec3       MSE of (f_r(x_rr) - f(x_rr)) / height, robot only (``rec3_on_retargeted``
+           adds x_hr)
+ltc        L1 of E_r(x_hr) vs E_h(x_h) and E_h(x_rh) vs E_r(x_r)
+adv        LSGAN: MSE of D_r(x_hr) to 1 and D_h(x_rh) to 1 (D: 0.5 (real-1)^2 + 0.5 fake^2)
+ee         MSE of end-effector velocities, x_hr vs x_h and x_rh vs x_r; ``ee_velocity``
+           ``per_frame`` (displacement per frame) or ``per_second`` (/ dt, the
+           paper's literal form); ``ee_normalise`` ``chain`` (each end effector
+           by its own limb length) or ``height`` (one height per domain)
+limb       MSE of each end effector relative to its limb base, divided by the limb
+           length, x_hr vs x_h and x_rh vs x_r (the feasibility probe's "Run B" term)
+=========  ======================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import torch
+import torch.nn.functional as F
+
+PAPER_WEIGHTS = {"rec1": 5.0, "rec2": 2000.0, "rec3": 1000.0, "ltc": 5.0, "adv": 3.5, "ee": 225.0}
+
+
+@dataclass
+class LossConfig:
+    rec1: float = 5.0
+    rec2: float = 2000.0
+    rec3: float = 1000.0
+    ltc: float = 5.0
+    adv: float = 3.5
+    ee: float = 225.0
+    limb: float = 200.0
+    ee_velocity: str = "per_frame"
+    ee_normalise: str = "chain"
+    rec3_on_retargeted: bool = False
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def weight_terms(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb")}
+
+
+class EndEffectorTable:
+    """Index tensors of a domain's end effectors, bases and lengths."""
+
+    def __init__(self, domain, device):
+        self.joint = torch.tensor([e.joint for e in domain.end_effectors], device=device)
+        self.base = torch.tensor([e.base for e in domain.end_effectors], device=device)
+        self.length = torch.tensor([e.length for e in domain.end_effectors], device=device, dtype=torch.float32)
+        self.height = float(domain.height)
+
+    def limb_relative(self, pos):
+        """``(B, T, 3 ee, 3)`` end effector minus limb base, / limb length."""
+        return (pos[:, :, self.joint] - pos[:, :, self.base]) / self.length[:, None]
+
+    def velocity(self, pos, cfg: LossConfig, fps: float):
+        p = pos[:, :, self.joint]
+        v = p[:, 1:] - p[:, :-1]
+        if cfg.ee_velocity == "per_second":
+            v = v * fps
+        if cfg.ee_normalise == "chain":
+            return v / self.length[:, None]
+        return v / self.height
+
+
+def lsgan(pred, target: float):
+    return F.mse_loss(pred, torch.full_like(pred, target))
+
+
+def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float) -> dict[str, torch.Tensor]:
+    """Every weighted G term and the total.
+
+    ``x``: normalised inputs ``{"h", "r"}``; ``out``: the generators' outputs;
+    ``pos``: FK positions ``{"h", "r", "hh", "rr", "hr", "rh", "rr_proj", "hr_proj"}``;
+    ``ee``: :class:`EndEffectorTable` per domain ``{"h", "r"}``; ``d_scores``:
+    discriminator outputs on the fakes ``{"hr", "rh"}``.
+    """
+    H = {"h": ee["h"].height, "r": ee["r"].height}
+    t: dict[str, torch.Tensor] = {}
+    t["rec1"] = F.mse_loss(out["hh"], x["h"]) + F.mse_loss(out["rr"], x["r"])
+    t["rec2"] = F.mse_loss(pos["hh"] / H["h"], pos["h"] / H["h"]) + F.mse_loss(pos["rr"] / H["r"], pos["r"] / H["r"])
+    rec3 = F.mse_loss(pos["rr_proj"] / H["r"], pos["rr"] / H["r"])
+    if cfg.rec3_on_retargeted and "hr_proj" in pos:
+        rec3 = rec3 + F.mse_loss(pos["hr_proj"] / H["r"], pos["hr"] / H["r"])
+    t["rec3"] = rec3
+    t["ltc"] = F.l1_loss(out["z_hr"], out["z_h"]) + F.l1_loss(out["z_rh"], out["z_r"])
+    t["adv"] = lsgan(d_scores["hr"], 1.0) + lsgan(d_scores["rh"], 1.0)
+    t["ee"] = (F.mse_loss(ee["r"].velocity(pos["hr"], cfg, fps), ee["h"].velocity(pos["h"], cfg, fps))
+               + F.mse_loss(ee["h"].velocity(pos["rh"], cfg, fps), ee["r"].velocity(pos["r"], cfg, fps)))
+    if cfg.limb > 0:
+        t["limb"] = (F.mse_loss(ee["r"].limb_relative(pos["hr"]), ee["h"].limb_relative(pos["h"]))
+                     + F.mse_loss(ee["h"].limb_relative(pos["rh"]), ee["r"].limb_relative(pos["r"])))
+    else:
+        t["limb"] = torch.zeros((), device=t["rec1"].device)
+    w = cfg.weight_terms()
+    t["total"] = sum(w[k] * t[k] for k in w)
+    return t
+
+
+def discriminator_loss(real, fake):
+    return 0.5 * (lsgan(real, 1.0) + lsgan(fake, 0.0))

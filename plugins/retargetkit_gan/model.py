@@ -1,0 +1,165 @@
+"""Everything derived from (robot, human upper body, model settings): domains, FK, networks, statistics.
+
+Shared by the trainer and the retargeter so that both build exactly the
+same network from a checkpoint's metadata.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from retargetkit.errors import CheckpointError, ConfigError
+
+from .angles import JointMap
+from .checkpoint import skeleton_hash
+from .domain import Kinematics, make_domain, slot_positions
+from .losses import EndEffectorTable
+from .network import Discriminators, Generators
+from .topology import check_common_primal
+
+
+@dataclass
+class ModelConfig:
+    window: int = 64
+    kernel: int = 15
+    pools: tuple[str, ...] = ("pair", "pair", "collapse")
+    static_scale: float = 1.0
+    root: str = "none"  # none | window (human root channels; the fixed-base robot has none)
+    fps: float = 30.0
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any] | None) -> "ModelConfig":
+        m = dict(m or {})
+        unknown = set(m) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ConfigError(f"unknown model keys {sorted(unknown)} (allowed: {', '.join(cls.__dataclass_fields__)})")
+        if "pools" in m:
+            m["pools"] = tuple(m["pools"])
+        cfg = cls(**m)
+        if cfg.root not in ("none", "window"):
+            raise ConfigError(f"model.root must be none or window, got {cfg.root!r}")
+        if cfg.window % (2 ** len(cfg.pools)) != 0:
+            raise ConfigError(f"model.window {cfg.window} must be divisible by 2^{len(cfg.pools)}")
+        return cfg
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["pools"] = list(self.pools)
+        return d
+
+
+class GANSetup:
+    def __init__(self, robot, upper, cfg: ModelConfig, device="cpu", with_discriminators: bool = True):
+        self.robot = robot
+        self.upper = upper
+        self.cfg = cfg
+        self.device = torch.device(device)
+        inter = robot.intermediate
+        self.dom_h = make_domain("human", upper.skeleton, cfg.pools, root_mode=cfg.root, real_joints=upper.real_joints)
+        self.dom_r = make_domain("robot", inter.skeleton, cfg.pools, axes=inter.axis)
+        check_common_primal(self.dom_h.hierarchy, self.dom_r.hierarchy)
+        n_layers = len(cfg.pools)
+        self.G = Generators(self.dom_h.hierarchy, self.dom_r.hierarchy, n_layers, cfg.kernel, cfg.static_scale).to(self.device)
+        self.D = (Discriminators(self.dom_h.hierarchy, self.dom_r.hierarchy, n_layers, cfg.kernel, cfg.window).to(self.device)
+                  if with_discriminators else None)
+        self.kin = {"h": Kinematics(self.dom_h).to(self.device), "r": Kinematics(self.dom_r).to(self.device)}
+        self.ee = {"h": EndEffectorTable(self.dom_h, self.device), "r": EndEffectorTable(self.dom_r, self.device)}
+        self.jmap = JointMap(robot, self.dom_r)
+        f = lambda a: torch.tensor(a, dtype=torch.float32, device=self.device)[None]
+        self.offsets = {"h": f(self.dom_h.static_input()), "r": f(self.dom_r.static_input())}
+        self.stats: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    # -- statistics ------------------------------------------------------------------
+    def set_stats(self, key: str, mean, std) -> None:
+        t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=self.device)
+        self.stats[key] = (t(mean), t(std))
+
+    def normalise(self, key: str, x):
+        m, s = self.stats[key]
+        return (x - m[:, None]) / s[:, None]
+
+    def denormalise(self, key: str, x):
+        m, s = self.stats[key]
+        return x * s[:, None] + m[:, None]
+
+    def statics(self, key: str, batch: int):
+        return self.G.statics("human" if key == "h" else "robot", self.offsets[key].expand(batch, -1))
+
+    # -- kinematics --------------------------------------------------------------------
+    def positions(self, key: str, x_norm, project: bool = False):
+        return self.kin[key](self.denormalise(key, x_norm), project=project)
+
+    def slot_positions(self, key: str, pos):
+        return slot_positions(self.dom_h if key == "h" else self.dom_r, pos)
+
+    # -- inference ---------------------------------------------------------------------
+    def human_to_robot(self, x_h):
+        """Normalised human windows -> normalised robot windows (raw decoder output)."""
+        B = x_h.shape[0]
+        z = self.G.human.encoder(x_h, self.statics("h", B))
+        return self.G.robot.decoder(z, self.statics("r", B))
+
+    def robot_to_human(self, x_r):
+        B = x_r.shape[0]
+        z = self.G.robot.encoder(x_r, self.statics("r", B))
+        return self.G.human.decoder(z, self.statics("h", B))
+
+    def feasible_robot(self, x_r):
+        """What the robot would execute: twist angles, into the range, clamped; back to normalised features.
+
+        Returns ``(x_r_feasible, angles (B, T, n), fraction of joint-frames beyond the limits before clamping)``.
+        """
+        kin = self.kin["r"]
+        q, _ = kin.quats(self.denormalise("r", x_r))
+        raw = self.jmap.torch_angles_unclamped(q)
+        lo = torch.as_tensor(self.jmap.lo, dtype=raw.dtype, device=raw.device)
+        hi = torch.as_tensor(self.jmap.hi, dtype=raw.dtype, device=raw.device)
+        beyond = ((raw < lo - 1e-6) | (raw > hi + 1e-6)).float().mean()
+        ang = torch.minimum(torch.maximum(raw, lo), hi)
+        eq = self.jmap.torch_edge_quats(ang, kin.E)  # (B, T, E, 4)
+        B, T = eq.shape[:2]
+        feat = torch.cat([eq, eq.new_zeros(B, T, 1, 4)], dim=2).reshape(B, T, -1).permute(0, 2, 1)
+        return self.normalise("r", feat), ang, beyond
+
+    # -- identity ----------------------------------------------------------------------
+    def identity_meta(self) -> dict:
+        inter = self.robot.intermediate
+        hs = self.upper.skeleton
+        return {
+            "robot": self.robot.name,
+            "robot_joint_names": list(self.robot.joint_names),
+            "robot_skeleton": {
+                "names": list(inter.skeleton.names),
+                "hash": skeleton_hash(inter.skeleton, inter.axis, inter.robot_joint),
+            },
+            "human_skeleton": {
+                "names": list(hs.names),
+                "hash": skeleton_hash(hs),
+                "profile": hs.profile,
+                "units": hs.units,
+                "roles": dict(hs.roles),
+                "end_effectors": dict(hs.end_effectors),
+                "upper_body": self.upper.metadata(),
+            },
+            "model": self.cfg.to_dict(),
+        }
+
+
+def check_identity(meta: Mapping, robot, path: str = "") -> None:
+    """Refuse a checkpoint made for another robot or robot skeleton (:class:`CheckpointError`)."""
+    inter = robot.intermediate
+    if meta.get("robot") != robot.name:
+        raise CheckpointError(f"{path}: checkpoint is for robot {meta.get('robot')!r}, not {robot.name!r}")
+    want = skeleton_hash(inter.skeleton, inter.axis, inter.robot_joint)
+    got = meta.get("robot_skeleton", {}).get("hash")
+    if got != want:
+        raise CheckpointError(
+            f"{path}: checkpoint was trained on another intermediate skeleton of {robot.name!r} "
+            f"(hash {got}, this bundle {want}); retrain or use the matching bundle"
+        )
+    if list(meta.get("robot_joint_names", [])) != list(robot.joint_names):
+        raise CheckpointError(f"{path}: checkpoint's robot joints differ from bundle {robot.name!r}")

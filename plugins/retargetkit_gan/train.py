@@ -1,0 +1,546 @@
+"""Training: ``retargetkit train CONFIG.yaml [--resume]`` (see ``examples/gan/train.yaml``).
+
+One step: sample a batch of windows per domain, run every translation
+(:meth:`Generators.forward`), the G step with the discriminators frozen, then
+the D step on detached fakes from a history pool. Periodic validation on
+held-out clips: the cycle error h -> r -> h in mm at the human's scale (mean
+over the human's real non-root joints, root at the origin) with the robot
+motion made feasible in between (twist angles, clamped to the limits), the
+human autoencoding error, the limb-relative end-effector disagreement between
+the human and its robot motion (cm at the human's scale) and the fraction of
+joint-frames beyond the limits before clamping.
+
+Outputs in the run folder: ``train.csv`` (losses), ``val.csv``, ``losses.png``,
+``checkpoints/last.safetensors`` (+ numbered ones, + ``.json`` metadata),
+``model.safetensors`` (inference copy of the last) and ``best.safetensors``
+(lowest validation cycle error). Deterministic for a fixed seed on one device.
+
+Multi-process: :class:`Trainer` keeps its modules in ``self.G`` / ``self.D``
+and calls each once per step (G: one forward; D step: one forward), so both
+can be wrapped with ``DistributedDataParallel`` (per-rank seeds, rank 0 logs
+and saves); a torchrun launcher is a later step.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+
+from retargetkit.config import Checker, load_yaml
+from retargetkit.errors import CheckpointError, ConfigError
+
+from . import checkpoint as ckpt
+from .data import (WindowSet, human_clip_features, load_arrays, load_split, robot_clip_features, save_arrays,
+                   validation_subset, window_signs)
+from .losses import LossConfig, discriminator_loss, generator_losses, lsgan
+from .model import GANSetup, ModelConfig, check_identity
+
+DEFAULT_SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
+
+DEFAULTS: dict[str, Any] = {
+    "name": "gan",
+    "run_dir": None,
+    "robot": "torobo",
+    "human": {"dir": "../shared/data/human/bandai2", "profile": "bandai", "split": None, "max_clips": None},
+    "robot_data": "runs/robot_data/torobo",
+    "cache_dir": "runs/cache",
+    "model": {},
+    "loss": {},
+    "train": {"steps": 100000, "batch": 32, "lr": 2e-4, "betas": [0.9, 0.999], "seed": 0, "reverse_p": 0.5,
+              "history": 50, "threads": 2, "device": "auto", "max_minutes": None},
+    "validate": {"every": 500, "clips": 20},
+    "checkpoint": {"every": 1000, "keep": 3},
+    "log": {"every": 25},
+}
+
+
+def _merge(base: dict, over: Mapping) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _apply_override(cfg: dict, item: str) -> None:
+    import yaml
+
+    if "=" not in item:
+        raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+    key, value = item.split("=", 1)
+    parts = key.split(".")
+    d = cfg
+    for p in parts[:-1]:
+        d = d.setdefault(p, {})
+    d[parts[-1]] = yaml.safe_load(value)
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
+    data = load_yaml(path) or {}
+    c = Checker(data, str(path))
+    c.mapping()
+    c.only(tuple(DEFAULTS))
+    cfg = _merge(DEFAULTS, data)
+    for item in overrides:
+        _apply_override(cfg, item)
+    for section in ("human", "train", "validate", "checkpoint", "log"):
+        extra = set(cfg[section]) - set(DEFAULTS[section])
+        if extra:
+            raise ConfigError(f"unknown keys {sorted(extra)} (allowed: {', '.join(DEFAULTS[section])})", str(path), section)
+    bad = set(cfg["loss"]) - set(LossConfig.keys())
+    if bad:
+        raise ConfigError(f"unknown keys {sorted(bad)} (allowed: {', '.join(LossConfig.keys())})", str(path), "loss")
+    ModelConfig.from_mapping(cfg["model"])
+    if cfg["run_dir"] is None:
+        cfg["run_dir"] = f"runs/{cfg['name']}"
+    cfg["_config_path"] = str(path)
+    return cfg
+
+
+def _resolve(p: str | None, base: Path) -> Path | None:
+    if p is None:
+        return None
+    q = Path(p).expanduser()
+    if q.is_absolute() or q.exists():
+        return q
+    alt = base / q
+    return alt if alt.exists() else q
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def window_root(x: torch.Tensor, n_slots: int, root_mode: str) -> torch.Tensor:
+    """``root: window``: make the global slot's horizontal position relative to the window's first frame."""
+    if root_mode != "window":
+        return x
+    g = slice(4 * (n_slots - 1), 4 * (n_slots - 1) + 3)
+    x = x.clone()
+    x[:, g] = x[:, g] - x[:, g][:, :, :1] * torch.tensor([1.0, 0.0, 1.0], device=x.device)[:, None]
+    return x
+
+
+class HistoryPool:
+    """CycleGAN's fake pool: half of each returned batch comes from the last ``size`` fakes."""
+
+    def __init__(self, size: int, rng: np.random.Generator):
+        self.size = size
+        self.rng = rng
+        self.items: list[torch.Tensor] = []
+
+    def query(self, x: torch.Tensor) -> torch.Tensor:
+        if self.size <= 0:
+            return x
+        out = []
+        for item in x:
+            if len(self.items) < self.size:
+                self.items.append(item.clone())
+                out.append(item)
+            elif self.rng.random() < 0.5:
+                i = int(self.rng.integers(0, self.size))
+                out.append(self.items[i].clone())
+                self.items[i] = item.clone()
+            else:
+                out.append(item)
+        return torch.stack(out)
+
+
+class Trainer:
+    def __init__(self, cfg: dict, resume: bool = False, progress: bool = True, rank: int = 0, world: int = 1,
+                 datasets: Mapping[str, Any] | None = None):
+        from retargetkit.robot import get_robot
+
+        self.cfg = cfg
+        self.rank, self.world = rank, world
+        self.progress = progress
+        self.base = Path(cfg.get("_config_path", ".")).parent
+        self.run_dir = Path(cfg["run_dir"])
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        tc = cfg["train"]
+        if tc.get("threads"):
+            torch.set_num_threads(int(tc["threads"]))
+        self.device = pick_device(tc["device"])
+        seed = int(tc["seed"]) + rank
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.model_cfg = ModelConfig.from_mapping(cfg["model"])
+        self.loss_cfg = LossConfig(**cfg["loss"])
+        self.robot = get_robot(cfg["robot"])
+        self.step = 0
+        last = self.run_dir / "checkpoints" / "last.safetensors"
+        state = None
+        if resume:
+            if not last.is_file():
+                raise CheckpointError(f"{last}: nothing to resume (no checkpoint in {self.run_dir})")
+            state = ckpt.load(last, self.device)
+        if datasets is not None:
+            self.upper = datasets["upper"]
+            human_sets = datasets
+        else:
+            self.upper, human_sets = self._load_data(state)
+        self.setup = GANSetup(self.robot, self.upper, self.model_cfg, self.device)
+        s = self.setup
+        self.human_train: WindowSet = human_sets["human_train"]
+        self.robot_train: WindowSet = human_sets["robot_train"]
+        self.val_clips: list[tuple[str, np.ndarray]] = human_sets["val"]
+        if not len(self.human_train) or not len(self.robot_train):
+            raise ConfigError(f"no training windows (human {len(self.human_train)}, robot {len(self.robot_train)})")
+        if state is None:
+            s.set_stats("h", *self.human_train.stats())
+            s.set_stats("r", *self.robot_train.stats())
+        self.G, self.D = s.G, s.D
+        self.opt_g = torch.optim.Adam(self.G.parameters(), lr=tc["lr"], betas=tuple(tc["betas"]))
+        self.opt_d = torch.optim.Adam(self.D.parameters(), lr=tc["lr"], betas=tuple(tc["betas"]))
+        self.pools = {"h": HistoryPool(int(tc["history"]), self.rng), "r": HistoryPool(int(tc["history"]), self.rng)}
+        self.best = math.inf
+        if state is not None:
+            self._restore(*state, str(last))
+
+    # -- data --------------------------------------------------------------------------
+    def _load_data(self, state):
+        from retargetkit.bvh import read_bvh
+        from retargetkit.profiles import with_profile
+
+        from .human import build_upper_body
+        from .robot_data import load_robot_clips
+
+        hc = self.cfg["human"]
+        split = load_split(_resolve(hc["split"], self.base) if hc["split"] else DEFAULT_SPLIT)
+        hdir = _resolve(hc["dir"], self.base)
+        if not hdir.is_dir():
+            raise ConfigError(f"human clip folder {hdir} not found", self.cfg.get("_config_path"), "human.dir")
+        train_names = split["human_train"]
+        if hc.get("max_clips"):
+            train_names = validation_subset(train_names, int(hc["max_clips"]))
+        val_names = validation_subset(split["eval"], int(self.cfg["validate"]["clips"]))
+        ref = read_bvh(str(hdir / split["human_train"][0]))
+        ref = ref.with_skeleton(with_profile(ref.skeleton, hc["profile"]))
+        if state is not None:
+            rest = np.array(state[1]["human_skeleton"]["upper_body"]["rest_rotations"])
+            upper = build_upper_body(ref.skeleton, rest_rotations=rest)
+        else:
+            upper = build_upper_body(ref.skeleton, ref)
+        from .domain import make_domain
+
+        dom_h = make_domain("human", upper.skeleton, self.model_cfg.pools, root_mode=self.model_cfg.root)
+        key = hashlib.sha256(json.dumps([sorted(train_names), sorted(val_names), upper.metadata(),
+                                         self.model_cfg.root, self.model_cfg.fps]).encode()).hexdigest()[:12]
+        cache = _resolve(self.cfg["cache_dir"], self.base) / f"gan_human_{key}.npz"
+        if cache.is_file():
+            arr = load_arrays(cache)
+            names = list(arr["names"])
+            feats = [arr[f"clip_{i}"] for i in range(len(names))]
+        else:
+            names = list(train_names) + list(val_names)
+            feats = []
+            from tqdm import tqdm
+
+            for n in tqdm(names, desc="reading human clips", disable=not self.progress, mininterval=5):
+                feats.append(human_clip_features(hdir / n, upper, dom_h, hc["profile"], self.model_cfg.fps).astype(np.float32))
+            if self.rank == 0:
+                save_arrays(cache, names=np.array(names), **{f"clip_{i}": f for i, f in enumerate(feats)})
+        by_name = dict(zip(names, feats))
+        W = self.model_cfg.window
+        S = dom_h.n_slots
+        human_train = WindowSet.from_clips([by_name[n] for n in train_names], train_names, W, S, True)
+        val = [(n, by_name[n]) for n in val_names]
+        rdir = _resolve(self.cfg["robot_data"], self.base)
+        clips, rnames = load_robot_clips(rdir, self.robot)
+        if not clips:
+            raise ConfigError(f"no robot clips (*/*/joints.csv) under {rdir}; run 'retargetkit robot-data' first",
+                              self.cfg.get("_config_path"), "robot_data")
+        dom_r = make_domain("robot", self.robot.intermediate.skeleton, self.model_cfg.pools, axes=self.robot.intermediate.axis)
+        rfeats = [robot_clip_features(q, self.robot.joint_names, self.robot, dom_r).astype(np.float32) for q in clips]
+        robot_train = WindowSet.from_clips(rfeats, rnames, W, dom_r.n_slots, False)
+        return upper, {"human_train": human_train, "robot_train": robot_train, "val": val}
+
+    def _batch(self, ws: WindowSet, key: str, B: int):
+        x = torch.from_numpy(ws.sample(self.rng, B, float(self.cfg["train"]["reverse_p"]))).to(self.device)
+        if key == "h":
+            x = window_root(x, ws.n_slots, self.model_cfg.root)
+        return self.setup.normalise(key, x)
+
+    # -- one step ----------------------------------------------------------------------
+    def train_step(self) -> dict[str, float]:
+        s = self.setup
+        B = int(self.cfg["train"]["batch"])
+        x = {"h": self._batch(self.human_train, "h", B), "r": self._batch(self.robot_train, "r", B)}
+        out = self.G(x["h"], x["r"], s.offsets["h"].expand(B, -1), s.offsets["r"].expand(B, -1))
+        with torch.no_grad():
+            pos = {"h": s.positions("h", x["h"]), "r": s.positions("r", x["r"])}
+        pos["hh"] = s.positions("h", out["hh"])
+        pos["rh"] = s.positions("h", out["rh"])
+        pos["rr"] = s.positions("r", out["rr"])
+        pos["hr"] = s.positions("r", out["hr"])
+        pos["rr_proj"] = s.positions("r", out["rr"], project=True)
+        if self.loss_cfg.rec3_on_retargeted:
+            pos["hr_proj"] = s.positions("r", out["hr"], project=True)
+        fake = {"hr": s.slot_positions("r", pos["hr"]), "rh": s.slot_positions("h", pos["rh"])}
+        D = self.D.module if hasattr(self.D, "module") else self.D
+        for p in D.parameters():
+            p.requires_grad_(False)
+        scores = {"hr": D.score("robot", fake["hr"]), "rh": D.score("human", fake["rh"])}
+        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps)
+        self.opt_g.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        self.opt_g.step()
+        for p in D.parameters():
+            p.requires_grad_(True)
+        real_h, real_r = s.slot_positions("h", pos["h"]), s.slot_positions("r", pos["r"])
+        fake_h = self.pools["h"].query(fake["rh"].detach())
+        fake_r = self.pools["r"].query(fake["hr"].detach())
+        rh, fh, rr, fr = self.D(real_h, fake_h, real_r, fake_r)
+        ld_h, ld_r = discriminator_loss(rh, fh), discriminator_loss(rr, fr)
+        self.opt_d.zero_grad(set_to_none=True)
+        (ld_h + ld_r).backward()
+        self.opt_d.step()
+        self.step += 1
+        res = {k: float(v.detach()) for k, v in terms.items()}
+        res["d_human"], res["d_robot"] = float(ld_h.detach()), float(ld_r.detach())
+        return res
+
+    # -- validation --------------------------------------------------------------------
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        s = self.setup
+        self.G.eval()
+        W = self.model_cfg.window
+        S = s.dom_h.n_slots
+        wins, valid = [], []
+        for _, f in self.val_clips:
+            T = len(f)
+            for a in range(0, T, W):
+                w = f[a:a + W]
+                n = len(w)
+                if n < W:
+                    w = np.concatenate([w, np.repeat(w[-1:], W - n, 0)])
+                wins.append(window_signs(w, S))
+                valid.append(n)
+        x = torch.from_numpy(np.stack(wins).transpose(0, 2, 1).copy()).to(self.device)
+        x = s.normalise("h", window_root(x, S, self.model_cfg.root))
+        mask = torch.zeros(x.shape[0], W, device=self.device)
+        for i, n in enumerate(valid):
+            mask[i, :n] = 1.0
+        real = torch.tensor([j for j in s.dom_h.real_joints if j != 0], device=self.device)
+        to_mm = 1000.0
+        tot = {"cycle_mm": 0.0, "cycle_raw_mm": 0.0, "ae_mm": 0.0, "limb_cm": 0.0, "beyond": 0.0}
+        nfr = 0.0
+        for b in range(0, x.shape[0], 64):
+            xb, mb = x[b:b + 64], mask[b:b + 64]
+            p_h = s.positions("h", xb)
+            xhr = s.human_to_robot(xb)
+            xhr_f, _, beyond = s.feasible_robot(xhr)
+            p_hrh = s.positions("h", s.robot_to_human(xhr_f))
+            p_hrh_raw = s.positions("h", s.robot_to_human(xhr))
+            B = xb.shape[0]
+            z = s.G.human.encoder(xb, s.statics("h", B))
+            p_hh = s.positions("h", s.G.human.decoder(z, s.statics("h", B)))
+            err = lambda p: ((p[:, :, real] - p_h[:, :, real]).norm(dim=-1).mean(-1) * mb).sum()
+            tot["cycle_mm"] += float(err(p_hrh)) * to_mm
+            tot["cycle_raw_mm"] += float(err(p_hrh_raw)) * to_mm
+            tot["ae_mm"] += float(err(p_hh)) * to_mm
+            p_hr = s.kin["r"](s.denormalise("r", xhr_f))
+            lr_h = s.ee["h"].limb_relative(p_h)
+            lr_r = s.ee["r"].limb_relative(p_hr)
+            d = (lr_r - lr_h).norm(dim=-1) * s.ee["h"].length  # metres at the human's scale
+            tot["limb_cm"] += float((d.mean(-1) * mb).sum()) * 100.0
+            tot["beyond"] += float(beyond) * float(mb.sum())
+            nfr += float(mb.sum())
+        self.G.train()
+        return {k: v / max(nfr, 1.0) for k, v in tot.items()}
+
+    # -- checkpoints -------------------------------------------------------------------
+    def _meta(self) -> dict:
+        s = self.setup
+        meta = s.identity_meta()
+        meta.update({
+            "kind": "training",
+            "step": self.step,
+            "best_cycle_mm": self.best if math.isfinite(self.best) else None,
+            "config": {k: v for k, v in self.cfg.items() if not k.startswith("_")},
+            "loss": asdict(self.loss_cfg),
+            "rng": {"numpy": self.rng.bit_generator.state},
+            "human_windows": len(self.human_train),
+            "robot_windows": len(self.robot_train),
+        })
+        return meta
+
+    def _tensors(self, meta: dict) -> dict[str, torch.Tensor]:
+        s = self.setup
+        t: dict[str, torch.Tensor] = {}
+        G = self.G.module if hasattr(self.G, "module") else self.G
+        D = self.D.module if hasattr(self.D, "module") else self.D
+        t.update(ckpt.module_state("G", G))
+        t.update(ckpt.module_state("D", D))
+        meta["optim_g"] = ckpt._flatten_optimizer("opt_g", self.opt_g, t)
+        meta["optim_d"] = ckpt._flatten_optimizer("opt_d", self.opt_d, t)
+        for k, name in (("h", "human"), ("r", "robot")):
+            m, sd = s.stats[k]
+            t[f"stats.{name}.mean"], t[f"stats.{name}.std"] = m, sd
+        t["rng.torch"] = torch.get_rng_state()
+        return t
+
+    def save(self, final: bool = False) -> Path:
+        if self.rank != 0:
+            return self.run_dir
+        meta = self._meta()
+        tensors = self._tensors(meta)
+        d = self.run_dir / "checkpoints"
+        numbered = d / f"step_{self.step:07d}.safetensors"
+        ckpt.save(numbered, tensors, meta)
+        ckpt.save(d / "last.safetensors", tensors, meta)
+        ckpt.export_model(d / "last.safetensors", self.run_dir / "model.safetensors")
+        keep = int(self.cfg["checkpoint"]["keep"])
+        old = sorted(d.glob("step_*.safetensors"))[:-keep] if keep > 0 else []
+        for p in old:
+            p.unlink(missing_ok=True)
+            p.with_suffix(".json").unlink(missing_ok=True)
+        return numbered
+
+    def _restore(self, tensors, meta, path: str) -> None:
+        check_identity(meta, self.robot, path)
+        s = self.setup
+        ckpt.load_module_state("G", self.G, tensors, path)
+        ckpt.load_module_state("D", self.D, tensors, path)
+        ckpt._unflatten_optimizer("opt_g", tensors, meta["optim_g"], self.opt_g)
+        ckpt._unflatten_optimizer("opt_d", tensors, meta["optim_d"], self.opt_d)
+        s.set_stats("h", tensors["stats.human.mean"].cpu().numpy(), tensors["stats.human.std"].cpu().numpy())
+        s.set_stats("r", tensors["stats.robot.mean"].cpu().numpy(), tensors["stats.robot.std"].cpu().numpy())
+        torch.set_rng_state(tensors["rng.torch"].cpu().to(torch.uint8))
+        self.rng.bit_generator.state = meta["rng"]["numpy"]
+        self.step = int(meta["step"])
+        self.best = meta.get("best_cycle_mm") or math.inf
+
+    # -- loop --------------------------------------------------------------------------
+    def run(self, steps: int | None = None) -> dict:
+        from tqdm import tqdm
+
+        tc = self.cfg["train"]
+        total = int(tc["steps"]) if steps is None else self.step + int(steps)
+        v_every = int(self.cfg["validate"]["every"])
+        c_every = int(self.cfg["checkpoint"]["every"])
+        l_every = int(self.cfg["log"]["every"])
+        max_min = tc.get("max_minutes")
+        B = int(tc["batch"])
+        t_start = time.time()
+        rank0 = self.rank == 0
+        train_csv = self.run_dir / "train.csv"
+        val_csv = self.run_dir / "val.csv"
+        new_file = not train_csv.exists() or self.step == 0
+        f_train = open(train_csv, "w" if new_file else "a", newline="")
+        w_train = csv.writer(f_train)
+        cols = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
+                "d_human", "d_robot"]
+        if new_file:
+            w_train.writerow(cols)
+        vcols = ["step", "wall_s", "cycle_mm", "cycle_raw_mm", "ae_mm", "limb_cm", "beyond"]
+        if not val_csv.exists() or self.step == 0:
+            with open(val_csv, "w", newline="") as f:
+                csv.writer(f).writerow(vcols)
+        interactive = sys.stderr.isatty()
+        bar = tqdm(total=total, initial=self.step, desc="train", disable=not (self.progress and rank0),
+                   mininterval=1 if interactive else 60, dynamic_ncols=True)
+        acc: dict[str, float] = {}
+        n_acc = 0
+        t_log = time.time()
+        last_val = {}
+        wall0 = self._wall_offset()
+        if self.step == 0 and rank0:
+            last_val = self._validate_and_log(val_csv, wall0 + time.time() - t_start)
+        try:
+            while self.step < total:
+                r = self.train_step()
+                for k, v in r.items():
+                    acc[k] = acc.get(k, 0.0) + v
+                n_acc += 1
+                bar.update(1)
+                if self.step % l_every == 0 and rank0:
+                    dt = time.time() - t_log
+                    row = {k: v / n_acc for k, v in acc.items()}
+                    wps = 2 * B * n_acc * self.world / max(dt, 1e-9)
+                    w_train.writerow([self.step, f"{wall0 + time.time() - t_start:.1f}", f"{wps:.1f}"]
+                                     + [f"{row.get(c, float('nan')):.6g}" for c in cols[3:]])
+                    f_train.flush()
+                    bar.set_postfix(loss=f"{row['total']:.3f}", wps=f"{wps:.0f}",
+                                    cycle_mm=f"{last_val.get('cycle_mm', float('nan')):.1f}")
+                    acc, n_acc, t_log = {}, 0, time.time()
+                if self.step % v_every == 0 and rank0:
+                    last_val = self._validate_and_log(val_csv, wall0 + time.time() - t_start)
+                if self.step % c_every == 0:
+                    self.save()
+                if max_min and time.time() - t_start > 60 * float(max_min):
+                    break
+        finally:
+            f_train.close()
+            bar.close()
+        if rank0:
+            self.save()
+            self.plot()
+        return last_val
+
+    def _wall_offset(self) -> float:
+        """Seconds of training already done (for resumed runs), from the last train.csv row."""
+        p = self.run_dir / "train.csv"
+        if self.step == 0 or not p.exists():
+            return 0.0
+        try:
+            rows = list(csv.reader(open(p)))
+            return float(rows[-1][1]) if len(rows) > 1 else 0.0
+        except (ValueError, IndexError, OSError):
+            return 0.0
+
+    def _validate_and_log(self, val_csv: Path, wall: float) -> dict:
+        v = self.validate()
+        with open(val_csv, "a", newline="") as f:
+            csv.writer(f).writerow([self.step, f"{wall:.1f}"] + [f"{v[k]:.6g}" for k in
+                                                                 ("cycle_mm", "cycle_raw_mm", "ae_mm", "limb_cm", "beyond")])
+        if v["cycle_mm"] < self.best:
+            self.best = v["cycle_mm"]
+            if self.step > 0:
+                meta = self._meta()
+                tensors = self._tensors(meta)
+                ckpt.save(self.run_dir / "checkpoints" / "best_train.safetensors", tensors, meta)
+                ckpt.export_model(self.run_dir / "checkpoints" / "best_train.safetensors", self.run_dir / "best.safetensors")
+        self.plot()
+        return v
+
+    def plot(self) -> None:
+        try:
+            from .plots import plot_run
+
+            plot_run(self.run_dir)
+        except Exception as e:  # plotting must never stop training
+            print(f"warning: could not plot losses: {e}", file=sys.stderr)
+
+
+def train_from_config(path: str | Path, resume: bool = False, overrides: Sequence[str] = (), progress: bool = True) -> dict:
+    cfg = load_config(path, overrides)
+    trainer = Trainer(cfg, resume=resume, progress=progress)
+    if trainer.rank == 0:
+        with open(trainer.run_dir / "config.json", "w") as f:
+            json.dump({k: v for k, v in cfg.items() if not k.startswith("_")}, f, indent=1)
+        print(f"training {cfg['name']} on {trainer.device}: {len(trainer.human_train)} human windows, "
+              f"{len(trainer.robot_train)} robot windows, {len(trainer.val_clips)} validation clips; "
+              f"run folder {trainer.run_dir}" + (f" (resumed at step {trainer.step})" if resume else ""), flush=True)
+    v = trainer.run()
+    if v:
+        print(f"step {trainer.step}: cycle {v['cycle_mm']:.1f} mm, autoencoding {v['ae_mm']:.1f} mm, "
+              f"limb-relative ee {v['limb_cm']:.1f} cm, beyond limits {100 * v['beyond']:.2f} %", flush=True)
+    return v
