@@ -228,6 +228,14 @@ class MocopiSource(MotionSource):
                 frame = self._queue.popleft()
             yield frame
 
+    def drain(self) -> list[SourceFrame]:
+        """Every queued frame since the last call, oldest first, without waiting
+        (a real-time loop records them all and acts on the last)."""
+        with self._cond:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
     def latest(self) -> SourceFrame | None:
         """The freshest frame (or None), without waiting and without consuming
         it: a loop at its own rate checks ``seq`` to see whether it is new."""
