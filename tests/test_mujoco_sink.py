@@ -294,3 +294,15 @@ def test_live_send_tracks_commands(robot, capfd, monkeypatch):
     sink.close()
     err = capfd.readouterr().err
     assert err.count("no display") == 1
+
+
+def test_physics_mode_sheet_shows_the_simulated_robot(robot, gl, tmp_path):
+    sink = build({"contact_sheet": str(tmp_path / "sheet.png"), "mode": "physics", "frames": 4,
+                  "width": 160, "height": 120})
+    sink.open(robot, ["sim"])
+    result = RetargetResult("sim", smooth_trajectory(robot, duration=1.0), None, robot)
+    sink.write_result(result)
+    sink.close()
+    assert sink.outputs() == [str(tmp_path / "sim" / "sheet.png")]
+    assert result.metrics["mujoco"]["mode"] == "physics"
+    assert result.metrics["mujoco"]["tracking_rms_rad"] < 0.05

@@ -13,6 +13,8 @@ from retargetkit.trajectory import JointTrajectory
 
 from .scene import RobotModel, interpolate
 
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
 
 @dataclass
 class Servos:
@@ -71,16 +73,18 @@ def track(rm: RobotModel, traj: JointTrajectory, command_rate: float) -> tuple[d
     actual = np.empty_like(commands)
     actual[0] = d.qpos[servos.qpos_adr]
     unstable = False
+    valid = n_cmd
     wall = time.perf_counter()
     for k in range(1, n_cmd):
         mujoco.mj_step(m, d, nstep=steps)
         actual[k] = d.qpos[servos.qpos_adr]
         d.ctrl[servos.actuators] = commands[k, servos.columns]
-        if not np.all(np.isfinite(actual[k])):
-            unstable = True
+        # mujoco resets the data (and warns) when accelerations blow up
+        if not np.all(np.isfinite(actual[k])) or d.warning[_BADQACC].number > 0:
+            unstable, valid = True, k
             break
     wall = time.perf_counter() - wall
-    sim_time = (n_cmd - 1) * steps * dt
+    sim_time = (valid - 1) * steps * dt
     cols = servos.tracked()
     if unstable or n_cmd < 2:
         err = np.zeros((0, len(cols)))
@@ -99,12 +103,13 @@ def track(rm: RobotModel, traj: JointTrajectory, command_rate: float) -> tuple[d
         "sim_timestep": dt,
         "sim_steps_per_command": steps,
         "sim_time_s": sim_time,
-        "realtime_factor": float(sim_time / wall) if wall > 0 else float("inf"),
+        "realtime_factor": float(sim_time / wall) if wall > 0 else None,
         "untracked_joints": [n for i, n in enumerate(traj.joint_names) if i not in set(cols.tolist())],
     }
-    if unstable:
-        out["unstable"] = True
-    return out, cmd_times, actual
+    if unstable:  # the simulation diverged: no figures rather than misleading zeros
+        out.update(unstable=True, tracking_rms_rad=None, tracking_max_rad=None, tracking_lag_s=None,
+                   tracking_rms_at_lag_rad=None, per_joint_rms_rad={})
+    return out, cmd_times[:valid], actual[:valid]
 
 
 def _best_lag(traj: JointTrajectory, cmd_times: np.ndarray, actual: np.ndarray, cols: np.ndarray,

@@ -102,10 +102,18 @@ class MujocoSink(RobotSink):
 
         shown = traj
         if cfg.physics:
-            phys, cmd_times, actual = track(rm, traj, cfg.command_rate)
-            metrics.update(phys)
-            if cfg.mode == "physics":  # the video shows what the simulated robot did
-                shown = JointTrajectory(traj.joint_names, cmd_times, actual)
+            try:
+                phys, cmd_times, actual = track(rm, traj, cfg.command_rate)
+            except RetargetkitError as e:
+                if cfg.mode == "physics":
+                    raise
+                # the default mode: a model without position servos still gets its video
+                metrics["physics_skipped"] = str(e)
+                _note(f"{result.name}: physics skipped: {e}")
+            else:
+                metrics.update(phys)
+                if cfg.mode == "physics":  # the video shows what the simulated robot did
+                    shown = JointTrajectory(traj.joint_names, cmd_times, actual)
         result.metrics["mujoco"] = metrics
 
         video, sheet = cfg.video_path(result.name), cfg.sheet_path(result.name)
