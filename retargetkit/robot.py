@@ -265,6 +265,20 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
     )
 
 
+def _forward_parent_message(items: list, name: str, parent: Any, known: list[str]) -> str:
+    """Why ``parent`` cannot be used yet: a cycle, a later declaration, or unknown."""
+    parent_of = {x.get("name"): x.get("parent") for x in items if isinstance(x, dict)}
+    if parent not in parent_of:
+        return f"unknown parent {parent!r} (joints: {', '.join(known)})"
+    chain, cur = [name], parent
+    while cur is not None and cur in parent_of:
+        if cur in chain:
+            return f"cycle in parents: {' -> '.join(chain + [cur])}"
+        chain.append(cur)
+        cur = parent_of[cur]
+    return f"parent {parent!r} must be declared before {name!r}"
+
+
 def _load_intermediate(c: Checker, joint_names: list[str], err) -> IntermediateSkeleton:
     c.only(("units", "axes_from_robot", "tpose", "joints", "roles"))
     units = c.choice("units", ("cm", "m", "mm"), "cm")
@@ -301,17 +315,7 @@ def _load_intermediate(c: Checker, joint_names: list[str], err) -> IntermediateS
             if parent is None:
                 raise err("only the first joint may be the root; give a parent", f"{j.key}.parent")
             if parent not in names:
-                # a parent declared later (or never): find out whether it is a cycle
-                chain, cur = [name], parent
-                while cur in declared_parent or cur in [x.get("name") for x in jc.data if isinstance(x, dict)]:
-                    if cur in chain:
-                        raise err(f"cycle in parents: {' -> '.join(chain + [cur])}", f"{j.key}.parent")
-                    chain.append(cur)
-                    nxt = [x.get("parent") for x in jc.data if isinstance(x, dict) and x.get("name") == cur]
-                    cur = nxt[0] if nxt else None
-                    if cur is None:
-                        break
-                raise err(f"parent {parent!r} must be declared before {name!r} (known: {', '.join(names)})", f"{j.key}.parent")
+                raise err(_forward_parent_message(jc.data, name, parent, names), f"{j.key}.parent")
             parents.append(names.index(parent))
         names.append(name)
         offsets.append(j.vector("offset", 3))
