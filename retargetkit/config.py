@@ -73,7 +73,9 @@ class Checker:
                 raise self.error("missing required key", join_key(self.key, key))
             return default
         value = m[key]
-        if types is not None and not isinstance(value, types) or isinstance(value, bool) and types in (int, float, (int, float)):
+        wrong_type = types is not None and not isinstance(value, types)
+        bool_for_number = isinstance(value, bool) and types in (int, float, (int, float))
+        if wrong_type or bool_for_number:
             names = types.__name__ if isinstance(types, type) else " or ".join(t.__name__ for t in types)
             raise self.error(f"expected {names}, got {value!r}", join_key(self.key, key))
         return value
