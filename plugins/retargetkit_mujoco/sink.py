@@ -129,13 +129,16 @@ class MujocoSink(RobotSink):
                                                             max_geom=10000 + extra_geoms)
         return self._renderer
 
-    def _camera(self, data):
+    def _camera(self, data, extra_points: np.ndarray | None = None):
+        """The model's ``front`` camera, else a free one framing the robot (and ``extra_points``)."""
         rm = self.rm
         if rm.front_camera is not None:
             return rm.front_camera
         m = rm.model
         bodies = np.flatnonzero(rm.robot_body)
         pts = data.xpos[bodies] if len(bodies) else np.zeros((1, 3))
+        if extra_points is not None and len(extra_points):
+            pts = np.concatenate([pts, extra_points])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         return rd.free_camera(m, data, 0.5 * (lo + hi), float(max(np.max(hi - lo), 0.5)))
 
@@ -162,7 +165,7 @@ class MujocoSink(RobotSink):
         data.qpos[:] = m.qpos0
         data.qpos[qpos_adr] = traj.q[0]
         mujoco.mj_kinematics(m, data)
-        camera = self._camera(data)
+        camera = self._camera(data, overlay.skeleton[0] if overlay is not None and overlay.skeleton is not None else None)
         kind = "physics" if cfg.mode == "physics" else "kinematic"
         writer = None
         done: list[Path] = []  # this result's finished files, removed again if a later one fails
