@@ -17,8 +17,11 @@ def _summary_line(result) -> str:
     if "compute_fps" in m:
         parts.append(f"{m['compute_fps']:.0f} frames/s")
     mj = m.get("mujoco", {})
-    if "tracking_rms_rad" in mj:
-        parts.append(f"physics tracking rms {mj['tracking_rms_rad']:.3f} rad")
+    if mj.get("tracking_rms_rad") is not None:
+        txt = f"physics tracking rms {mj['tracking_rms_rad']:.3f} rad"
+        if mj.get("tracking_rms_at_lag_rad") is not None and mj.get("tracking_lag_s") is not None:
+            txt += f" ({mj['tracking_rms_at_lag_rad']:.3f} after the servos' {mj['tracking_lag_s']:.2f} s lag)"
+        parts.append(txt)
     return "  ".join(p for p in parts if p)
 
 
