@@ -222,12 +222,18 @@ def build_parser() -> argparse.ArgumentParser:
     from .commands import add_core_commands
 
     add_core_commands(sub)
+    import os
+
     from .plugins import get_plugin_manager
 
-    try:
-        get_plugin_manager().hook.retargetkit_register_commands(subparsers=sub)
-    except Exception as e:  # a broken plugin command must not break the CLI
-        print(f"warning: a plugin failed to add commands: {e}", file=sys.stderr)
+    pm = get_plugin_manager()  # strict mode: a plugin that fails to load is a (one-line) error
+    for impl in pm.hook.retargetkit_register_commands.get_hookimpls():
+        try:
+            impl.function(subparsers=sub)
+        except Exception as e:  # a broken plugin command must not break the CLI (or other plugins' commands)
+            if os.environ.get("RETARGETKIT_STRICT_PLUGINS") == "1":
+                raise RetargetkitError(f"plugin {impl.plugin_name!r} failed to add commands: {type(e).__name__}: {e}") from e
+            print(f"warning: plugin {impl.plugin_name!r} failed to add commands: {type(e).__name__}: {e}", file=sys.stderr)
     return parser
 
 

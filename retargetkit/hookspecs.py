@@ -3,9 +3,9 @@
 Every hook receives a ``register`` callback owned by the core; plugins never
 touch a registry directly. A plugin module implements any subset::
 
-    import retargetkit
+    from retargetkit.hookspecs import hookimpl
 
-    @retargetkit.hookimpl
+    @hookimpl
     def retargetkit_register_retargeters(register):
         register("mine", MyRetargeter, description="my method")
 """

@@ -52,6 +52,22 @@ class Motion:
                 raise ValueError(f"joint_translations must be ({r.shape[0]}, {J}, 3), got {jt.shape}")
             object.__setattr__(self, "joint_translations", jt)
 
+    def __eq__(self, other: object) -> bool:
+        """Same skeleton, frame rate and (exactly) the same data; ``channels`` is ignored."""
+        if not isinstance(other, Motion):
+            return NotImplemented
+        if (self.joint_translations is None) != (other.joint_translations is None):
+            return False
+        return (
+            self.skeleton == other.skeleton
+            and self.fps == other.fps
+            and np.array_equal(self.rotations, other.rotations)
+            and np.array_equal(self.root_translation, other.root_translation)
+            and (self.joint_translations is None or np.array_equal(self.joint_translations, other.joint_translations))
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # holds arrays
+
     # -- basic properties --------------------------------------------------
     @property
     def n_frames(self) -> int:

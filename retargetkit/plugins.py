@@ -52,6 +52,7 @@ def get_plugin_manager() -> pluggy.PluginManager:
     global _pm
     if _pm is not None:
         return _pm
+    _infos.clear()  # (re)loading: a strict-mode failure before must not leave duplicates
     pm = pluggy.PluginManager(hookspecs.PROJECT)
     pm.add_hookspecs(hookspecs)
     allowed = _allowed()
@@ -68,24 +69,22 @@ def get_plugin_manager() -> pluggy.PluginManager:
         if allowed is not None and ep.name not in allowed and dist not in allowed:
             info.error = "not loaded (RETARGETKIT_LOAD_PLUGINS)"
             continue
+        module = None
         try:
             module = ep.load()
             pm.register(module, name=ep.name)
+            try:
+                pm.check_pending()  # a hook that no spec declares (a typo) is this plugin's fault
+            except pluggy.PluginValidationError as e:
+                pm.unregister(module)
+                raise pluggy.PluginValidationError(module, f"invalid hook: {e}") from None
             info.loaded = True
             info.hooks = sorted(h.name for h in pm.get_hookcallers(module) or [])
         except Exception as e:  # a broken plugin must not take the CLI down
             if strict:
-                raise RetargetkitError(f"plugin {ep.name!r} ({dist}) failed to load: {e}") from e
+                raise RetargetkitError(f"plugin {ep.name!r} ({dist}) failed to load: {type(e).__name__}: {e}") from e
             info.error = f"{type(e).__name__}: {e}"
             info.traceback = traceback.format_exc()  # type: ignore[attr-defined]
-    try:
-        pm.check_pending()
-    except pluggy.PluginValidationError as e:
-        if strict:
-            raise
-        for info in _infos:
-            if info.name in str(e):
-                info.error = f"invalid hook: {e}"
     _pm = pm
     return pm
 

@@ -50,7 +50,7 @@ def _collect(kind: str) -> dict[str, Registration]:
     dists = {i.name: i.distribution for i in plugin_infos()}
     table: dict[str, Registration] = {}
     hook = getattr(pm.hook, KINDS[kind])
-    for impl in reversed(hook.get_hookimpls()):  # registration order
+    for impl in hook.get_hookimpls():  # registration order: the first plugin to register a name keeps it
         plugin = impl.plugin_name
 
         def register(name: str, target: Any, description: str = "", *, _plugin: str = plugin) -> None:

@@ -200,3 +200,14 @@ def test_local_translations_and_with_skeleton():
     other = Skeleton(("x",), (-1,), np.zeros((1, 3)))
     with pytest.raises(ValueError):
         m.with_skeleton(other)
+
+
+def test_equality():
+    a, b = make_motion(10), make_motion(10)
+    assert a == b and not (a != b)
+    assert a != make_motion(11) and a != a.slice(0, None, 2)
+    assert a != make_motion(10, joint_translations=True)
+    changed = Motion(a.skeleton, a.rotations, a.root_translation + 1, a.fps)
+    assert a != changed and a != "motion"
+    with pytest.raises(TypeError):
+        hash(a)

@@ -1,0 +1,270 @@
+"""Plugin discovery: built-ins through entry points, a real third-party install, broken plugins."""
+
+from __future__ import annotations
+
+import json
+import os
+import site
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from retargetkit import registry
+from retargetkit.plugins import plugin_infos
+
+from conftest import REPO, run_cli
+
+SIMPLE_BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  End Site
+  {
+    OFFSET 0 1 0
+  }
+}
+MOTION
+Frames: 1
+Frame Time: 0.5
+1 2 3 0 0 0
+"""
+
+
+# -- (a) the built-ins -----------------------------------------------------------------
+def test_builtin_entry_points_discovered(fresh_plugins):
+    infos = {i.name: i for i in plugin_infos()}
+    for name, module in (("bvh", "retargetkit_bvh"), ("humans", "retargetkit_humans")):
+        assert name in infos, sorted(infos)
+        assert infos[name].distribution == "retargetkit"
+        assert infos[name].module == module
+        assert infos[name].loaded and infos[name].error is None
+    assert "retargetkit_register_sources" in infos["bvh"].hooks
+    assert "retargetkit_register_human_profiles" in infos["humans"].hooks
+    src = registry.lookup("source", "bvh")
+    assert src.plugin == "bvh" and src.distribution == "retargetkit" and callable(src.target)
+    for name in ("mocopi", "bandai"):
+        reg = registry.lookup("human_profile", name)
+        assert reg.plugin == "humans" and reg.distribution == "retargetkit"
+
+
+def test_unknown_name_lists_installed(fresh_plugins):
+    from retargetkit.errors import UnknownNameError
+
+    with pytest.raises(UnknownNameError) as info:
+        registry.lookup("source", "no-such-source")
+    assert "bvh" in str(info.value) and "no-such-source" in str(info.value)
+
+
+def test_cli_plugins_json_lists_builtins():
+    proc = run_cli("plugins", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    sources = {e["name"]: e for e in out["registered"]["source"]}
+    assert sources["bvh"]["distribution"] == "retargetkit"
+    profiles = {e["name"]: e for e in out["registered"]["human_profile"]}
+    assert {"mocopi", "bandai"} <= set(profiles) and profiles["mocopi"]["plugin"] == "humans"
+    assert not [f for f in out["failed"] if f["plugin"] in ("bvh", "humans")]
+
+
+def test_duplicate_name_is_reported_against_the_later_plugin(fresh_plugins):
+    from retargetkit.hookspecs import hookimpl
+    from retargetkit.plugins import get_plugin_manager
+
+    class Late:
+        @staticmethod
+        @hookimpl
+        def retargetkit_register_sources(register):
+            register("bvh", object, description="an impostor")
+            register("late-only", object)
+
+    class Broken:
+        @staticmethod
+        @hookimpl
+        def retargetkit_register_sources(register):
+            raise RuntimeError("boom")
+
+    pm = get_plugin_manager()
+    pm.register(Late(), name="zz_late")
+    pm.register(Broken(), name="zz_broken")
+    sources = registry.all_registered("source")
+    assert sources["bvh"].plugin == "bvh"  # the built-in, registered first, keeps the name
+    assert sources["late-only"].plugin == "zz_late"
+    problems = registry.problems()
+    assert any("'bvh'" in p and "'zz_late' ignored" in p and "already registered by 'bvh'" in p for p in problems)
+    assert any("zz_broken" in p and "RuntimeError: boom" in p for p in problems)
+
+
+# -- (d) RETARGETKIT_LOAD_PLUGINS ---------------------------------------------------------
+def test_load_plugins_empty_loads_none(fresh_plugins):
+    fresh_plugins.setenv("RETARGETKIT_LOAD_PLUGINS", "")
+    infos = plugin_infos()
+    assert infos and not any(i.loaded for i in infos)
+    assert all("RETARGETKIT_LOAD_PLUGINS" in i.error for i in infos)
+    for kind in registry.KINDS:
+        assert registry.all_registered(kind) == {}
+
+
+def test_load_plugins_selects_by_entry_point_or_distribution(fresh_plugins):
+    fresh_plugins.setenv("RETARGETKIT_LOAD_PLUGINS", "humans")
+    loaded = {i.name for i in plugin_infos() if i.loaded}
+    assert loaded == {"humans"}
+    assert set(registry.all_registered("human_profile")) >= {"mocopi", "bandai"}
+    assert registry.all_registered("source") == {}
+    from retargetkit.plugins import reset_plugins
+
+    reset_plugins()
+    fresh_plugins.setenv("RETARGETKIT_LOAD_PLUGINS", " retargetkit ,")
+    assert {"bvh", "humans"} <= {i.name for i in plugin_infos() if i.loaded}
+
+
+def test_cli_with_no_plugins(tmp_path):
+    out = json.loads(run_cli("plugins", "--json", env={"RETARGETKIT_LOAD_PLUGINS": ""}).stdout)
+    assert all(v == [] for v in out["registered"].values())
+    assert out["failed"] and all("RETARGETKIT_LOAD_PLUGINS" in f["error"] for f in out["failed"])
+    # without profiles, info still works (profile unknown)
+    path = tmp_path / "simple.bvh"
+    path.write_text(SIMPLE_BVH)
+    proc = run_cli("info", str(path), "--json", env={"RETARGETKIT_LOAD_PLUGINS": ""})
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["profile"] is None
+
+
+# -- (b), (c): a real third-party install in a fresh venv ------------------------------------
+DUMMY_PYPROJECT = """\
+[build-system]
+requires = ["setuptools>=61"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "retargetkit-plugin-dummy"
+version = "0.0.1"
+dependencies = ["retargetkit"]
+
+[project.entry-points.retargetkit]
+dummy = "retargetkit_plugin_dummy"
+
+[tool.setuptools]
+packages = ["retargetkit_plugin_dummy"]
+"""
+
+DUMMY_MODULE = '''\
+"""A minimal third-party plugin: one retargeter named "dummy"."""
+
+from retargetkit.hookspecs import hookimpl
+
+
+class DummyRetargeter:
+    def __init__(self, config=None, context=None):
+        self.config = config
+
+
+@hookimpl
+def retargetkit_register_retargeters(register):
+    register("dummy", DummyRetargeter, description="test plugin that does nothing")
+'''
+
+BROKEN_PYPROJECT = DUMMY_PYPROJECT.replace("dummy", "broken")
+BROKEN_MODULE = 'raise ImportError("retargetkit_plugin_broken needs a library that is not installed")\n'
+
+TYPO_PYPROJECT = DUMMY_PYPROJECT.replace("dummy", "typo")
+TYPO_MODULE = DUMMY_MODULE.replace("def retargetkit_register_retargeters", "def retargetkit_register_retargeter")
+
+
+def _write_distribution(root: Path, pyproject: str, package: str, module: str) -> Path:
+    (root / package).mkdir(parents=True)
+    (root / "pyproject.toml").write_text(pyproject)
+    (root / package / "__init__.py").write_text(module)
+    return root
+
+
+@pytest.fixture(scope="module")
+def plugin_venv(tmp_path_factory):
+    """A venv (``--system-site-packages``) that also sees this project's venv, with three
+    plugin distributions installed editable: ``retargetkit-plugin-dummy``, one that fails
+    to import and one whose hook name is misspelt."""
+    tmp = tmp_path_factory.mktemp("plugin_venv")
+    venv = tmp / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
+                   check=True, capture_output=True, timeout=120)
+    python = venv / "bin" / "python"
+    site_dir = Path(subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True, capture_output=True, text=True).stdout.strip())
+    # the project's own venv is not a system site: chain it (its .pth files too, for the
+    # editable install of retargetkit itself) so that retargetkit, pip and setuptools import
+    parent_sites = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    (site_dir / "_parent_venv.pth").write_text(
+        "".join(f"import site; site.addsitedir({p!r})\n" for p in parent_sites))
+    dists = {
+        "dummy": _write_distribution(tmp / "dummy", DUMMY_PYPROJECT, "retargetkit_plugin_dummy", DUMMY_MODULE),
+        "broken": _write_distribution(tmp / "broken", BROKEN_PYPROJECT, "retargetkit_plugin_broken", BROKEN_MODULE),
+        "typo": _write_distribution(tmp / "typo", TYPO_PYPROJECT, "retargetkit_plugin_typo", TYPO_MODULE),
+    }
+    for src in dists.values():
+        proc = subprocess.run(
+            [str(python), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index",
+             "--disable-pip-version-check", "-q", "-e", str(src)],
+            capture_output=True, text=True, timeout=300, env={**os.environ, "PIP_NO_INPUT": "1"},
+        )
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    return python
+
+
+def test_third_party_plugin_is_found(plugin_venv):
+    # the editable install lives in the new venv only; the project venv does not see it
+    proc = run_cli("plugins", "--json", python=plugin_venv, cwd=plugin_venv.parent)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    retargeters = {e["name"]: e for e in out["registered"]["retargeter"]}
+    assert "dummy" in retargeters, retargeters
+    assert retargeters["dummy"]["distribution"] == "retargetkit-plugin-dummy"
+    assert retargeters["dummy"]["version"] == "0.0.1"
+    assert retargeters["dummy"]["plugin"] == "dummy"
+    assert retargeters["dummy"]["description"] == "test plugin that does nothing"
+    infos = {p["name"]: p for p in out["plugins"]}
+    assert infos["dummy"]["loaded"] and infos["dummy"]["module"] == "retargetkit_plugin_dummy"
+    # built-ins are still there, from the "retargetkit" distribution
+    assert {e["name"]: e["distribution"] for e in out["registered"]["source"]}["bvh"] == "retargetkit"
+    # and the project's own interpreter does not see the plugin
+    own = json.loads(run_cli("plugins", "--json").stdout)
+    assert "dummy" not in {e["name"] for e in own["registered"].get("retargeter", [])}
+
+
+def test_broken_plugin_is_reported_and_does_not_break_commands(plugin_venv, tmp_path):
+    proc = run_cli("plugins", "--json", python=plugin_venv, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    failed = {f["plugin"]: f for f in out["failed"]}
+    assert "broken" in failed
+    assert failed["broken"]["distribution"] == "retargetkit-plugin-broken"
+    assert "ImportError" in failed["broken"]["error"] and "not installed" in failed["broken"]["error"]
+    # a hook with a misspelt name is reported too, and registers nothing
+    assert "typo" in failed and "invalid hook" in failed["typo"]["error"]
+    assert "retargetkit_register_retargeter" in failed["typo"]["error"]
+    assert {e["plugin"] for e in out["registered"]["retargeter"]} >= {"dummy"}
+    assert "typo" not in {e["plugin"] for e in out["registered"]["retargeter"]}
+    # the text listing names it too
+    text = run_cli("plugins", python=plugin_venv, cwd=tmp_path)
+    assert text.returncode == 0 and "failed to load" in text.stdout and "broken" in text.stdout
+    # other commands keep working
+    path = tmp_path / "simple.bvh"
+    path.write_text(SIMPLE_BVH)
+    info = run_cli("info", str(path), "--json", python=plugin_venv, cwd=tmp_path)
+    assert info.returncode == 0, info.stderr
+    assert json.loads(info.stdout)["frames"] == 1
+    fk = run_cli("fk", str(path), "--json", python=plugin_venv, cwd=tmp_path)
+    assert fk.returncode == 0 and json.loads(fk.stdout)["positions"]["Hips"] == [1.0, 2.0, 3.0]
+    # strict mode makes it fatal, with a one-line error
+    strict = run_cli("info", str(path), python=plugin_venv, cwd=tmp_path, env={"RETARGETKIT_STRICT_PLUGINS": "1"})
+    assert strict.returncode != 0
+    assert strict.stderr.startswith("error:") and len(strict.stderr.splitlines()) == 1
+    assert "broken" in strict.stderr and "Traceback" not in strict.stderr
+    # and RETARGETKIT_LOAD_PLUGINS can leave it out
+    only = json.loads(run_cli("plugins", "--json", python=plugin_venv, cwd=tmp_path,
+                              env={"RETARGETKIT_LOAD_PLUGINS": "retargetkit,dummy"}).stdout)
+    assert "dummy" in {e["name"] for e in only["registered"]["retargeter"]}
+    assert "ImportError" not in json.dumps(only["failed"]) and "invalid hook" not in json.dumps(only["failed"])
