@@ -119,6 +119,18 @@ def test_mink_and_placo_agree(robot, results, rel):
 
 
 @pytest.mark.parametrize("name", BACKENDS)
+def test_self_collision_avoidance(robot, results, name):
+    """chair.bvh rests the hands on the lap, inside Torobo's bulkier torso: the default config keeps bodies apart."""
+    from retargetkit.metrics import self_collisions
+
+    traj = results[CHAIR][name][0]
+    assert self_collisions(robot, traj)["self_collision_frames"] == 0
+    motion = load_clip(CHAIR, 4.0)
+    off = build(name, robot, motion.skeleton, {"type": name, "self_collision": False}).retarget(motion)
+    assert self_collisions(robot, off)["self_collision_frames"] > 0  # the check above is not vacuous
+
+
+@pytest.mark.parametrize("name", BACKENDS)
 def test_unreachable_targets_stay_finite_and_in_range(robot, name):
     motion = load_clip(ARM_CLIPS[1], 3.0)
     rt = build(name, robot, motion.skeleton, {"type": name, "scale": {"all": 3.0}})
@@ -192,3 +204,15 @@ def test_urdf_export_matches_mujoco(robot):
             np.testing.assert_allclose(wrapper.get_T_world_frame(link)[:3, 3], expected[frame], atol=1e-9)
         for n, (lo, hi) in zip(robot.joint_names, robot.joint_ranges):
             np.testing.assert_allclose(wrapper.get_joint_limits(n), [lo, hi])
+    # collision geometry on request: primitives kept, a capsule as a cylinder and two spheres
+    import mujoco
+
+    model = robot.kinematics.model
+    body = "left_arm/link_4"
+    text, _ = bundle_to_urdf(robot, collision_bodies={body})
+    wrapper = placo.RobotWrapper("", 0, text)
+    shapes = sorted(type(g.geometry).__name__ for g in wrapper.collision_model.geometryObjects)
+    b = model.body(body).id
+    types = [int(model.geom_type[g]) for g in range(model.ngeom) if model.geom_bodyid[g] == b]
+    n_caps = types.count(int(mujoco.mjtGeom.mjGEOM_CAPSULE))
+    assert len(shapes) == len(types) + 2 * n_caps and shapes.count("Sphere") >= 2 * n_caps

@@ -23,6 +23,9 @@ A retargeter entry of a pipeline file, all keys optional::
       tolerance: 1.0e-4       # stop iterating once the largest joint step (rad) is below this
       damping: 5.0            # Levenberg-Marquardt damping of every iteration's step (per rad^2)
       solver: daqp            # mink only: a qpsolvers backend
+      self_collision: true    # keep robot bodies apart (hard constraint on geom distances)
+      collision_margin: 0.01  # m: the distance the constraint keeps between two geoms
+      collision_distance: 0.05  # m: pairs closer than this are constrained
       velocity_scale: 1.0     # fraction of the bundle's velocity limits to use
       limit_margin: 0.0       # rad kept away from the joint limits
       heading: per_frame      # passed to TargetBuilder: per_frame, first_frame or keep
@@ -69,7 +72,8 @@ POSITION_FRAMES = tuple(f for f in list(SEGMENTS) + list(HANDS) if f != "torso")
 DEFAULT_GAINS = {"position": 1.0, "orientation": 1.0, "posture": 1.0}
 
 COMMON_KEYS = ("type", "weights", "gains", "iterations", "first_frame_iterations", "first_frame_damping", "tolerance", "damping",
-               "velocity_scale", "limit_margin", "heading", "scale", "up", "forward")
+               "velocity_scale", "limit_margin", "heading", "scale", "up", "forward", "self_collision",
+               "collision_margin", "collision_distance")
 
 _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 
@@ -87,6 +91,9 @@ class IKConfig:
     damping: float = 5.0
     solver: str = "daqp"
     velocity_scale: float = 1.0
+    self_collision: bool = True
+    collision_margin: float = 0.01
+    collision_distance: float = 0.05
     limit_margin: float = 0.0
     heading: str = "per_frame"
     scale: dict[str, float] = field(default_factory=dict)
@@ -147,6 +154,12 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     out.first_frame_damping = c.number("first_frame_damping", None, minimum=0.0)
     out.velocity_scale = c.number("velocity_scale", out.velocity_scale, minimum=1e-6, maximum=1.0)
     out.limit_margin = c.number("limit_margin", out.limit_margin, minimum=0.0, maximum=0.5)
+    out.self_collision = c.get("self_collision", out.self_collision, types=bool)
+    out.collision_margin = c.number("collision_margin", out.collision_margin, minimum=-0.05, maximum=0.2)
+    out.collision_distance = c.number("collision_distance", out.collision_distance, minimum=0.0, maximum=0.5)
+    if out.collision_distance <= out.collision_margin:
+        raise c.error(f"collision_distance ({out.collision_distance}) must be larger than collision_margin "
+                      f"({out.collision_margin})", f"{c.key}.collision_distance" if c.key else "collision_distance")
     out.heading = c.choice("heading", ("per_frame", "first_frame", "keep"), out.heading)
     out.up = c.choice("up", _AXES, out.up)
     out.forward = c.choice("forward", _AXES, out.forward)

@@ -21,6 +21,7 @@ from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
 
 from .common import FrameTargets, IKRetargeter
+from .collisions import collision_body_pairs, collision_limit
 from .config import IKConfig
 from .model import joint_addresses, model_with_frame_sites, site_name
 from .tasks import FrameVelocityLimit, SitePositionsTask
@@ -72,6 +73,15 @@ class MinkRetargeter(IKRetargeter):
         self._q_full = self.model.qpos0.copy()
         self.config_limit = mink.ConfigurationLimit(self.model, gain=0.95, min_distance_from_limits=cfg.limit_margin)
         self.velocity_limit = FrameVelocityLimit(self.model, dict(zip(robot.joint_names, self.vmax)))
+        self.limits = [self.config_limit, self.velocity_limit]
+        self.collision_limit = None
+        self.collision_pairs: list[tuple[str, str]] = []
+        if cfg.self_collision:
+            self.collision_pairs = collision_body_pairs(self.model, robot, self.qadr, clearance=cfg.collision_margin)
+            if self.collision_pairs:
+                self.collision_limit = collision_limit(self.model, self.collision_pairs, cfg.collision_margin,
+                                                       cfg.collision_distance)
+                self.limits.append(self.collision_limit)
         self.tasks = [t for t in (self.position_task, self.torso_task, self.posture_task) if t is not None]
         self.tasks += list(self.hand_tasks.values())
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
@@ -116,9 +126,12 @@ class MinkRetargeter(IKRetargeter):
         if not np.array_equal(data.qpos[self.qadr], q_prev):
             self._set_state(q_prev)
         self.velocity_limit.start_frame(data.qpos, dt)
-        limits = [self.config_limit, self.velocity_limit]
+        limits = self.limits
         damping = cfg.damping_for(dt is None)
-        for _ in range(iterations):
+        for it in range(iterations):
+            if self.collision_limit is not None and (it == 0 or dt is None):
+                # collision rows: linearised once per frame (every iteration of the first, long frame)
+                self.collision_limit.start_frame()
             dq = mink.solve_ik(self.configuration, tasks, 1.0, cfg.solver, damping=damping, limits=limits)
             mujoco.mj_integratePos(self.model, data.qpos, dq, 1.0)
             data.qpos[self.qadr] = np.clip(data.qpos[self.qadr], self.lo, self.hi)

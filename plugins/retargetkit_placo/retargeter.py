@@ -8,15 +8,25 @@ squared mink costs, its regularisation is the damping), under placo's joint
 limits and velocity limits (``dt = 1/fps``) plus a hard joint-space box
 ``|q - q_prev| <= v_max / fps`` that keeps the *frame's* total motion within
 the velocity limit when several iterations are run.
+
+Self-collision avoidance (``self_collision``) adds hard joint-space rows
+``n^T J dq <= gain (d - margin)`` for the near geom pairs, with distances and
+normals from MuJoCo on the same model and pairs as the mink retargeter:
+placo's own self-collision constraint needs collision geometry in the URDF
+(no capsules) and computes every pair's distance at every solve, about
+5 ms per frame on Torobo's 141 body pairs, where MuJoCo's broadphase skips
+the far ones.
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import placo
 
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
+from retargetkit_mink.collisions import CollisionRows
 from retargetkit_mink.common import FrameTargets, IKRetargeter
 from retargetkit_mink.config import IKConfig
 
@@ -33,7 +43,8 @@ class PlacoRetargeter(IKRetargeter):
     def __init__(self, robot: RobotBundle, human: Skeleton, config: IKConfig | None = None, fps: float = 30.0):
         super().__init__(robot, human, config, fps)
         cfg = self.config
-        text, self.frame_links = bundle_to_urdf(robot)
+        model = mujoco.MjModel.from_xml_path(str(robot.model_path))
+        text, self.frame_links = bundle_to_urdf(robot, model)
         self.urdf = text
         self.wrapper = placo.RobotWrapper(str(robot.root), 0, text)
         w = self.wrapper
@@ -87,7 +98,28 @@ class PlacoRetargeter(IKRetargeter):
         A[n + np.arange(n), self.q_index] = -1.0
         self.box = s.add_joint_space_half_spaces_constraint(A, np.full(2 * n, _FREE))
         self.box.configure("frame_velocity_box", "hard", 1.0)
+        self.collisions = None
+        if cfg.self_collision:
+            self.collisions = CollisionRows(model, robot, cfg)
+        self.collision_pairs = [] if self.collisions is None else self.collisions.pairs
+        self.collision_constraint = None
+        if self.collision_pairs:
+            self._no_rows = (np.zeros((1, nq)), np.ones(1))
+            self.collision_constraint = s.add_joint_space_half_spaces_constraint(*self._no_rows)
+            self.collision_constraint.configure("self_collisions", "hard", 1.0)
         self.reset()
+
+    def _update_collision_rows(self) -> None:
+        """Hard rows ``A q <= b`` keeping near geom pairs apart, linearised at the current q."""
+        q = self._current_q()
+        G, h = self.collisions.rows(q)
+        c = self.collision_constraint
+        if G is None:
+            c.A, c.b = self._no_rows
+            return
+        A = np.zeros((len(h), self._no_rows[0].shape[1]))
+        A[:, self.q_index] = G
+        c.A, c.b = A, h + G @ q
 
     def _set_state(self, q: np.ndarray) -> None:
         state_q = self.wrapper.state.q
@@ -161,8 +193,11 @@ class PlacoRetargeter(IKRetargeter):
             s.dt = dt
         w = self.wrapper
         try:
-            for _ in range(iterations):
+            for it in range(iterations):
                 self._set_targets(targets)
+                if self.collision_constraint is not None and (it == 0 or dt is None):
+                    # rows on q itself stay valid across the frame's iterations (linearised at its start)
+                    self._update_collision_rows()
                 dq = s.solve(True)
                 q = np.asarray(w.state.q)
                 joints = np.clip(q[self.q_index], self.lo, self.hi)

@@ -16,7 +16,10 @@ have already been resolved by MuJoCo:
 * every bundle frame becomes a fixed child link (``<frame>``, or
   ``rk_frame_<frame>`` if a body already has that name) at its offset.
 
-Joint limits and velocities are the bundle's. Geometry is not exported.
+Joint limits and velocities are the bundle's. Visual geometry is not
+exported; with ``collision_bodies`` the collidable primitive geoms of those
+bodies are (sphere, box, cylinder; a capsule as a cylinder and two spheres,
+since URDF has no capsule; other geom types are skipped).
 Free and ball joints are not supported (raise ValueError).
 """
 
@@ -69,7 +72,33 @@ def frame_link_names(bundle: RobotBundle, body_names: set[str]) -> dict[str, str
     return out
 
 
-def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None) -> tuple[str, dict[str, str]]:
+def _collisions(model: mujoco.MjModel, body: int) -> str:
+    """URDF ``<collision>`` elements for the collidable primitive geoms of a body."""
+    out = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != body or not (model.geom_contype[g] or model.geom_conaffinity[g]):
+            continue
+        t = int(model.geom_type[g])
+        size = model.geom_size[g]
+        pos, rot = model.geom_pos[g], quat_to_matrix(model.geom_quat[g])
+        shapes = []
+        if t == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+            shapes.append((pos, f'<sphere radius="{size[0]:.12g}"/>'))
+        elif t == int(mujoco.mjtGeom.mjGEOM_BOX):
+            shapes.append((pos, f'<box size="{_fmt(2 * size[:3])}"/>'))
+        elif t == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
+            shapes.append((pos, f'<cylinder radius="{size[0]:.12g}" length="{2 * size[1]:.12g}"/>'))
+        elif t == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
+            shapes.append((pos, f'<cylinder radius="{size[0]:.12g}" length="{2 * size[1]:.12g}"/>'))
+            for sign in (1.0, -1.0):
+                shapes.append((pos + rot[:, 2] * sign * size[1], f'<sphere radius="{size[0]:.12g}"/>'))
+        for p, geometry in shapes:
+            out.append(f"    <collision>\n      {_origin(p, rot)}\n      <geometry>{geometry}</geometry>\n    </collision>")
+    return "\n".join(out)
+
+
+def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None,
+                   collision_bodies: set[str] | None = None) -> tuple[str, dict[str, str]]:
     """URDF text of the bundle's model and the frame -> link name map."""
     if model is None:
         model = mujoco.MjModel.from_xml_path(str(bundle.model_path))
@@ -81,17 +110,26 @@ def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None) -> 
     links: list[str] = []
     joints: list[str] = []
 
+    collide = set(collision_bodies or ())
+
     def link(lname: str, body: int | None = None) -> None:
-        if body is None or model.body_mass[body] <= 0:
+        parts = []
+        if body is not None and model.body_mass[body] > 0:
+            ri = quat_to_matrix(model.body_iquat[body])
+            ix, iy, iz = model.body_inertia[body]
+            parts.append(
+                f"    <inertial>\n      {_origin(model.body_ipos[body], ri)}\n"
+                f"      <mass value=\"{float(model.body_mass[body]):.12g}\"/>\n"
+                f"      <inertia ixx=\"{ix:.12g}\" ixy=\"0\" ixz=\"0\" iyy=\"{iy:.12g}\" iyz=\"0\" izz=\"{iz:.12g}\"/>\n"
+                f"    </inertial>")
+        if body is not None and body_names[body] in collide:
+            c = _collisions(model, body)
+            if c:
+                parts.append(c)
+        if not parts:
             links.append(f"  <link name={quoteattr(lname)}/>")
-            return
-        ri = quat_to_matrix(model.body_iquat[body])
-        ix, iy, iz = model.body_inertia[body]
-        links.append(
-            f"  <link name={quoteattr(lname)}>\n    <inertial>\n      {_origin(model.body_ipos[body], ri)}\n"
-            f"      <mass value=\"{float(model.body_mass[body]):.12g}\"/>\n"
-            f"      <inertia ixx=\"{ix:.12g}\" ixy=\"0\" ixz=\"0\" iyy=\"{iy:.12g}\" iyz=\"0\" izz=\"{iz:.12g}\"/>\n"
-            f"    </inertial>\n  </link>")
+        else:
+            links.append(f"  <link name={quoteattr(lname)}>\n" + "\n".join(parts) + "\n  </link>")
 
     def joint(jname: str, jtype: str, parent: str, child: str, pos, rot=None, axis=None, limit=None) -> None:
         s = f"  <joint name={quoteattr(jname)} type=\"{jtype}\">\n    {_origin(pos, rot)}\n"
