@@ -1,5 +1,10 @@
 """The ``files`` sink: one folder per retargeter with joints.csv, motion.bvh and metrics.json.
 
+Offline runs also write ``targets.csv`` (``time``, then ``<frame>_x/_y/_z``
+per scaled-human target frame, metres, robot world) and ``ee.csv``
+(``time``, then ``<role>_x/_y/_z`` per robot end effector, metres, robot
+world), which ``retargetkit report`` plots.
+
 These file names and the CSV columns (``time`` in seconds, then one column
 per robot joint in radians, named as in the robot model) are a public
 contract. Offline results are written into a hidden staging folder and moved
@@ -35,6 +40,35 @@ def write_joints_csv(path: Path, traj: JointTrajectory) -> None:
         w.writerow(["time", *traj.joint_names])
         for t, row in zip(traj.times, traj.q):
             w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
+
+
+def write_positions_csv(path: Path, times: np.ndarray, names: list[str], positions: np.ndarray | None) -> None:
+    """``time,<name>_x,<name>_y,<name>_z...`` rows (metres, 6 decimals); nothing if ``positions`` is None."""
+    if positions is None:
+        return
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", *(f"{n}_{a}" for n in names for a in "xyz")])
+        for t, row in zip(times, positions.reshape(len(positions), -1)):
+            w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
+
+
+def _target_positions(result: RetargetResult):
+    targets = result.targets
+    if targets is None or not hasattr(targets, "positions"):
+        return result.trajectory.times, [], None
+    return result.trajectory.times, list(targets.frames), np.asarray(targets.positions)
+
+
+def _ee_positions(result: RetargetResult):
+    robot, traj = result.robot, result.trajectory
+    roles = list(robot.end_effectors)
+    if not roles:
+        return traj.times, [], None
+    q = np.tile(robot.home, (traj.n_frames, 1))
+    for i, n in enumerate(traj.joint_names):
+        q[:, robot.joint_index(n)] = traj.q[:, i]
+    return traj.times, roles, robot.kinematics.trajectory(q, [robot.end_effectors[r] for r in roles])
 
 
 def read_joints_csv(path: str | Path) -> JointTrajectory:
@@ -74,6 +108,8 @@ class FilesSink(RobotSink):
         folder = self._staging / result.name
         folder.mkdir(parents=True, exist_ok=True)
         write_joints_csv(folder / "joints.csv", result.trajectory)
+        write_positions_csv(folder / "targets.csv", *_target_positions(result))
+        write_positions_csv(folder / "ee.csv", *_ee_positions(result))
         if self.bvh:
             write_bvh(robot_motion(result.robot, result.trajectory, result.human.fps), folder / "motion.bvh")
         self._results.append(result)
