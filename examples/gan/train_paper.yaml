@@ -42,7 +42,7 @@ validate:
   every: 500
   clips: 20
 checkpoint:
-  every: 1000
+  every: 500
   keep: 3
 log:
   every: 25

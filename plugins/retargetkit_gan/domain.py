@@ -159,13 +159,11 @@ class Kinematics(nn.Module):
         depth = []
         for k in range(E):
             depth.append(0 if parent_edge[k] < 0 else depth[parent_edge[k]] + 1)
-        self.groups = []
+        self.groups: list[tuple[list[int], list[int], list[int], list[int]]] = []
         for d in range(max(depth) + 1):
             ks = [k for k in range(E) if depth[k] == d]
-            self.groups.append((
-                torch.tensor(ks), torch.tensor([parent_edge[k] for k in ks]),
-                torch.tensor([edges[k][0] for k in ks]), torch.tensor([edges[k][1] for k in ks]),
-            ))
+            self.groups.append((ks, [parent_edge[k] for k in ks], [edges[k][0] for k in ks], [edges[k][1] for k in ks]))
+        self.root_joint = edges[0][0]
         if domain.axes is not None:
             ax = np.zeros((E, 3))
             act = np.zeros(E)
@@ -185,7 +183,7 @@ class Kinematics(nn.Module):
     def quats(self, x):
         """``(B, T, E, 4)`` unit quaternions and ``(B, T, 3)`` root channels from features."""
         B, _, T = x.shape
-        v = x.view(B, -1, 4, T).permute(0, 3, 1, 2)
+        v = x.reshape(B, -1, 4, T).permute(0, 3, 1, 2).contiguous()
         q = v[:, :, : self.E]
         q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-8)
         return q, v[:, :, self.E, :3]
@@ -203,23 +201,26 @@ class Kinematics(nn.Module):
         return act * tw + free * q + (1 - act - free) * ident
 
     def fk_quats(self, q, root=None):
+        """Joint positions ``(B, T, J, 3)`` from edge quaternions ``(B, T, E, 4)`` (depth by depth)."""
         B, T = q.shape[:2]
-        pos = q.new_zeros(B, T, self.J, 3)
-        world = q.new_zeros(B, T, self.E, 4)
+        qs = q.unbind(2)
+        world: list = [None] * self.E
+        zero = q.new_zeros(B, T, 3)
+        pos: list = [zero] * self.J
         for ks, pe, pj, cj in self.groups:
-            qk = q[:, :, ks]
-            if bool((pe < 0).all()):
-                w = qk
-                base = pos[:, :, pj]
-            else:
-                w = _qmul(world[:, :, pe.clamp_min(0)], qk)
-                w = torch.where((pe < 0)[:, None], qk, w)
-                base = pos[:, :, pj]
-            world = world.index_copy(2, ks, w)
-            pos = pos.index_copy(2, cj, base + _qrot(w, self.offsets[cj].expand_as(base)))
+            qk = torch.stack([qs[k] for k in ks], 2)
+            w = qk if pe[0] < 0 else _qmul(torch.stack([world[e] for e in pe], 2), qk)
+            base = torch.stack([pos[j] for j in pj], 2)
+            off = self.offsets[cj].expand(B, T, len(cj), 3)
+            p = base + _qrot(w, off)
+            for k, wk in zip(ks, w.unbind(2)):
+                world[k] = wk
+            for c, pc in zip(cj, p.unbind(2)):
+                pos[c] = pc
+        out = torch.stack(pos, 2)
         if root is not None and self.domain.root_mode == "window":
-            pos = pos + root[:, :, None, :]
-        return pos
+            out = out + root[:, :, None, :]
+        return out
 
     def forward(self, x, project: bool = False):
         q, root = self.quats(x)

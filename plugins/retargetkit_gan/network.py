@@ -51,7 +51,19 @@ class SkeletonLinear(nn.Module):
         _init_blocks(self.weight, neighbours, c_out, c_in, 1)
 
     def forward(self, x):
-        return F.linear(x, self.weight * self.mask, self.bias)
+        return F.linear(x, _masked(self), self.bias)
+
+
+def _masked(m: nn.Module) -> torch.Tensor:
+    """``weight * mask``; without autograd (inference) cached until the weight changes."""
+    if torch.is_grad_enabled():
+        return m.weight * m.mask
+    key = (m.weight._version, m.weight.data_ptr(), m.weight.device)
+    cache = getattr(m, "_masked_cache", None)
+    if cache is None or cache[0] != key:
+        cache = (key, (m.weight * m.mask).detach())
+        object.__setattr__(m, "_masked_cache", cache)
+    return cache[1]
 
 
 def _init_blocks(weight: torch.Tensor, neighbours, c_out: int, c_in: int, k: int) -> None:
@@ -89,7 +101,7 @@ class SkeletonConv(nn.Module):
         if self.padding:
             mode = "reflect" if x.shape[-1] > self.padding else "replicate"
             x = F.pad(x, (self.padding, self.padding), mode=mode)
-        y = F.conv1d(x, self.weight * self.mask, self.bias, stride=self.stride)
+        y = F.conv1d(x, _masked(self), self.bias, stride=self.stride)
         if self.static is not None and static is not None:
             y = y + self.static(static)[:, :, None] * self.static_scale
         return y

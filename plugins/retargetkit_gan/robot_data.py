@@ -158,8 +158,10 @@ def _resolve(p: str, base: str) -> Path:
     q = Path(p).expanduser()
     if q.is_absolute() or q.exists():
         return q
-    alt = Path(base) / q
-    return alt if alt.exists() else q
+    for b in [Path(base), *Path(base).resolve().parents]:  # the config's folder, then the folders above it
+        if (b / q).exists():
+            return b / q
+    return q
 
 
 def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:

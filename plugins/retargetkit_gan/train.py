@@ -117,8 +117,10 @@ def _resolve(p: str | None, base: Path) -> Path | None:
     q = Path(p).expanduser()
     if q.is_absolute() or q.exists():
         return q
-    alt = base / q
-    return alt if alt.exists() else q
+    for b in [Path(base), *Path(base).resolve().parents]:  # the config's folder, then the folders above it
+        if (b / q).exists():
+            return b / q
+    return q
 
 
 def pick_device(name: str) -> torch.device:

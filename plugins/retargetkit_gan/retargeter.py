@@ -1,0 +1,227 @@
+"""Retargeter ``gan``: a trained CycleGAN checkpoint, offline and streaming.
+
+Pipeline entry (all keys optional)::
+
+    - type: gan
+      checkpoint: runs/gan/torobo_bandai2/model.safetensors   # default: the bundle's shipped model
+      device: cpu            # or auto / cuda
+      stride: 32             # offline: window stride (frames at the model's fps)
+      threads: null          # torch threads (null: leave as is)
+
+Offline (:meth:`GANRetargeter.retarget`): the clip is resampled to the
+model's frame rate, cut into 64-frame windows every ``stride`` frames (a clip
+shorter than a window is padded with its last frame), each window translated
+human -> robot, and overlapping outputs blended with a triangular weight;
+joint angles are then read frame by frame (twist about each declared axis,
+unwrapped against the previous frame, clamped to the limits) and resampled
+back to the clip's frames.
+
+Streaming (:meth:`GANRetargeter.step`): a ring buffer of the last 64 frames
+at the model's frame rate (filled with the first frame at start-up) is
+translated at every new sample and only the latest output frame is used. The
+kernels are non-causal, so the last frame is a boundary frame: expect some
+jitter.
+
+The checkpoint must be for this robot and its intermediate skeleton
+(:class:`~retargetkit.errors.CheckpointError` otherwise), and the human
+skeleton must have the joints the model's human skeleton was made from.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from retargetkit import rotations as rot
+from retargetkit.config import Checker
+from retargetkit.context import BuildContext
+from retargetkit.errors import CheckpointError, ConfigError
+from retargetkit.motion import Motion
+from retargetkit.retargeter import Retargeter
+from retargetkit.robot import RobotBundle
+from retargetkit.skeleton import Skeleton
+from retargetkit.trajectory import JointTrajectory
+
+from . import checkpoint as ckpt
+from .data import window_signs
+from .human import build_upper_body
+from .model import GANSetup, ModelConfig, check_identity
+
+SHIPPED_MODEL = ("models", "gan.safetensors")
+
+
+def default_checkpoint(robot: RobotBundle) -> Path | None:
+    """The bundle's shipped model: ``gan.checkpoint`` in robot.yaml, else ``models/gan.safetensors``."""
+    g = robot.extra.get("gan") if isinstance(robot.extra, Mapping) else None
+    if isinstance(g, Mapping) and g.get("checkpoint"):
+        return robot.root / str(g["checkpoint"])
+    p = robot.root.joinpath(*SHIPPED_MODEL)
+    return p if p.is_file() else None
+
+
+class GANRetargeter(Retargeter):
+    required_roles = ("pelvis", "head", "left_hand", "right_hand")
+
+    def __init__(self, robot: RobotBundle, human: Skeleton, checkpoint: str | Path, device: str = "cpu",
+                 stride: int = 32):
+        super().__init__(robot, human)
+        self.checkpoint = Path(checkpoint)
+        dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
+        tensors, meta = ckpt.load(self.checkpoint, "cpu")
+        check_identity(meta, robot, str(self.checkpoint))
+        hmeta = meta.get("human_skeleton", {})
+        ub = hmeta.get("upper_body", {})
+        try:
+            rest = np.asarray(ub["rest_rotations"], dtype=np.float64)
+            self.upper = build_upper_body(human, rest_rotations=rest)
+        except (KeyError, ValueError) as e:
+            raise CheckpointError(f"{self.checkpoint}: the human skeleton does not fit this checkpoint ({e})") from None
+        want = list(hmeta.get("names", []))
+        if list(self.upper.skeleton.names) != want:
+            raise CheckpointError(
+                f"{self.checkpoint}: checkpoint was trained on human joints {', '.join(want)}; "
+                f"this skeleton gives {', '.join(self.upper.skeleton.names)}"
+            )
+        self.cfg = ModelConfig.from_mapping(meta.get("model", {}))
+        self.setup = GANSetup(robot, self.upper, self.cfg, dev, with_discriminators=False)
+        ckpt.load_module_state("G", self.setup.G, tensors, str(self.checkpoint))
+        try:
+            for k, name in (("h", "human"), ("r", "robot")):
+                self.setup.set_stats(k, tensors[f"stats.{name}.mean"].numpy(), tensors[f"stats.{name}.std"].numpy())
+        except KeyError as e:
+            raise CheckpointError(f"{self.checkpoint}: normalisation statistics missing ({e})") from None
+        self.setup.G.eval()
+        self.meta = meta
+        self.window = self.cfg.window
+        self.fps = float(self.cfg.fps)
+        self.stride = max(1, min(int(stride), self.window))
+        self.jmap = self.setup.jmap
+        self.n_slots = self.setup.dom_h.n_slots
+        self.reset()
+
+    # -- core --------------------------------------------------------------------------
+    def _features(self, motion: Motion) -> np.ndarray:
+        """``(T, C)`` human features at the motion's own frame rate (sign-continuous)."""
+        hm = self.upper.convert(motion)
+        q = rot.make_continuous(hm.rotations)
+        root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
+        return self.setup.dom_h.features(q, root)
+
+    @torch.no_grad()
+    def _translate(self, windows: np.ndarray) -> np.ndarray:
+        """``(N, T, C_h)`` raw human windows -> ``(N, T, E_r, 4)`` robot edge quaternions."""
+        from .train import window_root
+
+        s = self.setup
+        x = torch.from_numpy(np.stack([window_signs(w, self.n_slots) for w in windows]).transpose(0, 2, 1).copy())
+        x = x.to(s.device, torch.float32)
+        x = s.normalise("h", window_root(x, self.n_slots, self.cfg.root))
+        y = s.denormalise("r", s.human_to_robot(x))
+        q, _ = s.kin["r"].quats(y)
+        return q.cpu().numpy().astype(np.float64)
+
+    def _angles(self, quats: np.ndarray) -> np.ndarray:
+        q, beyond = self.jmap.angles(quats, self._prev)
+        self._beyond += beyond
+        bad = ~np.isfinite(q)
+        if bad.any():
+            ref = self._prev if self._prev is not None else self.robot.home
+            q = np.where(bad, ref, q)
+        self._prev = q[-1].copy()
+        return q
+
+    # -- Retargeter API ----------------------------------------------------------------
+    def reset(self, q0: np.ndarray | None = None) -> None:
+        self._prev = None if q0 is None else np.clip(np.asarray(q0, dtype=np.float64), self.jmap.lo, self.jmap.hi)
+        self._buffer: np.ndarray | None = None
+        self._last_feat: np.ndarray | None = None
+        self._t_in = 0.0
+        self._next_sample = 0.0
+        self._out: np.ndarray | None = None
+        self._beyond = 0
+
+    def step(self, motion: Motion) -> np.ndarray:
+        """Joint values for the last frame of ``motion`` (streaming)."""
+        f = self._features(motion.slice(motion.n_frames - 1))[0]
+        if self._last_feat is not None:
+            # keep each slot's quaternion on the same hemisphere as the buffer's last frame
+            v, u = f.reshape(self.n_slots, 4), self._last_feat.reshape(self.n_slots, 4)
+            flip = np.sum(v * u, -1) < 0
+            flip[-1] = False
+            v[flip] *= -1
+            f = v.reshape(-1)
+        pushed = False
+        if self._buffer is None:
+            self._buffer = np.repeat(f[None], self.window, 0)
+            self._next_sample = 1.0 / self.fps
+            pushed = True
+        else:
+            self._t_in += 1.0 / motion.fps
+            while self._t_in + 1e-9 >= self._next_sample:
+                self._buffer = np.concatenate([self._buffer[1:], f[None]])
+                self._next_sample += 1.0 / self.fps
+                pushed = True
+        self._last_feat = f
+        if pushed or self._out is None:
+            quats = self._translate(self._buffer[None])[0][-1:]
+            self._out = self._angles(quats)[0]
+        return self._out.copy()
+
+    def retarget(self, motion: Motion) -> JointTrajectory:
+        """Whole clip, offline (sliding windows, blended)."""
+        import time
+
+        t0 = time.perf_counter()
+        self.reset()
+        src = motion if abs(motion.fps - self.fps) < 1e-6 else motion.resample(self.fps)
+        feat = self._features(src)
+        T, W = len(feat), self.window
+        padded = feat if T >= W else np.concatenate([feat, np.repeat(feat[-1:], W - T, 0)])
+        Tp = len(padded)
+        starts = list(range(0, Tp - W + 1, self.stride))
+        if starts[-1] != Tp - W:
+            starts.append(Tp - W)
+        out = np.zeros((Tp, self.setup.kin["r"].E, 4))
+        wsum = np.zeros(Tp)
+        tri = 1.0 - np.abs(np.arange(W) - (W - 1) / 2) / (W / 2) + 1e-3
+        for b in range(0, len(starts), 64):
+            chunk = starts[b:b + 64]
+            q = self._translate(np.stack([padded[s:s + W] for s in chunk]))
+            for s, qq in zip(chunk, q):
+                qq = np.where(qq[..., :1] < 0, -qq, qq)
+                out[s:s + W] += tri[:, None, None] * qq
+                wsum[s:s + W] += tri
+        quats = rot.normalize(out / wsum[:, None, None])[:T]
+        q = self._angles(quats)
+        if src is not motion:
+            # back to the clip's own frames (linear in joint space)
+            q = np.stack([np.interp(motion.times, src.times, q[:, i]) for i in range(q.shape[1])], 1)
+        dt = (time.perf_counter() - t0) / max(motion.n_frames, 1)
+        return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=np.full(motion.n_frames, dt),
+                               info={"gan_checkpoint": str(self.checkpoint), "beyond_limits_before_clamp": int(self._beyond)})
+
+
+def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext) -> GANRetargeter:
+    c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
+    c.only(("type", "checkpoint", "device", "stride", "threads"))
+    if context.robot is None or context.human is None:
+        raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
+    path = c.get("checkpoint", None, types=str)
+    if path is None:
+        p = default_checkpoint(context.robot)
+        if p is None:
+            raise CheckpointError(
+                f"no checkpoint given and robot bundle {context.robot.name!r} ships no GAN model "
+                f"({'/'.join(SHIPPED_MODEL)}); train one with 'retargetkit train' and set checkpoint:"
+            )
+    else:
+        p = context.resolve(path)
+    threads = c.get("threads", None)
+    if threads:
+        torch.set_num_threads(int(threads))
+    device = c.choice("device", ("cpu", "auto", "cuda"), "cpu")
+    stride = int(c.number("stride", 32, minimum=1))
+    return GANRetargeter(context.robot, context.human, p, device=device, stride=stride)
