@@ -180,3 +180,56 @@ class CollisionRows:
         if c.G is None:
             return None, None
         return c.G[:, self.dofadr], c.h
+
+
+class CollisionGuard:
+    """Last guard against penetration the linearised constraint missed (box corners turning into contact).
+
+    :meth:`backtrack` shortens a frame's step ``q_prev -> q`` (halving it up to
+    ``halvings`` times) until no pair penetrates deeper than it did at
+    ``q_prev``; a shortened step stays inside the joint ranges and the
+    velocity box, since both are convex and contain both ends.
+    """
+
+    def __init__(self, model: mujoco.MjModel, bundle: RobotBundle, body_pairs: list[tuple[str, str]],
+                 halvings: int = 5):
+        from .model import joint_addresses
+
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.qadr, _ = joint_addresses(model, bundle)
+        pairs = [(a, b) for ga, gb in geom_pairs(model, body_pairs) for a in ga for b in gb
+                 if _compatible(model, a, b)]
+        self.g1 = np.array([a for a, _ in pairs], dtype=int)
+        self.g2 = np.array([b for _, b in pairs], dtype=int)
+        self.reach = model.geom_rbound[self.g1] + model.geom_rbound[self.g2]
+        self.halvings = halvings
+        self._fromto = np.zeros(6)
+        self.backtracks = 0
+
+    def min_distance(self, q: np.ndarray) -> float:
+        """Smallest signed distance over the pairs (0.0 when none is in contact range)."""
+        d = self.data
+        d.qpos[self.qadr] = q
+        mujoco.mj_kinematics(self.model, d)
+        near = np.linalg.norm(d.geom_xpos[self.g1] - d.geom_xpos[self.g2], axis=1) <= self.reach
+        best = 0.0
+        for a, b in zip(self.g1[near], self.g2[near]):
+            best = min(best, mujoco.mj_geomDistance(self.model, d, int(a), int(b), 0.0, self._fromto))
+        return best
+
+    def backtrack(self, q_prev: np.ndarray, q: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        if len(self.g1) == 0:
+            return q
+        floor = min(self.min_distance(q_prev), 0.0) - tol
+        if self.min_distance(q) >= floor:
+            return q
+        self.backtracks += 1
+        step = q - q_prev
+        alpha = 1.0
+        for _ in range(self.halvings):
+            alpha *= 0.5
+            cand = q_prev + alpha * step
+            if self.min_distance(cand) >= floor:
+                return cand
+        return q_prev.copy()

@@ -112,6 +112,8 @@ class IKRetargeter(Retargeter):
         self._first = True
         self._ref_frame: Motion | None = None
         self.failures = 0
+        #: set by a back end with self-collision avoidance (see retargetkit_mink.collisions.CollisionGuard)
+        self.collision_guard = None
 
     # -- back end -------------------------------------------------------------
     def _set_state(self, q: np.ndarray) -> None:
@@ -138,6 +140,8 @@ class IKRetargeter(Retargeter):
         self._first = True
         self._ref_frame = None
         self.failures = 0
+        if self.collision_guard is not None:
+            self.collision_guard.backtracks = 0
         self._set_state(self._q)
 
     def step(self, motion: Motion) -> np.ndarray:
@@ -175,6 +179,7 @@ class IKRetargeter(Retargeter):
             if progress is not None and (t % 16 == 15 or t == T - 1):
                 progress(16 if t % 16 == 15 else T % 16)
         info = {"retargeter": self.backend, "targets_s": build_s, "solver_failures": self.failures,
+                "collision_backtracks": 0 if self.collision_guard is None else self.collision_guard.backtracks,
                 "scales": dict(self.builder.scales), "compute_cpu_s": cpu}
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info)
 
@@ -203,6 +208,8 @@ class IKRetargeter(Retargeter):
             q = q_prev.copy()
             self._set_state(q)
         q = self._guard(q, q_prev, None if first else dt)
+        if self.collision_guard is not None and not first:
+            q = self.collision_guard.backtrack(q_prev, q)
         self._q_prev2 = None if first else q_prev
         self._q = q
         self._first = False

@@ -21,7 +21,7 @@ from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
 
 from .common import FrameTargets, IKRetargeter
-from .collisions import collision_body_pairs, collision_limit
+from .collisions import CollisionGuard, collision_body_pairs, collision_limit
 from .config import IKConfig
 from .model import joint_addresses, model_with_frame_sites, site_name
 from .tasks import FrameVelocityLimit, SitePositionsTask
@@ -82,6 +82,7 @@ class MinkRetargeter(IKRetargeter):
                 self.collision_limit = collision_limit(self.model, self.collision_pairs, cfg.collision_margin,
                                                        cfg.collision_distance)
                 self.limits.append(self.collision_limit)
+                self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs)
         self.tasks = [t for t in (self.position_task, self.torso_task, self.posture_task) if t is not None]
         self.tasks += list(self.hand_tasks.values())
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]

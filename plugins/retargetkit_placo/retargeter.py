@@ -26,7 +26,7 @@ import placo
 
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
-from retargetkit_mink.collisions import CollisionRows
+from retargetkit_mink.collisions import CollisionGuard, CollisionRows
 from retargetkit_mink.common import FrameTargets, IKRetargeter
 from retargetkit_mink.config import IKConfig
 
@@ -102,6 +102,8 @@ class PlacoRetargeter(IKRetargeter):
         if cfg.self_collision:
             self.collisions = CollisionRows(model, robot, cfg)
         self.collision_pairs = [] if self.collisions is None else self.collisions.pairs
+        if self.collision_pairs:
+            self.collision_guard = CollisionGuard(model, robot, self.collision_pairs)
         self.collision_constraint = None
         if self.collision_pairs:
             self._no_rows = (np.zeros((1, nq)), np.ones(1))
