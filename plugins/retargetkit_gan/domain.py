@@ -7,7 +7,8 @@ window's first frame, in metres, plus a zero pad channel).
 
 Units: all positions here are metres. ``height`` is the rest-pose chain
 length from the root to the head end effector (the paper's "head height
-1.0"). Each end effector ``head``, ``left_hand``, ``right_hand`` has a limb
+1.0"). Each end effector ``head``, ``left_hand``, ``right_hand`` (the joint
+of that body role: head joint, wrist; else the declared end effector) has a limb
 base (head: the root; hands: the shoulder, i.e. the ``*_upper_arm`` role or
 else the first joint below the branch point) and a limb length (rest chain
 length base -> end effector), used to normalise per chain.
@@ -110,8 +111,15 @@ class Domain:
         return out
 
 
-def _limb_base(sk: Skeleton, h: Hierarchy, role: str) -> int:
+def _limb_base(sk: Skeleton, h: Hierarchy, role: str, axes: np.ndarray | None = None) -> int:
     if role == "head":
+        if axes is None:
+            return 0  # a free root: its rotation moves the head
+        # fixed root (robot base): the first joint towards the head that can rotate (the waist)
+        head = sk.index(sk.roles["head"]) if "head" in sk.roles else sk.role_index("head")
+        for j in sk.chain(0, head):
+            if np.linalg.norm(axes[j]) > 0:
+                return j
         return 0
     side = role.split("_")[0]
     if sk.has_role(f"{side}_upper_arm"):
@@ -127,11 +135,11 @@ def make_domain(name: str, skeleton: Skeleton, pools: Sequence[str] = ("pair", "
     scale = skeleton.scale_to_m
     ees = []
     for role in EE_ROLES:
-        j = skeleton.role_index(role)
-        b = _limb_base(skeleton, h, role)
+        # the body role (wrist, head joint) first: the robot's end_effectors are tips beyond them
+        j = skeleton.index(skeleton.roles[role]) if role in skeleton.roles else skeleton.role_index(role)
+        b = _limb_base(skeleton, h, role, axes)
         ees.append(EndEffector(role, j, b, skeleton.chain_length(b, j) * scale))
-    head = ees[0]
-    height = skeleton.chain_length(0, head.joint) * scale
+    height = ees[0].length  # head limb: root (or first moving joint) -> head
     if real_joints is None:
         real_joints = list(range(skeleton.n_joints))
     return Domain(name, skeleton, h, height, ees, axes, root_mode, real_joints)
