@@ -25,7 +25,9 @@ def compute(pipeline: str, overrides=(), quiet: bool = False):
 
     spec = load_pipeline(pipeline, overrides)
     spec = dataclasses.replace(spec, sinks=[])
-    built = build_pipeline(spec)
+    built = build_pipeline(spec)  # bad pipelines fail here, before anything is printed
+    if not quiet:
+        _say(f"retargeting {pipeline} with {', '.join(built.retargeters)} ...")
     try:
         motion = built.source.read()
         builder = TargetBuilder(built.robot, motion.skeleton)
@@ -136,7 +138,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise RetargetkitError("--fps must be > 0")
     if args.repeat < 1:
         raise RetargetkitError("--repeat must be >= 1")
-    _say(f"retargeting {args.pipeline} ...")
     data = compute(args.pipeline, args.set or [], quiet=args.quiet)
     scene = _scene(args, data)
     summary = scene.summary()

@@ -293,7 +293,7 @@ class CompareScene:
         self._animate(vis, anim, tracks)
         top = float(pts[:, :, 2].max())
         vis[f"{path}/label"].set_object(geo.label("human", LABEL_SIZE))
-        vis[f"{path}/label"].set_transform(_translation([0.0, 0.0, self.height + 0.3]))
+        vis[f"{path}/label"].set_transform(_translation([0.0, 0.0, self.height + 0.15]))
         if self.traces:
             for role in EE_ROLES:
                 if sk.has_role(role):
@@ -332,7 +332,7 @@ class CompareScene:
             else:
                 vis[bpath].set_transform(poses[0, k])
         vis[f"{path}/label"].set_object(geo.label(name, LABEL_SIZE))
-        vis[f"{path}/label"].set_transform(_translation([0.0, 0.0, self.height + 0.3]))
+        vis[f"{path}/label"].set_transform(_translation([0.0, 0.0, self.height + 0.15]))
         ee = {role: f for role, f in d.robot.end_effectors.items() if role in EE_ROLES}
         tpos = np.asarray(d.targets.positions)[self.frames]
         if self.show_targets:
@@ -371,9 +371,9 @@ class CompareScene:
         height = self.height + 0.8
         # vertical fov 75 deg (meshcat's camera); assume a landscape 16:10 window
         half_h = np.tan(np.radians(75 / 2))
-        # from twice the distance that just fits the row: less perspective distortion at the ends
-        dist = max(width / 2 / (half_h * 1.6), height / 2 / half_h) * 1.35
-        rel = np.array([dist, 0.0, 0.3 * dist])  # from the origin = the middle of the figures
+        # a little farther than just fitting the row: less perspective distortion at the ends
+        dist = max(width / 2 / (half_h * 1.6), height / 2 / half_h) * 1.2
+        rel = np.array([dist, 0.0, 0.2 * dist])  # from the origin = the middle of the figures
         vis["/Cameras/default"].set_transform(np.eye(4))
         # the camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there
         vis["/Cameras/default/rotated/<object>"].set_property("position", [float(rel[0]), float(rel[2]), float(-rel[1])])
