@@ -155,14 +155,15 @@ def main(argv=None) -> int:
         "threads": 1, "pinned_cpu": args.pin, "load_average": os.getloadavg(), "python": platform.python_version(),
         "config": config,
     }
-    try:
-        import mink
-        import mujoco
-        import placo  # noqa: F401
+    from importlib import metadata
 
-        meta["versions"] = {"mujoco": mujoco.__version__, "mink": getattr(mink, "__version__", "?")}
-    except ImportError:
-        pass
+    versions = {}
+    for dist in ("mujoco", "mink", "placo", "daqp", "qpsolvers", "numpy"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    meta["versions"] = versions
     if args.json:
         print(json.dumps({"meta": meta, "results": results}, indent=2))
         return 0

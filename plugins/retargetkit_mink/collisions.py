@@ -206,6 +206,7 @@ class CollisionGuard:
         self.halvings = halvings
         self._fromto = np.zeros(6)
         self.backtracks = 0
+        self._last: tuple[np.ndarray, float] | None = None  # (q, min distance) of the last accepted step
 
     def min_distance(self, q: np.ndarray) -> float:
         """Smallest signed distance over the pairs (0.0 when none is in contact range)."""
@@ -221,15 +222,21 @@ class CollisionGuard:
     def backtrack(self, q_prev: np.ndarray, q: np.ndarray, tol: float = 0.0) -> np.ndarray:
         if len(self.g1) == 0:
             return q
-        floor = min(self.min_distance(q_prev), 0.0) - tol
-        if self.min_distance(q) >= floor:
-            return q
-        self.backtracks += 1
-        step = q - q_prev
-        alpha = 1.0
-        for _ in range(self.halvings):
-            alpha *= 0.5
-            cand = q_prev + alpha * step
-            if self.min_distance(cand) >= floor:
-                return cand
-        return q_prev.copy()
+        last = self._last
+        d_prev = last[1] if last is not None and np.array_equal(last[0], q_prev) else self.min_distance(q_prev)
+        floor = min(d_prev, 0.0) - tol
+        d = self.min_distance(q)
+        if d < floor:
+            self.backtracks += 1
+            step = q - q_prev
+            alpha = 1.0
+            q, d = q_prev.copy(), d_prev
+            for _ in range(self.halvings):
+                alpha *= 0.5
+                cand = q_prev + alpha * step
+                dc = self.min_distance(cand)
+                if dc >= floor:
+                    q, d = cand, dc
+                    break
+        self._last = (q.copy(), d)
+        return q
