@@ -118,6 +118,16 @@ def test_mink_and_placo_agree(robot, results, rel):
         assert diff < to_human, f"{role}: mink-placo {diff * 100:.3f} cm, error to human {to_human * 100:.3f} cm"
 
 
+def test_options_mean_the_same_in_both_backends(robot):
+    """Gains, smoothing and hand-orientation tasks: the same config gives the same motion in mink and placo."""
+    motion = load_clip(ARM_CLIPS[1], 3.0)
+    config = {"gains": {"position": 0.5, "orientation": 0.5, "posture": 0.5}, "iterations": 3,
+              "weights": {"velocity": 0.5, "acceleration": 0.5, "hand_orientation": 0.5, "left_wrist": 1.0}}
+    q = {n: build(n, robot, motion.skeleton, {"type": n, **config}).retarget(motion).q for n in BACKENDS}
+    pos = {n: robot.kinematics.trajectory(q[n], ["left_hand", "right_hand"]) for n in BACKENDS}
+    assert np.linalg.norm(pos["mink"] - pos["placo"], axis=-1).mean() < 0.002  # m
+
+
 @pytest.mark.parametrize("name", BACKENDS)
 def test_self_collision_avoidance(robot, results, name):
     """chair.bvh rests the hands on the lap, inside Torobo's bulkier torso: the default config keeps bodies apart."""

@@ -3,7 +3,13 @@
 A back end implements :meth:`IKRetargeter._solve` (one frame: a few warm-started
 IK iterations under joint and per-frame velocity limits) and
 :meth:`IKRetargeter._set_state`; this class builds the targets, runs the
-frames, times them and guarantees finite, in-range, velocity-limited output.
+frames, times them and guarantees finite, in-range, velocity-limited output:
+after every solve the result is clamped to the velocity box
+``q_prev +- v_max / fps`` and then to the joint ranges (both convex and
+containing ``q_prev``, so the clamped value satisfies both), a step that
+still ends in a self-collision is shortened (``collision_guard``), and a
+failed or non-finite solve holds the last good pose. The first frame after
+:meth:`reset` is converged from the start pose without the velocity limit.
 """
 
 from __future__ import annotations

@@ -4,11 +4,17 @@ Per frame, warm-started from the previous frame's solution, a few QP
 iterations minimise
 
     sum_frames (w_f * |p_f(q) - p_f*|)^2            (head, hands, elbows, ...)
-  + (w_torso * |log(R_torso(q)^T R_torso*)|)^2
-  + (w_posture * |q - q_home|)^2 + damping * |dq|^2
+  + (w_torso * |log(R_torso(q)^T R_torso*)|)^2      (+ optional hand orientations)
+  + (w_posture * |q - q_home|)^2                    (+ optional velocity / acceleration smoothing)
+  + damping * |dq|^2
 
-subject to the joint ranges (mink ConfigurationLimit) and the per-frame
-velocity limit (|q - q_prev| <= v_max / fps, summed over the iterations).
+subject to the joint ranges (mink ConfigurationLimit), the per-frame
+velocity limit (|q - q_prev| <= v_max / fps, summed over the iterations) and,
+by default, self-collision avoidance (mink CollisionAvoidanceLimit on the
+body pairs of :mod:`retargetkit_mink.collisions`). The common loop
+(:class:`retargetkit_mink.common.IKRetargeter`) then clamps to the velocity box
+and the joint ranges, shortens a step that still ends in a collision, and holds
+the last good pose if the QP fails.
 """
 
 from __future__ import annotations
@@ -25,7 +31,6 @@ from .collisions import CollisionGuard, collision_body_pairs, collision_limit
 from .config import IKConfig
 from .model import joint_addresses, model_with_frame_sites, site_name
 from .tasks import FrameVelocityLimit, SitePositionsTask
-
 
 
 def available_solvers() -> tuple[str, ...]:
