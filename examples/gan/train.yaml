@@ -36,7 +36,7 @@ train:
   seed: 0
   reverse_p: 0.5
   history: 50
-  threads: 2
+  threads: 1             # 1: on a shared, busy CPU two OpenMP threads spin-wait (7x the CPU per step measured)
   device: auto
 validate:
   every: 500

@@ -59,7 +59,7 @@ DEFAULTS: dict[str, Any] = {
     "model": {},
     "loss": {},
     "train": {"steps": 100000, "batch": 32, "lr": 2e-4, "betas": [0.9, 0.999], "seed": 0, "reverse_p": 0.5,
-              "history": 50, "threads": 2, "device": "auto", "max_minutes": None},
+              "history": 50, "threads": 1, "device": "auto", "max_minutes": None},
     "validate": {"every": 500, "clips": 20},
     "checkpoint": {"every": 1000, "keep": 3},
     "log": {"every": 25},
