@@ -120,7 +120,7 @@ def test_mink_and_placo_agree(robot, results, rel):
 
 def test_options_mean_the_same_in_both_backends(robot):
     """Gains, smoothing and hand-orientation tasks: the same config gives the same motion in mink and placo."""
-    motion = load_clip(ARM_CLIPS[1], 3.0)
+    motion = load_clip(CHAIR, 3.0)  # mocopi: its rest pose is a T-pose, as hand orientation needs
     config = {"gains": {"position": 0.5, "orientation": 0.5, "posture": 0.5}, "iterations": 3,
               "weights": {"velocity": 0.5, "acceleration": 0.5, "hand_orientation": 0.5, "left_wrist": 1.0}}
     q = {n: build(n, robot, motion.skeleton, {"type": n, **config}).retarget(motion).q for n in BACKENDS}
@@ -185,6 +185,15 @@ def test_config_errors_name_the_key(robot, name, config, key):
         build(name, robot, human, {"type": name, **config})
     assert info.value.key == key
     assert key in str(info.value)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_hand_orientation_needs_a_tpose_rest(robot, name):
+    """Bandai's rest pose has every bone along local +X, so hand rotations cannot be calibrated from it."""
+    human = load_clip(ARM_CLIPS[0], 0.2).skeleton
+    with pytest.raises(ConfigError, match="T-pose") as info:
+        build(name, robot, human, {"type": name, "weights": {"hand_orientation": 1.0}})
+    assert info.value.key == "retargeters[0].weights.hand_orientation"
 
 
 def test_solver_is_validated_for_mink_only(robot):

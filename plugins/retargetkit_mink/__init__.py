@@ -14,14 +14,14 @@ from retargetkit.hookspecs import hookimpl
 
 def build_mink_retargeter(config: Mapping[str, Any] | None, context: BuildContext):
     """Factory: validate ``config`` (key paths under ``context.key``) and build the retargeter."""
-    from .config import parse_ik_config, require_context
+    from .config import build_with_key, parse_ik_config, require_context
     from .retargeter import available_solvers
 
     cfg = parse_ik_config(config, context, extra_keys=("solver",), solvers=available_solvers())
     robot, human = require_context(context, "mink")
     from .retargeter import MinkRetargeter
 
-    return MinkRetargeter(robot, human, cfg, fps=context.fps)
+    return build_with_key(lambda: MinkRetargeter(robot, human, cfg, fps=context.fps), context)
 
 
 @hookimpl

@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from retargetkit.errors import ConfigError
 from retargetkit.motion import Motion
 from retargetkit.retargeter import Retargeter
 from retargetkit.robot import RobotBundle
@@ -43,15 +44,17 @@ class FrameTargets:
 class HandOrientations:
     """Target world rotations of the hand frames' bodies from the human hand bones.
 
-    The human rest pose (identity local rotations) is taken to be a T-pose,
-    like the robot at ``intermediate.tpose``; a hand body's target is the
-    human hand's world rotation (robot axes, heading removed as the
+    The human rest pose (identity local rotations) must be a T-pose, like the
+    robot at ``intermediate.tpose`` (mocopi's is; Bandai's, with every bone
+    along its local +X, is not: a ConfigError says so); a hand body's target
+    is the human hand's world rotation (robot axes, heading removed as the
     TargetBuilder does) applied to the robot hand body's T-pose rotation.
     """
 
     def __init__(self, builder: TargetBuilder, robot: RobotBundle, human: Skeleton):
         self.builder = builder
         self.human = human
+        self._check_rest_is_tpose(builder.axes)
         kin = robot.kinematics
         kin.set_q(robot.q_from_mapping(robot.intermediate.tpose))
         self.rest: dict[str, np.ndarray] = {}
@@ -60,6 +63,29 @@ class HandOrientations:
                 b = kin.body_id(robot.frames[frame].body)
                 self.rest[frame] = kin.data.xmat[b].reshape(3, 3).copy()
         self.axes = builder.axes
+
+    def _check_rest_is_tpose(self, axes: np.ndarray, tol_deg: float = 25.0) -> None:
+        from retargetkit.fk import forward_kinematics
+
+        hj = self.human
+        J = hj.n_joints
+        rest = np.zeros((1, J, 4))
+        rest[..., 0] = 1.0
+        pos, _ = forward_kinematics(hj.parents, hj.offsets[None].copy(), rest)
+        p = pos[0] @ axes.T
+        unit = lambda v: v / max(np.linalg.norm(v), 1e-9)
+        checks = {"spine not upright": (p[hj.role_index("chest")] - p[hj.role_index("pelvis")], np.array([0, 0, 1.0])),
+                  "left arm not sideways": (p[hj.role_index("left_forearm")] - p[hj.role_index("left_upper_arm")],
+                                            np.array([0, 1.0, 0])),
+                  "right arm not sideways": (p[hj.role_index("right_forearm")] - p[hj.role_index("right_upper_arm")],
+                                             np.array([0, -1.0, 0]))}
+        bad = [name for name, (v, want) in checks.items() if float(unit(v) @ want) < np.cos(np.radians(tol_deg))]
+        if bad:
+            err = ConfigError(
+                f"hand orientation needs a human skeleton whose rest pose is a T-pose; the rest pose of profile "
+                f"{hj.profile or '(none)'} is not ({', '.join(bad)}); set weights.hand_orientation: 0")
+            err.config_key = "weights.hand_orientation"
+            raise err
 
     def build(self, motion: Motion) -> dict[str, np.ndarray]:
         """Frame -> ``(T, 3, 3)`` target rotations."""

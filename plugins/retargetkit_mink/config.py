@@ -175,6 +175,19 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     return out
 
 
+def build_with_key(make, context: BuildContext):
+    """``make()``; a ConfigError raised by a retargeter about one of its keys gets the file and key path."""
+    try:
+        return make()
+    except ConfigError as e:
+        sub = getattr(e, "config_key", None)
+        if sub is None or e.key:
+            raise
+        path = str(context.config_path) if context.config_path else None
+        key = f"{context.key}.{sub}" if context.key else sub
+        raise ConfigError(e.reason, path, key) from None
+
+
 def require_context(context: BuildContext, name: str):
     """The robot and human of the context, or a ConfigError saying what is missing."""
     path = str(context.config_path) if context.config_path else None

@@ -14,13 +14,13 @@ from retargetkit.hookspecs import hookimpl
 
 def build_placo_retargeter(config: Mapping[str, Any] | None, context: BuildContext):
     """Factory: validate ``config`` (key paths under ``context.key``) and build the retargeter."""
-    from retargetkit_mink.config import parse_ik_config, require_context
+    from retargetkit_mink.config import build_with_key, parse_ik_config, require_context
 
     cfg = parse_ik_config(config, context)
     robot, human = require_context(context, "placo")
     from .retargeter import PlacoRetargeter
 
-    return PlacoRetargeter(robot, human, cfg, fps=context.fps)
+    return build_with_key(lambda: PlacoRetargeter(robot, human, cfg, fps=context.fps), context)
 
 
 @hookimpl
