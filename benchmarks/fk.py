@@ -57,19 +57,24 @@ def load_case(frames: int = 4096, seed: int = 0):
     return f"synthetic ({len(parents)} joints; {CHAIR} not found)", parents, trans, q
 
 
-def _time(fn, batch: int, min_time: float) -> float:
-    """Frames per second of ``fn()`` processing ``batch`` frames per call."""
+def _time(fn, batch: int, min_time: float, repeat: int = 1) -> float:
+    """Frames per second of ``fn()`` processing ``batch`` frames per call: the best of
+    ``repeat`` windows of at least ``min_time`` seconds (least disturbed by other load)."""
     fn()  # warm-up
-    calls, start = 0, time.perf_counter()
-    while True:
-        fn()
-        calls += 1
-        elapsed = time.perf_counter() - start
-        if elapsed >= min_time and calls >= 3:
-            return batch * calls / elapsed
+    best = 0.0
+    for _ in range(repeat):
+        calls, start = 0, time.perf_counter()
+        while True:
+            fn()
+            calls += 1
+            elapsed = time.perf_counter() - start
+            if elapsed >= min_time and calls >= 3:
+                break
+        best = max(best, batch * calls / elapsed)
+    return best
 
 
-def run(min_time: float = 0.5) -> dict:
+def run(min_time: float = 0.5, repeat: int = 1) -> dict:
     from retargetkit.fk import forward_kinematics, forward_kinematics_torch
 
     import torch
@@ -80,13 +85,13 @@ def run(min_time: float = 0.5) -> dict:
     for batch in BATCHES:
         t_np, r_np = trans[:batch], rots[:batch]
         rows.append({"backend": "numpy", "threads": None, "batch": batch,
-                     "frames_per_s": _time(lambda: forward_kinematics(parents, t_np, r_np), batch, min_time)})
+                     "frames_per_s": _time(lambda: forward_kinematics(parents, t_np, r_np), batch, min_time, repeat)})
         t_t = torch.from_numpy(np.ascontiguousarray(t_np))
         r_t = torch.from_numpy(np.ascontiguousarray(r_np))
         for threads in (1, default_threads):
             torch.set_num_threads(threads)
             with torch.no_grad():
-                fps = _time(lambda: forward_kinematics_torch(parents, t_t, r_t), batch, min_time)
+                fps = _time(lambda: forward_kinematics_torch(parents, t_t, r_t), batch, min_time, repeat)
             rows.append({"backend": "torch-cpu", "threads": threads, "batch": batch, "frames_per_s": fps})
             if threads == default_threads:
                 break
@@ -100,6 +105,7 @@ def run(min_time: float = 0.5) -> dict:
         "numpy": np.__version__,
         "torch": torch.__version__,
         "torch_default_threads": default_threads,
+        "timing": f"best of {repeat} windows of >= {min_time} s per case, after one warm-up call",
         "results": rows,
     }
 
@@ -125,7 +131,7 @@ def format_table(res: dict) -> str:
     lines = [
         f"FK throughput, {res['skeleton']}, {res['dtype']}",
         f"machine: {res['machine']} ({res['logical_cpus']} logical CPUs); "
-        f"numpy {res['numpy']}, torch {res['torch']} (default {res['torch_default_threads']} threads)",
+        f"numpy {res['numpy']}, torch {res['torch']} (default {res['torch_default_threads']} threads); {res['timing']}",
         "",
         f"{'backend':<12} {'threads':>8} {'batch':>6} {'frames/s':>14}",
     ]
@@ -138,9 +144,10 @@ def format_table(res: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    ap.add_argument("--min-time", type=float, default=0.5, help="seconds to time each case (default 0.5)")
+    ap.add_argument("--min-time", type=float, default=0.5, help="seconds per timing window (default 0.5)")
+    ap.add_argument("--repeat", type=int, default=3, help="timing windows per case; the best is kept (default 3)")
     args = ap.parse_args(argv)
-    res = run(args.min_time)
+    res = run(args.min_time, args.repeat)
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -181,11 +181,12 @@ def to_euler(q: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
 
 def make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     """Flip quaternion signs along ``axis`` (time) so neighbours have dot >= 0."""
-    q = np.array(q, dtype=np.float64, copy=True)
-    q = np.moveaxis(q, axis, 0)
-    for t in range(1, q.shape[0]):
-        dot = np.sum(q[t] * q[t - 1], axis=-1, keepdims=True)
-        q[t] = np.where(dot < 0, -q[t], q[t])
+    q = np.moveaxis(np.array(q, dtype=np.float64, copy=True), axis, 0)
+    if q.shape[0] > 1:
+        # q'[t] = s[t] q[t] with s[t] = s[t-1] * sign(q[t] . q[t-1]): a cumulative product
+        step = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0)
+        signs = np.concatenate([np.ones((1,) + step.shape[1:]), np.cumprod(step, axis=0)])
+        q = q * signs[..., None]
     return np.moveaxis(q, 0, axis)
 
 

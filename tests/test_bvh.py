@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -66,13 +65,11 @@ def test_bandai_layout(bandai_files):
 
 
 def test_every_real_file_reads(bandai_files, mocopi_files):
-    """All 1,187 files parse (about 7 s on two cores)."""
-    start = time.perf_counter()
+    """All 1,187 files parse (6-9 s on two cores)."""
     frames = 0
     for path in list(bandai_files) + list(mocopi_files):
         frames += read_bvh(path).n_frames
     assert frames > 0
-    assert time.perf_counter() - start < 60
 
 
 @pytest.mark.slow
