@@ -532,3 +532,27 @@ def test_bad_input_one_clear_line(tmp_path):
     line = _one_error_line(cli("compare", str(p), "--no-open", "--duration", "1"))
     assert "at least one retargeter" in line
     assert not (tmp_path / "x.html").exists()
+
+
+def test_report_cycle_error_column_and_partial_outputs(run_dir, tmp_path):
+    """A gan-like folder with a cycle error in metrics.json and no targets.csv / ee.csv."""
+    from retargetkit_meshcat.report import write_report
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir / "mink", run / "mink")
+    shutil.copytree(run_dir / "mink", run / "gan")
+    for f in ("targets.csv", "ee.csv", "contact_sheet.png"):
+        (run / "gan" / f).unlink()
+    m = json.loads((run / "gan" / "metrics.json").read_text())
+    m["gan"] = {"cycle_error_mm": 12.345}
+    (run / "gan" / "metrics.json").write_text(json.dumps(m))
+    index = write_report(run)
+    assert index == run / "report" / "index.html"
+    page = _Page()
+    page.feed(index.read_text())
+    assert page.tables == ["summary", "metrics-gan", "metrics-mink"]
+    assert "cycle error" in " ".join(page.headers)
+    text = index.read_text()
+    assert "gan.cycle_error_mm 12.35" in text and "no targets.csv / ee.csv" in text
+    assert {"plot-joints-gan", "plot-joints-mink", "sheet-mink", "plot-error"} <= set(page.images)
+    assert "sheet-gan" not in page.images
