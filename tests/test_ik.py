@@ -153,6 +153,31 @@ def test_unreachable_targets_stay_finite_and_in_range(robot, name):
     assert np.linalg.norm(targets.position("left_hand") - targets.position("torso"), axis=-1).max() > 1.5  # really out of reach
 
 
+@pytest.mark.parametrize("name", BACKENDS)
+def test_nonfinite_input_frames_are_held(robot, name):
+    """NaN/inf in the human data: finite, in-range output, and one bad frame does not spoil the rest."""
+    from dataclasses import replace
+
+    motion = load_clip(ARM_CLIPS[1], 2.0)
+    rot, root = motion.rotations.copy(), motion.root_translation.copy()
+    rot[0:2] = np.nan
+    rot[10:15, 8] = np.nan
+    root[30] = np.inf
+    bad = replace(motion, rotations=rot, root_translation=root)
+    rt = build(name, robot, motion.skeleton)
+    with np.errstate(invalid="ignore"):
+        traj = rt.retarget(bad)
+        rt.reset()
+        live = np.stack([rt.step(bad.slice(t, t + 1)) for t in range(bad.n_frames)])
+    for q in (traj.q, live):
+        assert np.all(np.isfinite(q))
+        assert np.all((q >= robot.joint_ranges[:, 0]) & (q <= robot.joint_ranges[:, 1]))
+    assert traj.info["nonfinite_input_frames"] == 8
+    good = rt.retarget(motion).q
+    hands = [robot.kinematics.trajectory(q[-10:], ["left_hand", "right_hand"]) for q in (traj.q, good)]
+    assert np.linalg.norm(hands[0] - hands[1], axis=-1).max() < 0.03  # back on track after the bad frames
+
+
 @pytest.mark.parametrize("heading", ["per_frame", "first_frame"])
 @pytest.mark.parametrize("name", BACKENDS)
 def test_step_matches_retarget_and_reset(robot, name, heading):

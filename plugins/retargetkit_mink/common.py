@@ -144,6 +144,7 @@ class IKRetargeter(Retargeter):
         self._first = True
         self._ref_frame: Motion | None = None
         self.failures = 0
+        self.nonfinite_frames = 0
         #: set by a back end with self-collision avoidance (see retargetkit_mink.collisions.CollisionGuard)
         self.collision_guard = None
 
@@ -211,13 +212,35 @@ class IKRetargeter(Retargeter):
             if progress is not None and (t % 16 == 15 or t == T - 1):
                 progress(16 if t % 16 == 15 else T % 16)
         info = {"retargeter": self.backend, "targets_s": build_s, "solver_failures": self.failures,
+                "nonfinite_input_frames": self.nonfinite_frames,
                 "collision_backtracks": 0 if self.collision_guard is None else self.collision_guard.backtracks,
                 "scales": dict(self.builder.scales), "compute_cpu_s": cpu}
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info)
 
     # -- internals ------------------------------------------------------------
+    @staticmethod
+    def _finite(motion: Motion) -> tuple[Motion, int]:
+        """The motion with every frame holding non-finite values replaced by the last finite one.
+
+        One bad frame would otherwise spoil the targets of all later frames (the
+        heading is unwrapped over time). Returns the motion and the number of
+        frames replaced; a motion without any finite frame is returned as is.
+        """
+        ok = np.isfinite(motion.rotations).all(axis=(1, 2)) & np.isfinite(motion.root_translation).all(axis=1)
+        if motion.joint_translations is not None:
+            ok &= np.isfinite(motion.joint_translations).all(axis=(1, 2))
+        if ok.all() or not ok.any():
+            return motion, 0
+        idx = np.where(ok, np.arange(len(ok)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        idx[: int(np.argmax(ok))] = int(np.argmax(ok))  # leading bad frames take the first good one
+        jt = None if motion.joint_translations is None else motion.joint_translations[idx]
+        return replace(motion, rotations=motion.rotations[idx], root_translation=motion.root_translation[idx],
+                       joint_translations=jt), int((~ok).sum())
+
     def frame_targets(self, motion: Motion) -> list[FrameTargets]:
         """Per-frame targets of a motion (TargetBuilder positions and torso rotation, hand rotations)."""
+        motion, self.nonfinite_frames = self._finite(motion)
         tg = self.builder.build(motion)
         pos = {f: tg.position(f) for f in self.position_frames if f in tg.frames}
         torso = tg.torso_rotation if self.use_torso else None
