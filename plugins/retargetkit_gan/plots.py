@@ -41,7 +41,8 @@ def plot_run(run_dir: str | Path) -> Path:
         ax.set_yscale("log")
     ax.set_xlabel("step")
     ax.set_title("training losses (unweighted terms, weighted total)")
-    ax.legend(fontsize=7, ncol=2)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=2)
     ax = axes[1]
     if va:
         ax.plot(va["step"], va["cycle_mm"], "o-", label="cycle h->r->h (feasible robot) mm")
@@ -50,7 +51,8 @@ def plot_run(run_dir: str | Path) -> Path:
         ax.plot(va["step"], [10 * v for v in va["limb_cm"]], "^-", label="limb-relative ee h vs h->r (mm)")
     ax.set_xlabel("step")
     ax.set_title("validation (held-out clips)")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out = run_dir / "losses.png"
