@@ -163,13 +163,11 @@ def adapt_motion(motion: Motion, target: Skeleton) -> Motion:
         joint_t = None
     else:
         # ancestors of the pelvis keep their rest rotations and offsets
-        anc = target.chain(0, pelvis_t)
         base, _ = forward_kinematics(target.parents[: pelvis_t + 1], target.offsets[: pelvis_t + 1], rot.identity((pelvis_t + 1,)))
         parent_pos = base[target.parents[pelvis_t]]
         translations[:, pelvis_t] = pelvis_pos - parent_pos
         root = np.broadcast_to(target.offsets[0], (T, 3)).copy()
         joint_t = translations
-        del anc
     rotations = rot.make_continuous(local)
     return Motion(target, rotations, root, motion.fps, joint_translations=joint_t)
 
