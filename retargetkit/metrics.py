@@ -25,7 +25,7 @@ def end_effector_errors_cm(robot: RobotBundle, traj: JointTrajectory, targets: T
     kin = robot.kinematics
     frames = [robot.end_effectors[r] for r in roles if r in robot.end_effectors and robot.end_effectors[r] in targets.frames]
     roles = tuple(r for r in roles if r in robot.end_effectors and robot.end_effectors[r] in targets.frames)
-    q = _robot_order(robot, traj)
+    q = robot.trajectory_q(traj)
     pos = kin.trajectory(q, frames)
     out: dict[str, dict[str, float]] = {}
     for k, role in enumerate(roles):
@@ -35,18 +35,9 @@ def end_effector_errors_cm(robot: RobotBundle, traj: JointTrajectory, targets: T
     return out
 
 
-def _robot_order(robot: RobotBundle, traj: JointTrajectory) -> np.ndarray:
-    if tuple(traj.joint_names) == tuple(robot.joint_names):
-        return traj.q
-    q = np.tile(robot.home, (traj.n_frames, 1))
-    for i, n in enumerate(traj.joint_names):
-        q[:, robot.joint_index(n)] = traj.q[:, i]
-    return q
-
-
 def limit_violations(robot: RobotBundle, traj: JointTrajectory, tol: float = 1e-6) -> dict[str, Any]:
     """Joint-frames outside the joint range, and above the velocity limit."""
-    q = _robot_order(robot, traj)
+    q = robot.trajectory_q(traj)
     lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
     pos_viol = (q < lo - tol) | (q > hi + tol)
     out: dict[str, Any] = {
@@ -80,7 +71,7 @@ def self_collisions(robot: RobotBundle, traj: JointTrajectory, stride: int = 1) 
 
     kin = robot.kinematics
     m, d = kin.model, kin.data
-    q = _robot_order(robot, traj)
+    q = robot.trajectory_q(traj)
     frames = contacts = 0
     for t in range(0, traj.n_frames, stride):
         kin.set_q(q[t])

@@ -34,7 +34,7 @@ import os
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from . import rotations as rot
 from .config import Checker, load_yaml
 from .errors import RobotBundleError
 from .skeleton import BODY_ROLES, END_EFFECTOR_ROLES, Skeleton
+
+if TYPE_CHECKING:
+    from .trajectory import JointTrajectory
 
 ROBOT_KEYS = (
     "name", "description", "license", "model", "height", "base_body", "velocity_limits",
@@ -159,6 +162,15 @@ class RobotBundle:
         q = np.zeros(self.n_joints)
         for k, v in values.items():
             q[self.joint_index(k)] = float(v)
+        return q
+
+    def trajectory_q(self, traj: "JointTrajectory") -> np.ndarray:
+        """``(T, n)`` joint values of ``traj`` in this robot's joint order (missing joints at home)."""
+        if tuple(traj.joint_names) == tuple(self.joint_names):
+            return traj.q
+        q = np.tile(self.home, (traj.n_frames, 1))
+        for i, n in enumerate(traj.joint_names):
+            q[:, self.joint_index(n)] = traj.q[:, i]
         return q
 
     def clamp(self, q: np.ndarray) -> np.ndarray:

@@ -50,13 +50,8 @@ class CompareData:
 
 
 def robot_order(robot: RobotBundle, traj: JointTrajectory) -> np.ndarray:
-    """``(T, n)`` joint values in the bundle's order (joints the trajectory lacks at home)."""
-    if tuple(traj.joint_names) == tuple(robot.joint_names):
-        return traj.q
-    q = np.tile(robot.home, (traj.n_frames, 1))
-    for i, n in enumerate(traj.joint_names):
-        q[:, robot.joint_index(n)] = traj.q[:, i]
-    return q
+    """``(T, n)`` joint values in the bundle's order (see :meth:`RobotBundle.trajectory_q`)."""
+    return robot.trajectory_q(traj)
 
 
 def _node_name(name: str) -> str:
