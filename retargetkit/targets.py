@@ -3,17 +3,24 @@
 The human motion is turned into robot-world targets (metres, robot axes) by
 chaining per-limb scaled bone vectors from the robot's waist::
 
-    chest    = waist    + s_spine    * (h_chest    - h_pelvis)
-    head     = chest    + s_neck     * (h_head     - h_chest)
-    shoulder = chest    + s_shoulder * (h_shoulder - h_chest)
+    chest    = waist    + L_spine * unit(h_chest - h_pelvis)
+    head     = chest    + L_neck  * unit(h_head  - h_chest)
+    shoulder = chest    + R_torso @ (robot shoulder offset from the chest)
     elbow    = shoulder + s_upper    * (h_elbow    - h_shoulder)
     wrist    = elbow    + s_forearm  * (h_wrist    - h_elbow)
     hand     = wrist    + palm_length * unit(h_wrist - h_elbow)
 
-Each ``s`` is the robot segment length (at its T-pose) over the human one
-(sum of bone lengths along the chain); any can be overridden. The human's
-heading (pelvis yaw) is removed, because the robot's base does not turn,
-and the human's root translation is dropped (targets are root-relative).
+The trunk takes its directions from the human and its lengths ``L`` from the
+robot (at its T-pose), and the shoulders sit where the robot's own shoulders
+are, turned by the human's torso orientation ``R_torso`` (from the shoulder
+line and the spine): human chest joints sit at different heights relative
+to the shoulders in different mocap skeletons, and copying that offset would
+put every arm target above or below the robot's shoulders. Arm segments are
+scaled by ``s`` = robot segment length over the human one (sum of bone
+lengths along the chain). Every scale can be overridden (for trunk and
+shoulders the override multiplies the robot length). The human's heading
+(pelvis yaw) is removed, because the robot's base does not turn, and the
+human's root translation is dropped (targets are root-relative).
 """
 
 from __future__ import annotations
@@ -150,12 +157,17 @@ class TargetBuilder:
             robot_len = float(np.linalg.norm(self.rest[frame] - self.rest[parent]))
             human_len = self._human_length(ha, hb)
             out[key] = robot_len / max(human_len, 1e-6)
+        self._default_scales = dict(out)
         for k, v in overrides.items():
             if k != "all":
                 out[k] = float(v)
         if "all" in overrides:
             out = {k: v * float(overrides["all"]) for k, v in out.items()}
         return out
+
+    def _multiplier(self, key: str) -> float:
+        """Override of a trunk/shoulder segment relative to the robot's own length (1 by default)."""
+        return self.scales[key] / max(self._default_scales[key], 1e-9)
 
     def human_world(self, motion: Motion) -> np.ndarray:
         """Human joint positions ``(T, J, 3)`` in robot axes and metres, heading removed."""
@@ -167,6 +179,9 @@ class TargetBuilder:
         else:
             lateral = pos[:, hj.role_index("left_upper_arm")] - pos[:, hj.role_index("right_upper_arm")]
         yaw = np.arctan2(-lateral[:, 0], lateral[:, 1])  # lateral points +y when facing +x
+        good = np.isfinite(yaw)
+        if good.any() and not good.all():  # a bad frame must not spoil every later one
+            yaw = np.interp(np.arange(len(yaw)), np.flatnonzero(good), yaw[good])
         yaw = np.unwrap(yaw)
         if self.heading == "first_frame":
             yaw = np.full_like(yaw, yaw[0])
@@ -185,10 +200,21 @@ class TargetBuilder:
         role = lambda r: h[:, hj.role_index(r)]
         T = motion.n_frames
         out: dict[str, np.ndarray] = {"waist": np.broadcast_to(self.rest["waist"], (T, 3)).copy()}
+        lateral = role("left_upper_arm") - role("right_upper_arm")
+        up = role("chest") - role("pelvis")
+        basis = _frame_basis(lateral, up)  # the human torso's (fwd, left, up) columns
         for frame, (parent, ha, hb, key) in SEGMENTS.items():
             if frame not in self.rest:
                 continue
-            out[frame] = out[parent] + self.scales[key] * (role(hb) - role(ha))
+            rest_vec = self.rest[frame] - self.rest[parent]
+            if key in ("spine", "neck"):
+                d = role(hb) - role(ha)
+                d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
+                out[frame] = out[parent] + self._multiplier(key) * np.linalg.norm(rest_vec) * d
+            elif key == "shoulder":
+                out[frame] = out[parent] + self._multiplier(key) * np.einsum("tij,j->ti", basis, rest_vec)
+            else:
+                out[frame] = out[parent] + self.scales[key] * (role(hb) - role(ha))
         for frame, (parent, ha, hb) in HANDS.items():
             if frame not in self.rest or parent not in out:
                 continue
@@ -197,9 +223,6 @@ class TargetBuilder:
             d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
             out[frame] = out[parent] + palm * d
         # torso orientation from the human's shoulder line and spine
-        lateral = role("left_upper_arm") - role("right_upper_arm")
-        up = role("chest") - role("pelvis")
-        basis = _frame_basis(lateral, up)  # canonical (fwd, left, up) columns
         torso_rot = basis @ self.torso_rest_rot  # rest basis of the robot is the identity
         frames = tuple(f for f in self.frames if f in out)
         positions = np.stack([out[f] for f in frames], axis=1)

@@ -135,7 +135,7 @@ def test_self_collision_avoidance(robot, results, name):
 
     traj = results[CHAIR][name][0]
     assert self_collisions(robot, traj)["self_collision_frames"] == 0
-    motion = load_clip(CHAIR, 4.0)
+    motion = load_clip(CHAIR, 40.0)  # the whole clip: it rests the hands on the lap
     off = build(name, robot, motion.skeleton, {"type": name, "self_collision": False}).retarget(motion)
     assert self_collisions(robot, off)["self_collision_frames"] > 0  # the check above is not vacuous
 
