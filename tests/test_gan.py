@@ -278,6 +278,7 @@ def _tiny_config(tmp_path):
         "validate": {"every": 6, "clips": 1},
         "checkpoint": {"every": 6, "keep": 2},
         "log": {"every": 3},
+        "loss": {"limits": 100.0, "rec3_on_retargeted": True},
     })
     return cfg
 
@@ -398,3 +399,24 @@ def test_split_is_deterministic():
     assert set(a["eval"]).isdisjoint(a["human_train"]) and set(a["robot_source"]).isdisjoint(a["human_train"])
     assert sum(a["counts"].values()) == 200
     assert split_of("/some/dir/clip_007.bvh") == split_of("clip_007.bvh")
+
+
+def test_limit_excess_zero_inside_positive_outside(robot):
+    from retargetkit_gan.angles import JointMap
+    from retargetkit_gan.domain import make_domain
+
+    inter = robot.intermediate
+    dom = make_domain("robot", inter.skeleton, axes=inter.axis)
+    jm = JointMap(robot, dom)
+    E = len(dom.edges)
+    q = robot.home.copy()[None]
+    inside = torch.tensor(inter.rotations_from_q(q, list(robot.joint_names))[:, [a for a, _ in dom.edges]], dtype=torch.float32)
+    assert float(jm.torch_limit_excess(inside)) == pytest.approx(0.0, abs=1e-10)
+    i = robot.joint_index("left_arm/joint_4")
+    q[0, i] = robot.joint_ranges[i, 1] + 0.3
+    out = torch.tensor(inter.rotations_from_q(q, list(robot.joint_names))[:, [a for a, _ in dom.edges]],
+                       dtype=torch.float32, requires_grad=True)
+    ex = jm.torch_limit_excess(out)
+    assert float(ex.detach()) == pytest.approx(0.09 / robot.n_joints, rel=1e-3)
+    ex.backward()
+    assert out.grad.abs().sum() > 0 and E == out.shape[1]

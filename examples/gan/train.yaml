@@ -28,6 +28,8 @@ loss:
   limb: 200.0            # limb-relative end-effector position consistency (not in the paper)
   ee_velocity: per_frame # displacement per frame ...
   ee_normalise: chain    # ... divided by each end effector's limb length
+  rec3_on_retargeted: true  # f_r consistency on x_hr too (the robot executes x_hr; paper: x_rr only)
+  limits: 100.0          # joint-limit hinge on the twist angles of x_hr and x_rr (not in the paper)
 train:
   steps: 200000
   batch: 32              # windows per domain

@@ -133,6 +133,13 @@ class JointMap:
         val = torch.gather(cands, -1, cost.argmin(-1, keepdim=True))[..., 0]
         return torch.where(has > 0, val, home.expand_as(val))
 
+    def torch_limit_excess(self, q):
+        """Mean squared distance (rad) of the twist angles beyond the ranges; differentiable."""
+        edge, has, axes, signs, q0, lo, hi, home = self.torch_tables(q.device)
+        val = self.torch_angles_unclamped(q)
+        ex = (lo - val).clamp_min(0) + (val - hi).clamp_min(0)
+        return (ex.pow(2) * has).mean()
+
     def torch_edge_quats(self, angles, n_edges: int):
         """Edge quaternions ``(..., E, 4)`` (w >= 0) for joint values ``(..., n)``; non-actuated edges identity."""
         edge, has, axes, signs, q0, lo, hi, home = self.torch_tables(angles.device)

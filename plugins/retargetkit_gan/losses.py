@@ -17,6 +17,8 @@ ee         MSE of end-effector velocities, x_hr vs x_h and x_rh vs x_r; ``ee_vel
            by its own limb length) or ``height`` (one height per domain)
 limb       MSE of each end effector relative to its limb base, divided by the limb
            length, x_hr vs x_h and x_rh vs x_r (the feasibility probe's "Run B" term)
+limits     mean squared excess (rad) of the twist angles of x_hr and x_rr beyond the
+           joint ranges (not in the paper: keeps the retargeted motion executable)
 =========  ======================================================================
 """
 
@@ -39,6 +41,7 @@ class LossConfig:
     adv: float = 3.5
     ee: float = 225.0
     limb: float = 200.0
+    limits: float = 0.0
     ee_velocity: str = "per_frame"
     ee_normalise: str = "chain"
     rec3_on_retargeted: bool = False
@@ -48,7 +51,7 @@ class LossConfig:
         return tuple(f.name for f in fields(cls))
 
     def weight_terms(self) -> dict[str, float]:
-        return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb")}
+        return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "limits")}
 
 
 class EndEffectorTable:
@@ -78,7 +81,7 @@ def lsgan(pred, target: float):
     return F.mse_loss(pred, torch.full_like(pred, target))
 
 
-def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float) -> dict[str, torch.Tensor]:
+def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, limit_excess=None) -> dict[str, torch.Tensor]:
     """Every weighted G term and the total.
 
     ``x``: normalised inputs ``{"h", "r"}``; ``out``: the generators' outputs;
@@ -103,6 +106,7 @@ def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float) -> 
                      + F.mse_loss(ee["h"].limb_relative(pos["rh"]), ee["r"].limb_relative(pos["r"])))
     else:
         t["limb"] = torch.zeros((), device=t["rec1"].device)
+    t["limits"] = limit_excess if limit_excess is not None else torch.zeros((), device=t["rec1"].device)
     w = cfg.weight_terms()
     t["total"] = sum(w[k] * t[k] for k in w)
     return t

@@ -299,7 +299,12 @@ class Trainer:
         for p in D.parameters():
             p.requires_grad_(False)
         scores = {"hr": D.score("robot", fake["hr"]), "rh": D.score("human", fake["rh"])}
-        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps)
+        excess = None
+        if self.loss_cfg.limits > 0:
+            qhr, _ = s.kin["r"].quats(s.denormalise("r", out["hr"]))
+            qrr, _ = s.kin["r"].quats(s.denormalise("r", out["rr"]))
+            excess = s.jmap.torch_limit_excess(qhr) + s.jmap.torch_limit_excess(qrr)
+        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess)
         self.opt_g.zero_grad(set_to_none=True)
         terms["total"].backward()
         self.opt_g.step()
@@ -445,11 +450,22 @@ class Trainer:
         rank0 = self.rank == 0
         train_csv = self.run_dir / "train.csv"
         val_csv = self.run_dir / "val.csv"
+        cols = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
+                "d_human", "d_robot", "limits"]
         new_file = not train_csv.exists() or self.step == 0
+        if not new_file:
+            # a resumed run: keep the rows up to this step, under the current header
+            with open(train_csv, newline="") as f:
+                rows = list(csv.reader(f))
+            old = rows[0] if rows else cols
+            kept = [dict(zip(old, r)) for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= self.step]
+            with open(train_csv, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(cols)
+                for r in kept:
+                    w.writerow([r.get(c, "") for c in cols])
         f_train = open(train_csv, "w" if new_file else "a", newline="")
         w_train = csv.writer(f_train)
-        cols = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
-                "d_human", "d_robot"]
         if new_file:
             w_train.writerow(cols)
         vcols = ["step", "wall_s", "cycle_mm", "cycle_raw_mm", "ae_mm", "limb_cm", "beyond"]
