@@ -497,7 +497,7 @@ class Trainer:
                                      + [f"{row.get(c, float('nan')):.6g}" for c in cols[3:]])
                     f_train.flush()
                     bar.set_postfix(loss=f"{row['total']:.3f}", wps=f"{wps:.0f}",
-                                    cycle_mm=f"{last_val.get('cycle_mm', float('nan')):.1f}")
+                                    cycle_mm=f"{last_val.get('cycle_mm', float('nan')):.1f}", refresh=interactive)
                     acc, n_acc, t_log = {}, 0, time.time()
                 if self.step % v_every == 0 and rank0:
                     last_val = self._validate_and_log(val_csv, wall0 + time.time() - t_start)
