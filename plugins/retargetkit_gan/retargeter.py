@@ -6,7 +6,9 @@ Pipeline entry (all keys optional)::
       checkpoint: runs/gan/torobo_bandai2/model.safetensors   # default: the bundle's shipped model
       device: cpu            # or auto / cuda
       stride: 32             # offline: window stride (frames at the model's fps)
-      threads: null          # torch threads (null: leave as is)
+      threads: 1             # torch intra-op threads (process-wide; null leaves torch's setting).
+                             # 1 by default: batch-1 inference gains nothing from more, and on a busy
+                             # 2-core machine 2 threads spin-wait (measured 192 ms vs 3.5 ms per window)
 
 Offline (:meth:`GANRetargeter.retarget`): the clip is resampled to the
 model's frame rate, cut into 64-frame windows every ``stride`` frames (a clip
@@ -219,7 +221,7 @@ def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext
             )
     else:
         p = context.resolve(path)
-    threads = c.get("threads", None)
+    threads = c.get("threads", 1)
     if threads:
         torch.set_num_threads(int(threads))
     device = c.choice("device", ("cpu", "auto", "cuda"), "cpu")
