@@ -154,7 +154,11 @@ def parse_config(path: str | Path) -> dict:
     return cfg
 
 
-def _resolve(p: str, base: str) -> Path:
+def resolve_config_path(p: str | None, base: str | Path) -> Path | None:
+    """A config path: as given (absolute or relative to the current directory), else relative
+    to the config's folder or a folder above it; None stays None."""
+    if p is None:
+        return None
     q = Path(p).expanduser()
     if q.is_absolute() or q.exists():
         return q
@@ -198,8 +202,8 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
 
     # (a) IK of the robot-source clips
     if cfg["ik"]["enabled"]:
-        split = load_split(_resolve(cfg["split"], cfg["_base"]) if cfg["split"] else DEFAULT_SPLIT)
-        human_dir = _resolve(cfg["human_dir"], cfg["_base"])
+        split = load_split(resolve_config_path(cfg["split"], cfg["_base"]) if cfg["split"] else DEFAULT_SPLIT)
+        human_dir = resolve_config_path(cfg["human_dir"], cfg["_base"])
         names = split["robot_source"]
         if cfg["ik"]["max_clips"] is not None:
             names = names[: int(cfg["ik"]["max_clips"])]

@@ -46,6 +46,7 @@ from .data import (WindowSet, human_clip_features, load_arrays, load_split, robo
                    validation_subset, window_signs)
 from .losses import LossConfig, discriminator_loss, generator_losses, lsgan
 from .model import GANSetup, ModelConfig, check_identity
+from .robot_data import resolve_config_path
 
 DEFAULT_SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
 
@@ -109,18 +110,6 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
         cfg["run_dir"] = f"runs/{cfg['name']}"
     cfg["_config_path"] = str(path)
     return cfg
-
-
-def _resolve(p: str | None, base: Path) -> Path | None:
-    if p is None:
-        return None
-    q = Path(p).expanduser()
-    if q.is_absolute() or q.exists():
-        return q
-    for b in [Path(base), *Path(base).resolve().parents]:  # the config's folder, then the folders above it
-        if (b / q).exists():
-            return b / q
-    return q
 
 
 def pick_device(name: str) -> torch.device:
@@ -224,8 +213,8 @@ class Trainer:
         from .robot_data import load_robot_clips
 
         hc = self.cfg["human"]
-        split = load_split(_resolve(hc["split"], self.base) if hc["split"] else DEFAULT_SPLIT)
-        hdir = _resolve(hc["dir"], self.base)
+        split = load_split(resolve_config_path(hc["split"], self.base) if hc["split"] else DEFAULT_SPLIT)
+        hdir = resolve_config_path(hc["dir"], self.base)
         if not hdir.is_dir():
             raise ConfigError(f"human clip folder {hdir} not found", self.cfg.get("_config_path"), "human.dir")
         train_names = split["human_train"]
@@ -244,7 +233,7 @@ class Trainer:
         dom_h = make_domain("human", upper.skeleton, self.model_cfg.pools, root_mode=self.model_cfg.root)
         key = hashlib.sha256(json.dumps([sorted(train_names), sorted(val_names), upper.metadata(),
                                          self.model_cfg.root, self.model_cfg.fps]).encode()).hexdigest()[:12]
-        cache = _resolve(self.cfg["cache_dir"], self.base) / f"gan_human_{key}.npz"
+        cache = resolve_config_path(self.cfg["cache_dir"], self.base) / f"gan_human_{key}.npz"
         if cache.is_file():
             arr = load_arrays(cache)
             names = list(arr["names"])
@@ -263,7 +252,7 @@ class Trainer:
         S = dom_h.n_slots
         human_train = WindowSet.from_clips([by_name[n] for n in train_names], train_names, W, S, True)
         val = [(n, by_name[n]) for n in val_names]
-        rdir = _resolve(self.cfg["robot_data"], self.base)
+        rdir = resolve_config_path(self.cfg["robot_data"], self.base)
         clips, rnames = load_robot_clips(rdir, self.robot)
         if not clips:
             raise ConfigError(f"no robot clips (*/*/joints.csv) under {rdir}; run 'retargetkit robot-data' first",
