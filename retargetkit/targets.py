@@ -103,6 +103,17 @@ def _frame_basis(lateral: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.stack([fwd, left, up], axis=-1)
 
 
+def _profile_axes(human) -> tuple[str, str]:
+    """Up and forward axes declared by the human skeleton's profile (Y, Z when unknown)."""
+    try:
+        from .profiles import get_profile
+
+        prof = get_profile(human.profile)
+        return prof.up, prof.forward
+    except Exception:  # no such profile installed: BVH convention
+        return "Y", "Z"
+
+
 class TargetBuilder:
     """Builds :class:`Targets` for one (human skeleton, robot) pair.
 
@@ -114,11 +125,12 @@ class TargetBuilder:
             ``upper_arm``, ``forearm``) or ``all`` (multiplies every scale).
         heading: ``per_frame`` (remove the pelvis yaw of every frame),
             ``first_frame`` (remove the first frame's only) or ``keep``.
-        up, forward: the human files' axes.
+        up, forward: the human files' axes (default: those of the skeleton's
+            profile, else Y up and Z forward).
     """
 
     def __init__(self, robot: RobotBundle, human, scale: Mapping[str, float] | None = None,
-                 heading: str = "per_frame", up: str = "Y", forward: str = "Z"):
+                 heading: str = "per_frame", up: str | None = None, forward: str | None = None):
         missing = [r for r in REQUIRED_ROLES if not human.has_role(r)]
         if missing:
             raise ProfileError(
@@ -129,6 +141,9 @@ class TargetBuilder:
         self.robot = robot
         self.human = human
         self.heading = heading
+        if up is None or forward is None:
+            prof_up, prof_forward = _profile_axes(human)
+            up, forward = up or prof_up, forward or prof_forward
         self.axes = human_to_robot_axes(up, forward)
         self.to_m = human.scale_to_m
         kin = robot.kinematics

@@ -30,8 +30,8 @@ A retargeter entry of a pipeline file, all keys optional::
       limit_margin: 0.0       # rad kept away from the joint limits
       heading: per_frame      # passed to TargetBuilder: per_frame, first_frame or keep
       scale: {all: 1.0}       # TargetBuilder scale overrides (spine, neck, shoulder, upper_arm, forearm, all)
-      up: Y                   # the human files' axes
-      forward: Z
+      up: null                # the human files' axes; null: the human profile's (mocopi, bandai: Y)
+      forward: null           # null: the human profile's (mocopi, bandai: Z)
 
 The costs mean the same for both back ends: a task contributes
 ``(weight * error)^2`` to the objective.
@@ -97,8 +97,8 @@ class IKConfig:
     limit_margin: float = 0.0
     heading: str = "per_frame"
     scale: dict[str, float] = field(default_factory=dict)
-    up: str = "Y"
-    forward: str = "Z"
+    up: str | None = None  # None: the human profile's axes
+    forward: str | None = None
 
     def damping_for(self, first: bool) -> float:
         """Damping of a frame's solve (the first frame after reset may use its own)."""
@@ -161,9 +161,9 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
         raise c.error(f"collision_distance ({out.collision_distance}) must be larger than collision_margin "
                       f"({out.collision_margin})", f"{c.key}.collision_distance" if c.key else "collision_distance")
     out.heading = c.choice("heading", ("per_frame", "first_frame", "keep"), out.heading)
-    out.up = c.choice("up", _AXES, out.up)
-    out.forward = c.choice("forward", _AXES, out.forward)
-    if out.up.lstrip("+-") == out.forward.lstrip("+-"):
+    out.up = c.choice("up", _AXES) if c.mapping().get("up") is not None else out.up
+    out.forward = c.choice("forward", _AXES) if c.mapping().get("forward") is not None else out.forward
+    if out.up and out.forward and out.up.lstrip("+-") == out.forward.lstrip("+-"):
         raise c.error(f"up {out.up!r} and forward {out.forward!r} must be different axes",
                       f"{c.key}.forward" if c.key else "forward")
     s = c.sub("scale", {})
