@@ -183,6 +183,10 @@ class RobotBundle:
         return RobotKinematics(self)
 
 
+def _unknown_joint(name: Any, joint_names: list[str]) -> str:
+    return f"unknown robot joint {name!r} (joints: {', '.join(joint_names)})"
+
+
 def _load_model_joints(model_path: Path, error) -> tuple[list[str], np.ndarray, set[str]]:
     import mujoco
 
@@ -231,7 +235,7 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
             if k == "default":
                 continue
             if k not in joint_names:
-                raise err(f"unknown robot joint {k!r} (joints: {', '.join(joint_names)})", f"{key}.{k}")
+                raise err(_unknown_joint(k, joint_names), f"{key}.{k}")
             out[joint_names.index(k)] = sub.number(k, minimum=1e-6)
         return out
 
@@ -241,7 +245,7 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
     home = np.zeros(len(joint_names))
     for k in home_c.mapping():
         if k not in joint_names:
-            raise err(f"unknown robot joint {k!r} (joints: {', '.join(joint_names)})", f"home.{k}")
+            raise err(_unknown_joint(k, joint_names), f"home.{k}")
         v = home_c.number(k)
         i = joint_names.index(k)
         if not ranges[i, 0] <= v <= ranges[i, 1]:
@@ -301,7 +305,7 @@ def _load_intermediate(c: Checker, joint_names: list[str], err) -> IntermediateS
     tpose: dict[str, float] = {}
     for k in tc.mapping():
         if k not in joint_names:
-            raise err(f"unknown robot joint {k!r} (joints: {', '.join(joint_names)})", f"{c.key}.tpose.{k}")
+            raise err(_unknown_joint(k, joint_names), f"{c.key}.tpose.{k}")
         tpose[k] = tc.number(k)
     jc = c.sub("joints")
     if not isinstance(jc.data, list) or not jc.data:
@@ -334,7 +338,7 @@ def _load_intermediate(c: Checker, joint_names: list[str], err) -> IntermediateS
         rj = j.get("robot_joint", None)
         if rj is not None:
             if rj not in joint_names:
-                raise err(f"unknown robot joint {rj!r} (joints: {', '.join(joint_names)})", f"{j.key}.robot_joint")
+                raise err(_unknown_joint(rj, joint_names), f"{j.key}.robot_joint")
             axis = np.asarray(j.vector("axis", 3), dtype=np.float64)
             if abs(np.linalg.norm(axis) - 1.0) > 1e-4:
                 raise err(f"axis must be a unit vector, |axis| = {np.linalg.norm(axis):.6g}", f"{j.key}.axis")

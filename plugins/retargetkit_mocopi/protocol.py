@@ -169,8 +169,28 @@ def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
+class _BoneTable:
+    """Accessors of a message's per-bone ``transforms`` (``qx qy qz qw px py pz``)."""
+
+    bone_ids: tuple[int, ...]
+    transforms: np.ndarray
+
+    @property
+    def n_bones(self) -> int:
+        return len(self.bone_ids)
+
+    @property
+    def rotations_xyzw(self) -> np.ndarray:
+        return self.transforms[:, :4]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Local translations ``(N, 3)`` in metres (rest translations for a definition)."""
+        return self.transforms[:, 4:]
+
+
 @dataclass(frozen=True, eq=False)
-class SkeletonDefinition:
+class SkeletonDefinition(_BoneTable):
     """An ``skdf`` message: the bones and their rest (T-pose) local transforms.
 
     ``transforms[i]`` is bone ``bone_ids[i]``'s ``tran``: quaternion
@@ -193,19 +213,6 @@ class SkeletonDefinition:
         object.__setattr__(self, "bone_ids", ids)
         object.__setattr__(self, "parents", parents)
         object.__setattr__(self, "transforms", _transforms_array(self.transforms, len(ids), "SkeletonDefinition"))
-
-    @property
-    def n_bones(self) -> int:
-        return len(self.bone_ids)
-
-    @property
-    def rotations_xyzw(self) -> np.ndarray:
-        return self.transforms[:, :4]
-
-    @property
-    def positions(self) -> np.ndarray:
-        """Rest local translations ``(N, 3)`` in metres."""
-        return self.transforms[:, 4:]
 
     def __eq__(self, other: object) -> bool:
         return (
@@ -230,7 +237,7 @@ class SkeletonDefinition:
 
 
 @dataclass(frozen=True, eq=False)
-class FrameMessage:
+class FrameMessage(_BoneTable):
     """A ``fram`` message: one pose.
 
     ``fnum`` is the frame counter; ``time`` the raw 32-bit ``time`` leaf (its
@@ -256,19 +263,6 @@ class FrameMessage:
         object.__setattr__(self, "transforms", _transforms_array(self.transforms, len(ids), "FrameMessage"))
         if not 0 <= int(self.fnum) <= 0xFFFFFFFF:
             raise ValueError(f"fnum must fit in uint32, got {self.fnum}")
-
-    @property
-    def n_bones(self) -> int:
-        return len(self.bone_ids)
-
-    @property
-    def rotations_xyzw(self) -> np.ndarray:
-        return self.transforms[:, :4]
-
-    @property
-    def positions(self) -> np.ndarray:
-        """Local translations ``(N, 3)`` in metres."""
-        return self.transforms[:, 4:]
 
     def time_as_float32(self) -> float | None:
         """``time`` read as float32 (the other reading of that leaf)."""
