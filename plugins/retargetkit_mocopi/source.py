@@ -310,7 +310,14 @@ class MocopiSource(MotionSource):
     def handle_datagram(self, data: bytes, addr: tuple[str, int], now: float | None = None) -> None:
         """Process one datagram from ``addr`` (the receiver thread calls this)."""
         now = time.monotonic() if now is None else now
-        self._count("received")
+        try:
+            self._handle(data, addr, now)
+        finally:
+            # counted once the datagram is fully handled, so a reader that sees
+            # ``received`` grow also sees every other counter it touched
+            self._count("received")
+
+    def _handle(self, data: bytes, addr: tuple[str, int], now: float) -> None:
         if not self.is_allowed(addr[0]):
             self._count("dropped_not_allowed")
             return
