@@ -278,7 +278,7 @@ def _tiny_config(tmp_path):
         "validate": {"every": 6, "clips": 1},
         "checkpoint": {"every": 6, "keep": 2},
         "log": {"every": 3},
-        "loss": {"limits": 100.0, "rec3_on_retargeted": True},
+        "loss": {"limits": 100.0, "rec3_on_retargeted": True, "cycle": 2000.0},
     })
     return cfg
 
@@ -291,7 +291,9 @@ def trained(tmp_path_factory, upper, robot):
     cfg = _tiny_config(tmp)
     data = _tiny_datasets(upper, robot, np.random.default_rng(0))
     tr = Trainer(cfg, progress=False, datasets=data)
-    first = [tr.train_step()["total"] for _ in range(3)]
+    steps = [tr.train_step() for _ in range(3)]
+    first = [r["total"] for r in steps]
+    tr.first_cycle = steps[0]["cycle"]
     tr.run(steps=9)
     last = [tr.train_step()["total"] for _ in range(3)]
     tr.save()
@@ -301,6 +303,7 @@ def trained(tmp_path_factory, upper, robot):
 def test_tiny_training_loss_falls(trained):
     tr, _, _, first, last = trained
     assert np.isfinite(first + last).all()
+    assert tr.first_cycle > 0 and np.isfinite(tr.first_cycle)  # the h -> r (feasible) -> h term is trained
     assert np.mean(last) < np.mean(first)
     assert (tr.run_dir / "train.csv").is_file() and (tr.run_dir / "val.csv").is_file()
     assert (tr.run_dir / "losses.png").stat().st_size > 1000

@@ -2,7 +2,8 @@
 #   retargetkit robot-data examples/gan/robot_data.yaml     # once: the robot motion set
 #   retargetkit train examples/gan/train.yaml [--resume] [--set train.steps=1000]
 # Paths are relative to the current directory (the repository root), or to this file.
-# The paper's weights plus the limb-relative end-effector term (docs/gan.md).
+# The paper's weights plus the limb-relative end-effector term, a joint-limit hinge and a direct
+# cycle term through the executable robot motion (docs/gan.md).
 name: torobo_bandai2
 run_dir: runs/gan/torobo_bandai2
 robot: torobo
@@ -30,6 +31,7 @@ loss:
   ee_normalise: chain    # ... divided by each end effector's limb length
   rec3_on_retargeted: true  # f_r consistency on x_hr too (the robot executes x_hr; paper: x_rr only)
   limits: 100.0          # joint-limit hinge on the twist angles of x_hr and x_rr (not in the paper)
+  cycle: 2000.0          # h -> r (executable) -> h position cycle, trained directly (not in the paper)
 train:
   steps: 200000
   batch: 32              # windows per domain

@@ -17,6 +17,9 @@ ee         MSE of end-effector velocities, x_hr vs x_h and x_rh vs x_r; ``ee_vel
            by its own limb length) or ``height`` (one height per domain)
 limb       MSE of each end effector relative to its limb base, divided by the limb
            length, x_hr vs x_h and x_rh vs x_r (the feasibility probe's "Run B" term)
+cycle      MSE of FK positions / height, h -> r -> h vs h, with the robot motion made
+           executable in between (twist angles clamped to the limits): the cycle
+           reconstruction the paper evaluates, trained directly (not in the paper)
 limits     mean squared excess (rad) of the twist angles of x_hr and x_rr beyond the
            joint ranges (not in the paper: keeps the retargeted motion executable)
 =========  ======================================================================
@@ -42,6 +45,7 @@ class LossConfig:
     ee: float = 225.0
     limb: float = 200.0
     limits: float = 0.0
+    cycle: float = 0.0
     ee_velocity: str = "per_frame"
     ee_normalise: str = "chain"
     rec3_on_retargeted: bool = False
@@ -51,7 +55,7 @@ class LossConfig:
         return tuple(f.name for f in fields(cls))
 
     def weight_terms(self) -> dict[str, float]:
-        return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "limits")}
+        return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "limits", "cycle")}
 
 
 class EndEffectorTable:
@@ -85,7 +89,7 @@ def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, lim
     """Every weighted G term and the total.
 
     ``x``: normalised inputs ``{"h", "r"}``; ``out``: the generators' outputs;
-    ``pos``: FK positions ``{"h", "r", "hh", "rr", "hr", "rh", "rr_proj", "hr_proj"}``;
+    ``pos``: FK positions ``{"h", "r", "hh", "rr", "hr", "rh", "rr_proj", "hr_proj", "hrh"}``;
     ``ee``: :class:`EndEffectorTable` per domain ``{"h", "r"}``; ``d_scores``:
     discriminator outputs on the fakes ``{"hr", "rh"}``.
     """
@@ -106,6 +110,10 @@ def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, lim
                      + F.mse_loss(ee["h"].limb_relative(pos["rh"]), ee["r"].limb_relative(pos["r"])))
     else:
         t["limb"] = torch.zeros((), device=t["rec1"].device)
+    if cfg.cycle > 0 and "hrh" in pos:
+        t["cycle"] = F.mse_loss(pos["hrh"] / H["h"], pos["h"] / H["h"])
+    else:
+        t["cycle"] = torch.zeros((), device=t["rec1"].device)
     t["limits"] = limit_excess if limit_excess is not None else torch.zeros((), device=t["rec1"].device)
     w = cfg.weight_terms()
     t["total"] = sum(w[k] * t[k] for k in w)

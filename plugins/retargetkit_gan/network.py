@@ -274,7 +274,9 @@ class Generators(nn.Module):
     def statics(self, name, offsets):
         return self.domain(name).static(offsets)
 
-    def forward(self, x_h, x_r, off_h, off_r):
+    def forward(self, x_h, x_r, off_h, off_r, to_feasible=None):
+        """Every translation of one step; with ``to_feasible`` (normalised robot features ->
+        what the robot executes) also the full cycle h -> r (feasible) -> h as ``hrh``."""
         s_h, s_r = self.human.static(off_h), self.robot.static(off_r)
         z_h = self.human.encoder(x_h, s_h)
         z_r = self.robot.encoder(x_r, s_r)
@@ -285,6 +287,8 @@ class Generators(nn.Module):
         }
         out["z_hr"] = self.robot.encoder(out["hr"], s_r)
         out["z_rh"] = self.human.encoder(out["rh"], s_h)
+        if to_feasible is not None:
+            out["hrh"] = self.human.decoder(self.robot.encoder(to_feasible(out["hr"]), s_r), s_h)
         return out
 
 

@@ -273,7 +273,8 @@ class Trainer:
         s = self.setup
         B = int(self.cfg["train"]["batch"])
         x = {"h": self._batch(self.human_train, "h", B), "r": self._batch(self.robot_train, "r", B)}
-        out = self.G(x["h"], x["r"], s.offsets["h"].expand(B, -1), s.offsets["r"].expand(B, -1))
+        feasible = (lambda xr: s.feasible_robot(xr)[0]) if self.loss_cfg.cycle > 0 else None
+        out = self.G(x["h"], x["r"], s.offsets["h"].expand(B, -1), s.offsets["r"].expand(B, -1), feasible)
         with torch.no_grad():
             pos = {"h": s.positions("h", x["h"]), "r": s.positions("r", x["r"])}
         pos["hh"] = s.positions("h", out["hh"])
@@ -281,6 +282,8 @@ class Trainer:
         pos["rr"] = s.positions("r", out["rr"])
         pos["hr"] = s.positions("r", out["hr"])
         pos["rr_proj"] = s.positions("r", out["rr"], project=True)
+        if "hrh" in out:
+            pos["hrh"] = s.positions("h", out["hrh"])
         if self.loss_cfg.rec3_on_retargeted:
             pos["hr_proj"] = s.positions("r", out["hr"], project=True)
         fake = {"hr": s.slot_positions("r", pos["hr"]), "rh": s.slot_positions("h", pos["rh"])}
@@ -440,7 +443,7 @@ class Trainer:
         train_csv = self.run_dir / "train.csv"
         val_csv = self.run_dir / "val.csv"
         cols = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
-                "d_human", "d_robot", "limits"]
+                "d_human", "d_robot", "limits", "cycle"]
         new_file = not train_csv.exists() or self.step == 0
         if not new_file:
             # a resumed run: keep the rows up to this step, under the current header

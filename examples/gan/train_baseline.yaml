@@ -1,0 +1,51 @@
+# Train the GAN retargeter (human upper body <-> Torobo). Usage:
+#   retargetkit robot-data examples/gan/robot_data.yaml     # once: the robot motion set
+#   retargetkit train examples/gan/train.yaml [--resume] [--set train.steps=1000]
+# Paths are relative to the current directory (the repository root), or to this file.
+# The paper's baseline (its Section VI, Fig. 10): the original skeleton-aware network for animated
+# characters, whose robot skeleton lets every joint rotate freely: no axis projection (rec3 = 0), no
+# joint-limit or limb terms, velocities per second, one height per domain. Same data, same network,
+# same budget as train.yaml; at evaluation the robot executes the twist about each joint's axis.
+name: torobo_bandai2_baseline
+run_dir: runs/gan/torobo_bandai2_baseline
+robot: torobo
+human:
+  dir: ../shared/data/human/bandai2
+  profile: bandai
+  split: null            # default: plugins/retargetkit_gan/splits/bandai2.json
+robot_data: runs/robot_data/torobo
+cache_dir: runs/cache
+model:
+  window: 64
+  kernel: 15
+  pools: [pair, pair, collapse]
+  root: none             # fixed-base robot: no root channels
+  fps: 30.0
+loss:
+  rec1: 5.0
+  rec2: 2000.0
+  rec3: 0.0              # free joints: no f_r consistency
+  ltc: 5.0
+  adv: 3.5
+  ee: 225.0
+  limb: 0.0              # the paper has no such term
+  ee_velocity: per_second # the paper: (delta f_ee) / (delta t) ...
+  ee_normalise: height  # ... in coordinates with head height 1.0
+train:
+  steps: 200000
+  batch: 32              # windows per domain
+  lr: 2.0e-4
+  betas: [0.9, 0.999]
+  seed: 0
+  reverse_p: 0.5
+  history: 50
+  threads: 1             # 1: on a shared, busy CPU two OpenMP threads spin-wait (7x the CPU per step measured)
+  device: auto
+validate:
+  every: 500
+  clips: 20
+checkpoint:
+  every: 500
+  keep: 3
+log:
+  every: 25
