@@ -17,8 +17,10 @@ Outputs in the run folder: ``train.csv`` (losses), ``val.csv``, ``losses.png``,
 
 Multi-process: :class:`Trainer` keeps its modules in ``self.G`` / ``self.D``
 and calls each once per step (G: one forward; D step: one forward), so both
-can be wrapped with ``DistributedDataParallel`` (per-rank seeds, rank 0 logs
-and saves); a torchrun launcher is a later step.
+are wrapped with ``DistributedDataParallel`` by :mod:`.distributed` when the
+command runs under torchrun (``torchrun --standalone --nproc_per_node=N -m
+retargetkit.cli train CONFIG.yaml``): per-rank seeds, rank 0 validates, logs
+and saves, every rank runs the same steps.
 """
 
 from __future__ import annotations
@@ -155,7 +157,7 @@ class HistoryPool:
 
 class Trainer:
     def __init__(self, cfg: dict, resume: bool = False, progress: bool = True, rank: int = 0, world: int = 1,
-                 datasets: Mapping[str, Any] | None = None):
+                 datasets: Mapping[str, Any] | None = None, device: str | torch.device | None = None):
         from retargetkit.robot import get_robot
 
         self.cfg = cfg
@@ -167,8 +169,9 @@ class Trainer:
         tc = cfg["train"]
         if tc.get("threads"):
             torch.set_num_threads(int(tc["threads"]))
-        self.device = pick_device(tc["device"])
-        seed = int(tc["seed"]) + rank
+        self.device = pick_device(tc["device"]) if device is None else torch.device(device)
+        self.seed = int(tc["seed"])
+        seed = self.seed + rank
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.model_cfg = ModelConfig.from_mapping(cfg["model"])
@@ -185,7 +188,10 @@ class Trainer:
             self.upper = datasets["upper"]
             human_sets = datasets
         else:
-            self.upper, human_sets = self._load_data(state)
+            from .distributed import rank0_first
+
+            with rank0_first():  # rank 0 writes the feature cache, the others then read it
+                self.upper, human_sets = self._load_data(state)
         self.setup = GANSetup(self.robot, self.upper, self.model_cfg, self.device)
         s = self.setup
         self.human_train: WindowSet = human_sets["human_train"]
@@ -201,6 +207,7 @@ class Trainer:
         self.opt_d = torch.optim.Adam(self.D.parameters(), lr=tc["lr"], betas=tuple(tc["betas"]))
         self.pools = {"h": HistoryPool(int(tc["history"]), self.rng), "r": HistoryPool(int(tc["history"]), self.rng)}
         self.best = math.inf
+        self.last_losses: dict[str, float] = {}  # of the last step, this rank
         if state is not None:
             self._restore(*state, str(last))
 
@@ -243,7 +250,8 @@ class Trainer:
             feats = []
             from tqdm import tqdm
 
-            for n in tqdm(names, desc="reading human clips", disable=not self.progress, mininterval=5):
+            for n in tqdm(names, desc="reading human clips", disable=not (self.progress and self.rank == 0),
+                            mininterval=5):
                 feats.append(human_clip_features(hdir / n, upper, dom_h, hc["profile"], self.model_cfg.fps).astype(np.float32))
             if self.rank == 0:
                 save_arrays(cache, names=np.array(names), **{f"clip_{i}": f for i, f in enumerate(feats)})
@@ -426,6 +434,10 @@ class Trainer:
         self.rng.bit_generator.state = meta["rng"]["numpy"]
         self.step = int(meta["step"])
         self.best = meta.get("best_cycle_mm") or math.inf
+        if self.rank > 0:
+            # the checkpoint holds rank 0's random state: the other ranks draw their own windows
+            self.rng.bit_generator.state = np.random.default_rng([self.seed, self.rank, self.step]).bit_generator.state
+            torch.manual_seed(self.seed + 1000003 * self.rank + self.step)
 
     # -- loop --------------------------------------------------------------------------
     def run(self, steps: int | None = None) -> dict:
@@ -445,7 +457,7 @@ class Trainer:
         cols = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
                 "d_human", "d_robot", "limits", "cycle"]
         new_file = not train_csv.exists() or self.step == 0
-        if not new_file:
+        if rank0 and not new_file:  # only rank 0 writes the logs
             # a resumed run: keep the rows up to this step, under the current header
             with open(train_csv, newline="") as f:
                 rows = list(csv.reader(f))
@@ -456,12 +468,12 @@ class Trainer:
                 w.writerow(cols)
                 for r in kept:
                     w.writerow([r.get(c, "") for c in cols])
-        f_train = open(train_csv, "w" if new_file else "a", newline="")
+        f_train = open(train_csv, "w" if new_file else "a", newline="") if rank0 else open(os.devnull, "w")
         w_train = csv.writer(f_train)
         if new_file:
             w_train.writerow(cols)
         vcols = ["step", "wall_s", "cycle_mm", "cycle_raw_mm", "ae_mm", "limb_cm", "beyond"]
-        if not val_csv.exists() or self.step == 0:
+        if rank0 and (not val_csv.exists() or self.step == 0):
             with open(val_csv, "w", newline="") as f:
                 csv.writer(f).writerow(vcols)
         interactive = sys.stderr.isatty()
@@ -481,21 +493,23 @@ class Trainer:
                     acc[k] = acc.get(k, 0.0) + v
                 n_acc += 1
                 bar.update(1)
-                if self.step % l_every == 0 and rank0:
+                self.last_losses = r
+                if self.step % l_every == 0:
                     dt = time.time() - t_log
-                    row = {k: v / n_acc for k, v in acc.items()}
-                    wps = 2 * B * n_acc * self.world / max(dt, 1e-9)
-                    w_train.writerow([self.step, f"{wall0 + time.time() - t_start:.1f}", f"{wps:.1f}"]
-                                     + [f"{row.get(c, float('nan')):.6g}" for c in cols[3:]])
-                    f_train.flush()
-                    bar.set_postfix(loss=f"{row['total']:.3f}", wps=f"{wps:.0f}",
-                                    cycle_mm=f"{last_val.get('cycle_mm', float('nan')):.1f}", refresh=interactive)
+                    row = self._mean_over_ranks({k: v / n_acc for k, v in acc.items()})
+                    wps = 2 * B * n_acc * self.world / max(dt, 1e-9)  # windows of both domains, every rank
+                    if rank0:
+                        w_train.writerow([self.step, f"{wall0 + time.time() - t_start:.1f}", f"{wps:.1f}"]
+                                         + [f"{row.get(c, float('nan')):.6g}" for c in cols[3:]])
+                        f_train.flush()
+                        bar.set_postfix(loss=f"{row['total']:.3f}", wps=f"{wps:.0f}",
+                                        cycle_mm=f"{last_val.get('cycle_mm', float('nan')):.1f}", refresh=interactive)
                     acc, n_acc, t_log = {}, 0, time.time()
                 if self.step % v_every == 0 and rank0:
                     last_val = self._validate_and_log(val_csv, wall0 + time.time() - t_start)
                 if self.step % c_every == 0:
                     self.save()
-                if max_min and time.time() - t_start > 60 * float(max_min):
+                if max_min and self._agree(time.time() - t_start > 60 * float(max_min)):
                     break
         finally:
             f_train.close()
@@ -504,6 +518,27 @@ class Trainer:
             self.save()
             self.plot()
         return last_val
+
+    def _mean_over_ranks(self, row: dict[str, float]) -> dict[str, float]:
+        """The logged losses: means over the ranks (every rank calls this at the same steps)."""
+        if self.world <= 1:
+            return row
+        import torch.distributed as dist
+
+        keys = sorted(row)
+        t = torch.tensor([row[k] for k in keys], dtype=torch.float64, device=self.device)
+        dist.all_reduce(t)
+        return dict(zip(keys, (t / self.world).tolist()))
+
+    def _agree(self, flag: bool) -> bool:
+        """Rank 0's decision on every rank (stopping on time: every rank stops at the same step)."""
+        if self.world <= 1:
+            return flag
+        import torch.distributed as dist
+
+        t = torch.tensor([1 if flag else 0], dtype=torch.int32, device=self.device)
+        dist.broadcast(t, 0)
+        return bool(t.item())
 
     def _wall_offset(self) -> float:
         """Seconds of training already done (for resumed runs), from the last train.csv row."""
@@ -540,17 +575,28 @@ class Trainer:
             print(f"warning: could not plot losses: {e}", file=sys.stderr)
 
 
+def announce(trainer: Trainer, cfg: dict, resume: bool, extra: str = "") -> None:
+    """Rank 0: ``config.json`` in the run folder and the one-line start message."""
+    with open(trainer.run_dir / "config.json", "w") as f:
+        json.dump({k: v for k, v in cfg.items() if not k.startswith("_")}, f, indent=1)
+    print(f"training {cfg['name']} on {trainer.device}{extra}: {len(trainer.human_train)} human windows, "
+          f"{len(trainer.robot_train)} robot windows, {len(trainer.val_clips)} validation clips; "
+          f"run folder {trainer.run_dir}" + (f" (resumed at step {trainer.step})" if resume else ""), flush=True)
+
+
 def train_from_config(path: str | Path, resume: bool = False, overrides: Sequence[str] = (), progress: bool = True) -> dict:
+    """``retargetkit train``; under torchrun (``WORLD_SIZE`` > 1) one process of a DDP run (:mod:`.distributed`)."""
+    from .distributed import env_world, train_distributed
+
     cfg = load_config(path, overrides)
-    trainer = Trainer(cfg, resume=resume, progress=progress)
-    if trainer.rank == 0:
-        with open(trainer.run_dir / "config.json", "w") as f:
-            json.dump({k: v for k, v in cfg.items() if not k.startswith("_")}, f, indent=1)
-        print(f"training {cfg['name']} on {trainer.device}: {len(trainer.human_train)} human windows, "
-              f"{len(trainer.robot_train)} robot windows, {len(trainer.val_clips)} validation clips; "
-              f"run folder {trainer.run_dir}" + (f" (resumed at step {trainer.step})" if resume else ""), flush=True)
-    v = trainer.run()
-    if v:
+    env = env_world()
+    if env is not None:
+        trainer, v = train_distributed(cfg, env, resume=resume, progress=progress)
+    else:
+        trainer = Trainer(cfg, resume=resume, progress=progress)
+        announce(trainer, cfg, resume)
+        v = trainer.run()
+    if v:  # rank 0's last validation
         print(f"step {trainer.step}: cycle {v['cycle_mm']:.1f} mm, autoencoding {v['ae_mm']:.1f} mm, "
               f"limb-relative ee {v['limb_cm']:.1f} cm, beyond limits {100 * v['beyond']:.2f} %", flush=True)
     return v
