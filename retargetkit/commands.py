@@ -1,4 +1,4 @@
-"""Core sub-commands beyond inspection: the pipeline runner."""
+"""Core sub-commands beyond inspection: the pipeline runner, teleoperation and evaluation."""
 
 from __future__ import annotations
 
@@ -122,6 +122,33 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval(args: argparse.Namespace) -> int:
+    from .evaluation import format_table, load_eval, run_evaluation, to_json
+
+    spec = load_eval(args.config, args.set or [], human_dir=args.human_dir, n_clips=args.clips)
+    show = not args.quiet and sys.stderr.isatty() or args.progress
+    total = len(spec.clips) * len(spec.retargeters)
+    done = [0]
+
+    def progress(what: str) -> None:
+        done[0] += 1
+        print(f"\r[{done[0]}/{total}] {what[:70]:<70}", end="", file=sys.stderr, flush=True)
+
+    result = run_evaluation(spec, progress=progress if show else None)
+    if show:
+        print(file=sys.stderr)
+    text = to_json(result)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    if args.json:
+        print(text)
+    else:
+        print(format_table(result))
+        print(f"wall time {result['wall_s']:.1f} s" + (f"; JSON in {args.out}" if args.out else ""))
+    return 0
+
+
 def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     """Add the pipeline commands to the CLI."""
     p = sub.add_parser("teleop", help="run a pipeline live: source -> retargeters -> safety -> sinks at the command rate")
@@ -141,3 +168,14 @@ def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="progress bar even when not on a terminal")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("eval", help="compare retargeters on held-out human clips (end-effector, cycle, limits, jerk)")
+    p.add_argument("config", help="evaluation YAML, e.g. examples/gan/eval.yaml (docs/evaluation.md)")
+    p.add_argument("--human-dir", metavar="DIR", help="evaluate every *.bvh of DIR instead of the file's clip set")
+    p.add_argument("--clips", type=int, metavar="N", help="only N clips, spread evenly over the sorted names")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a key, e.g. --set retargeters[0].checkpoint=runs/gan/x/best.safetensors")
+    p.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (instead of the table)")
+    p.add_argument("--out", metavar="FILE", help="also write the JSON result to FILE")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--progress", action="store_true", help="progress line even when not on a terminal")
+    p.set_defaults(func=cmd_eval)

@@ -1,142 +1,145 @@
-"""Faithfulness of a GAN checkpoint next to IK on held-out clips (the feasibility probe's metric).
+"""The GAN's part of ``retargetkit eval``: its cycle error, and the old ``python -m`` entry as a thin alias.
 
-``python -m retargetkit_gan.evaluate CHECKPOINT [--clips N] [--names a.bvh,b.bvh] [--baseline mink]``
+``retargetkit eval CONFIG.yaml`` (core, :mod:`retargetkit.evaluation`) compares
+retargeters on held-out clips; it calls ``cycle_error_mm(motion)`` on any
+retargeter that has it. The ``gan`` retargeter gets that method from
+:func:`add_cycle_error` (its factory calls it): the cycle h -> r -> h computed
+exactly as ``Trainer.validate`` computes ``cycle_mm``: non-overlapping
+64-frame windows (the last padded with its last frame, padding masked out),
+the robot motion made executable in between (twist angles, moved into the
+range by 2 pi k, clamped, rebuilt as on-axis quaternions), mean distance over
+the human's real non-root joints (tips excluded), root at the origin, mm at
+the human's scale.
 
-For each clip, both retargeters run offline; the robot motion is put on the
-intermediate skeleton (``robot_motion``) and compared with the human's
-heading-free upper body: each end effector (head joint, wrists) relative to
-its limb base (head: pelvis / first waist joint; wrists: shoulder), the human
-vectors scaled by the limb-length ratio, one rotation shared by all end
-effectors and frames (Kabsch), RMS in cm at the robot's scale ("wrist"
-metric: what the GAN is trained to match). And ("targets") the RMS distance
-of the robot's head and hand (palm) frames to the IK target builder's
-targets, root-relative, no alignment: what mink itself minimises. Also the
-GAN's raw joint-frames beyond the limits.
+``python -m retargetkit_gan.evaluate CHECKPOINT [--clips N] [--names a.bvh,b.bvh] [--baseline mink] [--json FILE]``
+runs the core evaluation of that checkpoint next to an IK retargeter on the
+held-out ``eval`` split (20 clips spread evenly by default) and prints its table.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+import types
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from retargetkit.motion import Motion
 
-def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation R minimising |R a - b| over rows of (N, 3) arrays."""
-    h = a.T @ b
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    return vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    from .model import GANSetup
+
+SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
 
 
-def limb_relative_rms(human_pos: np.ndarray, hum_dom, robot_pos: np.ndarray, rob_dom) -> dict[str, float]:
-    """RMS cm per end effector; positions in each skeleton's units (T, J, 3)."""
-    hs, rs = hum_dom.skeleton.scale_to_m, rob_dom.skeleton.scale_to_m
-    dh, dr = [], []
-    for eh, er in zip(hum_dom.end_effectors, rob_dom.end_effectors):
-        vh = (human_pos[:, eh.joint] - human_pos[:, eh.base]) * hs * (er.length / eh.length)
-        vr = (robot_pos[:, er.joint] - robot_pos[:, er.base]) * rs
-        dh.append(vh)
-        dr.append(vr)
-    R = _kabsch(np.concatenate(dh), np.concatenate(dr))
-    out = {}
-    for e, a, b in zip(rob_dom.end_effectors, dh, dr):
-        out[e.role] = float(np.sqrt(np.mean(np.sum((a @ R.T - b) ** 2, -1)))) * 100.0
+def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray]) -> list[float]:
+    """Per clip: mean h -> r (executable) -> h joint error (mm) of raw human features ``(T, C)``.
+
+    The computation of ``Trainer.validate``'s ``cycle_mm`` (which is the
+    frame-weighted mean of these over its clips).
+    """
+    import torch
+
+    from .data import window_signs
+    from .train import window_root
+
+    s = setup
+    W, S = s.cfg.window, s.dom_h.n_slots
+    real = torch.tensor([j for j in s.dom_h.real_joints if j != 0], device=s.device)
+    out = []
+    with torch.no_grad():
+        for f in clips:
+            wins, valid = [], []
+            for a in range(0, len(f), W):
+                w = f[a:a + W]
+                valid.append(len(w))
+                if len(w) < W:
+                    w = np.concatenate([w, np.repeat(w[-1:], W - len(w), 0)])
+                wins.append(window_signs(w, S))
+            x = torch.from_numpy(np.stack(wins).transpose(0, 2, 1).astype(np.float32).copy()).to(s.device)
+            x = s.normalise("h", window_root(x, S, s.cfg.root))
+            mask = torch.zeros(x.shape[0], W, device=s.device)
+            for i, n in enumerate(valid):
+                mask[i, :n] = 1.0
+            total = 0.0
+            for b in range(0, x.shape[0], 64):
+                xb, mb = x[b:b + 64], mask[b:b + 64]
+                p_h = s.positions("h", xb)
+                xhr_f, _, _ = s.feasible_robot(s.human_to_robot(xb))
+                p_hrh = s.positions("h", s.robot_to_human(xhr_f))
+                d = (p_hrh[:, :, real] - p_h[:, :, real]).norm(dim=-1).mean(-1)
+                total += float((d * mb).sum())
+            out.append(total / max(float(mask.sum()), 1.0) * 1000.0)
     return out
 
 
-def target_rms(robot, builder, motion, q: np.ndarray) -> dict[str, float]:
-    """RMS cm between the robot's head/hand frames and the IK target builder's targets (root-relative, no alignment)."""
-    tg = builder.build(motion)
-    kin = robot.kinematics
-    out = {}
-    frames = [kin.frame_positions(qt) for qt in q]
-    for role in ("head", "left_hand", "right_hand"):
-        got = np.array([f[role] for f in frames])
-        out[role] = float(np.sqrt(np.mean(np.sum((got - tg.position(role)) ** 2, -1)))) * 100.0
-    return out
+def clip_features(gan: Any, motion: "Motion") -> np.ndarray:
+    """Raw human features of ``motion`` at the model's frame rate, as training reads a clip."""
+    from retargetkit import rotations as rot
+
+    m = motion if abs(motion.fps - gan.fps) <= 1e-3 else motion.resample(gan.fps)
+    hm = gan.upper.convert(m)
+    q = rot.make_continuous(hm.rotations)
+    root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
+    return gan.setup.dom_h.features(q, root)
 
 
-def evaluate(checkpoint: str | Path, names: list[str], human_dir: Path, profile: str = "bandai",
-             baseline: str | None = "mink") -> dict:
-    from retargetkit import registry
-    from retargetkit.bvh import read_bvh
-    from retargetkit.context import BuildContext
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
-
-    from retargetkit_files import robot_motion
-
-    rows = []
-    gan = base = None
-    robot = None
-    for n in names:
-        m = read_bvh(str(human_dir / n))
-        m = m.with_skeleton(with_profile(m.skeleton, profile))
-        if gan is None:
-            from .checkpoint import load
-
-            _, meta = load(checkpoint)
-            robot = get_robot(meta["robot"])
-            ctx = BuildContext(robot=robot, human=m.skeleton, fps=m.fps)
-            gan = registry.build("retargeter", "gan", {"checkpoint": str(checkpoint)}, ctx)
-            if baseline:
-                base = registry.build("retargeter", baseline, {}, ctx)
-            hdom, rdom = gan.setup.dom_h, gan.setup.dom_r
-            from retargetkit.targets import TargetBuilder
-
-            builder = TargetBuilder(robot, m.skeleton)
-        hpos = gan.upper.convert(m).positions()
-        hpos = hpos - hpos[:, :1]
-        row = {"clip": n, "frames": m.n_frames}
-        for label, rt in (("gan", gan), (baseline, base)):
-            if rt is None:
-                continue
-            traj = rt.retarget(m)
-            rpos = robot_motion(robot, traj, m.fps).positions()
-            rpos = rpos - rpos[:, :1]
-            row[label] = limb_relative_rms(hpos, hdom, rpos, rdom)
-            row[f"{label}_targets"] = target_rms(robot, builder, m, traj.q)
-            if label == "gan":
-                row["gan_beyond_limits"] = traj.info.get("beyond_limits_before_clamp", 0) / (m.n_frames * robot.n_joints)
-        rows.append(row)
-    summary = {}
-    for label in ("gan", baseline, "gan_targets", f"{baseline}_targets"):
-        if label and all(label in r for r in rows):
-            summary[label] = {k: float(np.mean([r[label][k] for r in rows])) for k in rows[0][label]}
-    return {"checkpoint": str(checkpoint), "clips": rows, "mean": summary}
+def cycle_error_mm(gan: Any, motion: "Motion") -> float:
+    """The cycle error (mm) of one clip through a built ``gan`` retargeter (see the module docstring)."""
+    return window_cycle_errors_mm(gan.setup, [clip_features(gan, motion)])[0]
 
 
-def main(argv=None) -> int:
-    from .data import load_split, validation_subset
+def add_cycle_error(gan: Any) -> Any:
+    """Give a built ``gan`` retargeter its ``cycle_error_mm(motion)`` method (the evaluation protocol)."""
+    gan.cycle_error_mm = types.MethodType(cycle_error_mm, gan)
+    return gan
 
-    p = argparse.ArgumentParser(prog="python -m retargetkit_gan.evaluate", description=__doc__.splitlines()[0])
+
+# -- the old entry point ------------------------------------------------------------------
+def eval_config(checkpoint: str | Path, names: list[str] | None, clips: int, human_dir: str | Path,
+                baseline: str | None = "mink", profile: str = "bandai", split: str | Path = SPLIT) -> dict:
+    """The ``retargetkit eval`` mapping for one checkpoint next to an IK baseline."""
+    human: dict[str, Any] = {"dir": str(human_dir), "profile": profile}
+    if names:
+        human["names"] = list(names)
+    else:
+        human.update(split=str(split), subset="eval", clips=int(clips))
+    from .checkpoint import load
+
+    robot = load(checkpoint)[1]["robot"]
+    rts: list[dict[str, Any]] = [{"type": "gan", "checkpoint": str(checkpoint)}]
+    if baseline:
+        rts.append({"type": baseline})
+    return {"robot": robot, "human": human, "retargeters": rts}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from retargetkit.errors import RetargetkitError
+    from retargetkit.evaluation import format_table, parse_eval, run_evaluation, to_json
+
+    p = argparse.ArgumentParser(prog="python -m retargetkit_gan.evaluate",
+                                description="a GAN checkpoint next to an IK retargeter on held-out clips "
+                                            "(alias of 'retargetkit eval')")
     p.add_argument("checkpoint")
     p.add_argument("--human-dir", default="../shared/data/human/bandai2")
-    p.add_argument("--split", default=str(Path(__file__).parent / "splits" / "bandai2.json"))
+    p.add_argument("--split", default=str(SPLIT))
     p.add_argument("--clips", type=int, default=20, help="evenly spread eval clips (default 20)")
     p.add_argument("--names", help="comma-separated clip names instead")
     p.add_argument("--baseline", default="mink", help="IK retargeter to compare with ('' for none)")
     p.add_argument("--json", help="write the result here")
     a = p.parse_args(argv)
-    split = load_split(a.split)
-    names = a.names.split(",") if a.names else validation_subset(split["eval"], a.clips)
-    res = evaluate(a.checkpoint, names, Path(a.human_dir), baseline=a.baseline or None)
-    for r in res["clips"]:
-        cells = [f"{r['clip'][10:-4]:<30}"]
-        for label in ("gan", a.baseline, "gan_targets", f"{a.baseline}_targets"):
-            if label in r:
-                cells.append(f"{label} " + " / ".join(f"{r[label][k]:5.1f}" for k in ("head", "left_hand", "right_hand")))
-        print("  ".join(cells))
-    print("wrist: limb-relative wrists/head vs the human's (one rotation); targets: head/palm frames vs the IK targets")
-    for label, s in res["mean"].items():
-        print(f"mean {label:<12} head / left hand / right hand RMS cm: "
-              + " / ".join(f"{s[k]:.1f}" for k in ("head", "left_hand", "right_hand")))
+    try:
+        cfg = eval_config(a.checkpoint, a.names.split(",") if a.names else None, a.clips, a.human_dir,
+                          a.baseline or None, split=a.split)
+        res = run_evaluation(parse_eval(cfg))
+    except RetargetkitError as e:
+        print(f"error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    print(format_table(res))
     if a.json:
-        Path(a.json).write_text(json.dumps(res, indent=1))
+        Path(a.json).write_text(to_json(res))
     return 0
 
 

@@ -1,0 +1,361 @@
+"""``retargetkit eval CONFIG.yaml``: retargeters compared on a set of held-out human clips.
+
+An evaluation file names a robot, a set of human BVH clips and retargeters::
+
+    robot: torobo
+    human:
+      dir: ../shared/data/human/bandai2
+      profile: bandai                 # default: detected from the joints
+      split: plugins/retargetkit_gan/splits/bandai2.json   # JSON: subset name -> file names
+      subset: eval                    # which list of the split (default eval)
+      clips: 20                       # that many, spread evenly over the sorted names
+      # names: [a.bvh, b.bvh]         # or an explicit list (instead of split)
+    retargeters: [{type: gan, checkpoint: runs/gan/torobo_bandai2/best.safetensors}, {type: mink}, {type: placo}]
+
+Without ``split`` and ``names`` every ``*.bvh`` of ``dir`` is used. Paths are
+taken as typed (relative to the current directory), else relative to the
+evaluation file's folder or a folder above it. Retargeters are built through
+the registry exactly as in a pipeline (``type`` plus the plugin's own keys,
+optional ``name``); they are rebuilt whenever a clip's skeleton differs from
+the previous clip's.
+
+Metrics per retargeter and clip (:func:`evaluate_clip`):
+
+* ``ee_error_cm`` per role (head, left_hand, right_hand): limb-relative
+  end-effector error against the human (:mod:`retargetkit.limb_error`: each
+  end effector relative to its limb base, human vectors scaled by the
+  limb-length ratio, one Kabsch rotation, RMS cm at the robot's scale);
+* ``ee_target_error_cm`` per role: RMS distance (cm) of the robot's head and
+  hand (palm) frames to the IK target builder's targets
+  (:class:`retargetkit.targets.TargetBuilder`: root-relative, no alignment;
+  what the IK retargeters minimise);
+* ``cycle_error_mm``: for a retargeter that can map its robot motion back to
+  the human (an optional method ``cycle_error_mm(motion) -> float``, see
+  :class:`Reconstructs`): human -> robot (as executed) -> human, mean over the
+  human's non-root joints, root at the origin, mm at the human's scale;
+  ``None`` for the others;
+* ``joint_limit_violations`` (joint-frames outside the range),
+  ``velocity_limit_violations``, ``jerk_rms`` (rad/s^3), ``self_collision_frames``,
+  ``ms_per_frame`` (wall time of the offline retarget call).
+
+Summaries (:func:`summarise`): per-clip errors averaged over clips, except
+``cycle_error_mm``, which is averaged over all frames (clips weighted by their
+length, as the GAN trainer's validation does) and ``jerk_rms`` (RMS over all
+frames); violation counts are summed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+from . import registry
+from .config import Checker, load_yaml
+from .context import BuildContext
+from .errors import ConfigError, RetargetkitError
+from .limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+from .motion import Motion
+from .pipeline import StageSpec, _stage, apply_overrides
+
+TOP_KEYS = ("robot", "human", "retargeters", "name", "description")
+HUMAN_KEYS = ("dir", "profile", "split", "subset", "clips", "names")
+
+
+@runtime_checkable
+class Reconstructs(Protocol):
+    """A retargeter that can map its robot motion back onto the human (e.g. the GAN)."""
+
+    def cycle_error_mm(self, motion: Motion) -> float:
+        """Human -> robot (executable) -> human error of ``motion``: mean over the
+        human's non-root joints, root at the origin, mm at the human's scale."""
+
+
+@dataclass
+class EvalSpec:
+    """A validated evaluation file (retargeters not yet built)."""
+
+    path: Path | None
+    robot: str
+    human_dir: Path
+    profile: str | None
+    clips: list[str]
+    retargeters: list[StageSpec]
+    name: str = "eval"
+    raw: dict[str, Any] = field(default_factory=dict)
+
+
+def spread(names: Sequence[str], n: int | None) -> list[str]:
+    """``n`` names spread evenly over the sorted list (all when ``n`` is None or too big)."""
+    names = sorted(names)
+    if n is None or n >= len(names):
+        return names
+    idx = np.linspace(0, len(names) - 1, n).round().astype(int)
+    return [names[i] for i in idx]
+
+
+def _resolve(p: str, base: Path | None) -> Path:
+    """A path as typed (relative to the current directory), else relative to the
+    evaluation file's folder or a folder above it (as the GAN's config files resolve)."""
+    q = Path(p).expanduser()
+    if q.is_absolute() or q.exists() or base is None:
+        return q
+    for b in [base.parent, *base.resolve().parent.parents]:
+        if (b / q).exists():
+            return b / q
+    return q
+
+
+def _split_names(c: Checker, base: Path | None) -> list[str]:
+    import json
+
+    path = _resolve(c.get("split", types=str), base)
+    subset = c.get("subset", "eval", types=str)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise c.error(f"split file {path} not found", "human.split") from None
+    except (OSError, ValueError) as e:
+        raise c.error(f"cannot read split file {path}: {e}", "human.split") from None
+    lists = {k: v for k, v in data.items() if isinstance(v, list)} if isinstance(data, dict) else {}
+    if subset not in lists:
+        raise c.error(f"split {path} has no list {subset!r} (lists: {', '.join(lists) or 'none'})", "human.subset")
+    return [str(n) for n in lists[subset]]
+
+
+def _clip_names(c: Checker, hdir: Path, base: Path | None, all_files: bool, n_clips: int | None) -> list[str]:
+    m = c.mapping()
+    if not all_files and "names" in m and "split" in m:
+        raise c.error("give either names or split, not both", "human.names")
+    if not all_files and "names" in m:
+        names = c.get("names", types=list)
+        if not names or not all(isinstance(n, str) for n in names):
+            raise c.error("expected a non-empty list of BVH file names", "human.names")
+    elif not all_files and "split" in m:
+        names = _split_names(c, base)
+    else:
+        names = [p.name for p in hdir.glob("*.bvh")]
+        if not names:
+            raise c.error(f"no *.bvh files in {hdir}", "human.dir")
+    if n_clips is None and not all_files:
+        n = c.number("clips", None, minimum=1)
+        n_clips = None if n is None else int(n)
+    names = spread(names, n_clips)
+    for n in names:
+        if not (hdir / n).is_file():
+            raise c.error(f"clip {n} not found in {hdir}", "human.names" if "names" in m else "human.split")
+    return names
+
+
+def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None = None,
+               n_clips: int | None = None) -> EvalSpec:
+    """Validate an evaluation mapping; ``human_dir`` replaces ``human.dir`` and selects
+    all of its BVH files (``n_clips`` then spreads a subset)."""
+    p = str(path) if path is not None else None
+    if data is None:
+        raise ConfigError("evaluation file is empty", p)
+    if n_clips is not None and n_clips < 1:
+        raise ConfigError(f"--clips {n_clips}: expected at least 1")
+    c = Checker(data, p, "")
+    c.mapping()
+    c.only(TOP_KEYS)
+    robot = c.get("robot", types=str)
+    available = sorted(registry.all_registered("robot"))
+    if robot not in available:
+        raise ConfigError(f"unknown robot {robot!r} (installed: {', '.join(available) or 'none'})", p, "robot")
+    hc = c.sub("human", {})
+    hc.mapping()
+    hc.only(HUMAN_KEYS)
+    base = Path(p) if p else None
+    if human_dir is not None:
+        hdir = Path(human_dir).expanduser()
+        if not hdir.is_dir():
+            raise ConfigError(f"--human-dir {hdir}: not a folder")
+    else:
+        hdir = _resolve(hc.get("dir", types=str), base)
+        if not hdir.is_dir():
+            raise hc.error(f"human clip folder {hdir} not found", "human.dir")
+    profile = hc.get("profile", None, types=str)
+    clips = _clip_names(hc, hdir, base, human_dir is not None, n_clips)
+    rts = c.get("retargeters", types=list)
+    if not rts:
+        raise ConfigError(f"needs at least one retargeter (installed: "
+                          f"{', '.join(sorted(registry.all_registered('retargeter')))})", p, "retargeters")
+    stages = [_stage("retargeter", r, f"retargeters[{i}]", p) for i, r in enumerate(rts)]
+    seen: set[str] = set()
+    for s in stages:
+        if s.name in seen:
+            raise ConfigError(f"two retargeters named {s.name!r}; give one a 'name:'", p, f"{s.key}.name")
+        seen.add(s.name)
+    name = c.get("name", Path(p).stem if p else "eval", types=str)
+    return EvalSpec(Path(p) if p else None, robot, hdir, profile, clips, stages, name, dict(data))
+
+
+def load_eval(path: str | Path, overrides: Sequence[str] = (), human_dir: str | None = None,
+              n_clips: int | None = None) -> EvalSpec:
+    """Read, override (``key=value``) and validate an evaluation file."""
+    data = apply_overrides(load_yaml(path), overrides)
+    return parse_eval(data, path, human_dir, n_clips)
+
+
+# -- metrics ------------------------------------------------------------------------------
+def cycle_error(retargeter: Any, motion: Motion) -> float | None:
+    """The retargeter's own cycle error of ``motion`` (mm), or None when it cannot reconstruct."""
+    if not isinstance(retargeter, Reconstructs):
+        return None
+    v = retargeter.cycle_error_mm(motion)
+    return float(v) if v is not None and math.isfinite(float(v)) else None
+
+
+def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np.ndarray) -> dict[str, Any]:
+    """Every metric of one retargeter on one clip (see the module docstring)."""
+    from .metrics import end_effector_errors_cm, jerk, limit_violations, self_collisions
+
+    t0 = time.perf_counter()
+    traj = retargeter.retarget(motion)
+    wall = time.perf_counter() - t0
+    r_pos = robot_positions_m(robot, traj)
+    ee = limb_relative_errors_cm(human_pos, human_limbs(motion.skeleton), r_pos, robot_limbs(robot))
+    tgt = end_effector_errors_cm(robot, traj, targets, EE_ROLES)
+    lim = limit_violations(robot, traj)
+    row: dict[str, Any] = {
+        "frames": traj.n_frames,
+        "ee_error_cm": ee,
+        "ee_target_error_cm": {k: v["rms"] for k, v in tgt.items()},
+        "cycle_error_mm": cycle_error(retargeter, motion),
+        "joint_limit_violations": lim["joint_limit_violations"],
+        "velocity_limit_violations": lim["velocity_limit_violations"],
+        "nan_values": lim["nan_values"],
+        "jerk_rms": jerk(traj)["jerk_rms"],
+        "self_collision_frames": self_collisions(robot, traj)["self_collision_frames"],
+        "ms_per_frame": 1000.0 * wall / max(traj.n_frames, 1),
+    }
+    raw = traj.info.get("beyond_limits_before_clamp")
+    if isinstance(raw, (int, float)):
+        row["beyond_limits_before_clamp"] = int(raw)
+    return row
+
+
+def summarise(rows: list[dict[str, Any]], n_joints: int) -> dict[str, Any]:
+    """One retargeter's summary over its clip rows."""
+    frames = np.array([r["frames"] for r in rows], float)
+    out: dict[str, Any] = {"clips": len(rows), "frames": int(frames.sum())}
+    for key in ("ee_error_cm", "ee_target_error_cm"):
+        roles = rows[0][key] if rows else {}
+        out[key] = {k: float(np.mean([r[key][k] for r in rows])) for k in roles}
+    cyc = [r["cycle_error_mm"] for r in rows]
+    out["cycle_error_mm"] = (float(np.sum(np.array(cyc) * frames) / frames.sum())
+                             if rows and all(v is not None for v in cyc) else None)
+    for key in ("joint_limit_violations", "velocity_limit_violations", "nan_values", "self_collision_frames"):
+        out[key] = int(sum(r[key] for r in rows))
+    out["joint_limit_violation_fraction"] = out["joint_limit_violations"] / max(frames.sum() * n_joints, 1.0)
+    jerks = np.array([r["jerk_rms"] for r in rows])
+    out["jerk_rms"] = float(np.sqrt(np.sum(frames * jerks ** 2) / max(frames.sum(), 1)))
+    out["ms_per_frame"] = float(np.sum([r["ms_per_frame"] * r["frames"] for r in rows]) / max(frames.sum(), 1))
+    if rows and all("beyond_limits_before_clamp" in r for r in rows):
+        out["beyond_limits_before_clamp_fraction"] = (sum(r["beyond_limits_before_clamp"] for r in rows)
+                                                      / max(frames.sum() * n_joints, 1.0))
+    return out
+
+
+# -- runner -------------------------------------------------------------------------------
+def _read_clip(spec: EvalSpec, name: str) -> Motion:
+    from .bvh import read_bvh
+    from .profiles import with_profile
+
+    m = read_bvh(str(spec.human_dir / name))
+    return m.with_skeleton(with_profile(m.skeleton, spec.profile))
+
+
+def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run every retargeter on every clip; returns the JSON-ready result."""
+    from .robot import get_robot
+    from .targets import TargetBuilder
+
+    t_start = time.perf_counter()
+    robot = get_robot(spec.robot)
+    rows: dict[str, list[dict[str, Any]]] = {s.name: [] for s in spec.retargeters}
+    built: dict[str, Any] = {}
+    skeleton = builder = None
+    for clip in spec.clips:
+        motion = _read_clip(spec, clip)
+        if skeleton is None or motion.skeleton != skeleton:
+            skeleton = motion.skeleton
+            ctx = BuildContext(robot=robot, human=skeleton, fps=motion.fps, config_path=spec.path)
+            for s in spec.retargeters:
+                ctx.key = s.key
+                built[s.name] = registry.build("retargeter", s.type, s.config, ctx)
+            builder = TargetBuilder(robot, skeleton)
+        targets = builder.build(motion)
+        human_pos = builder.human_world(motion)
+        for s in spec.retargeters:
+            if progress:
+                progress(f"{s.name} {clip}")
+            row = evaluate_clip(robot, built[s.name], motion, targets, human_pos)
+            rows[s.name].append({"clip": clip, **row})
+    result: dict[str, Any] = {
+        "name": spec.name,
+        "config": str(spec.path) if spec.path else None,
+        "robot": robot.name,
+        "human": {"dir": str(spec.human_dir), "profile": spec.profile, "clips": list(spec.clips)},
+        "retargeters": {},
+    }
+    for s in spec.retargeters:
+        cfg = {k: v for k, v in s.config.items() if k != "type"}
+        result["retargeters"][s.name] = {"type": s.type, "config": cfg,
+                                         "summary": summarise(rows[s.name], robot.n_joints), "clips": rows[s.name]}
+    result["wall_s"] = time.perf_counter() - t_start
+    return result
+
+
+def to_json(result: Mapping[str, Any]) -> str:
+    """The result as strict JSON: non-finite numbers (a retargeter that produced NaN) become null."""
+    import json
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float):
+            return v if math.isfinite(v) else None
+        if isinstance(v, Mapping):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(result), indent=1, allow_nan=False)
+
+
+# -- table --------------------------------------------------------------------------------
+def _f(v: float | None, fmt: str = "{:.1f}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def format_table(result: Mapping[str, Any]) -> str:
+    """The paper's Table I layout: rows = retargeters, columns = head / L hand / R hand, plus the rest."""
+    h = result["human"]
+    frames = next(iter(result["retargeters"].values()))["summary"]["frames"] if result["retargeters"] else 0
+    lines = [f"{len(h['clips'])} clips ({frames} frames) from {h['dir']} onto {result['robot']}",
+             f"{'':<12} {'ee error vs human (cm)':^22}  {'ee vs IK targets (cm)':^22}  {'cycle':>6}  {'limit':>6}"
+             f"  {'vel.':>6}  {'self-':>6}  {'jerk':>8}  {'ms per':>6}",
+             f"{'retargeter':<12} {'head':>6} {'L hand':>7} {'R hand':>7}  {'head':>6} {'L hand':>7} {'R hand':>7}"
+             f"  {'mm':>6}  {'viol.':>6}  {'viol.':>6}  {'coll.':>6}  {'rad/s^3':>8}  {'frame':>6}"]
+    for name, r in result["retargeters"].items():
+        s = r["summary"]
+        ee, tg = s["ee_error_cm"], s["ee_target_error_cm"]
+        lines.append(
+            f"{name:<12} {_f(ee.get('head')):>6} {_f(ee.get('left_hand')):>7} {_f(ee.get('right_hand')):>7}"
+            f"  {_f(tg.get('head')):>6} {_f(tg.get('left_hand')):>7} {_f(tg.get('right_hand')):>7}"
+            f"  {_f(s['cycle_error_mm']):>6}  {s['joint_limit_violations']:>6}  {s['velocity_limit_violations']:>6}"
+            f"  {s['self_collision_frames']:>6}  {s['jerk_rms']:>8.0f}"
+            f"  {s['ms_per_frame']:>6.2f}")
+    lines.append("ee error: limb-relative (each end effector from its limb base, limb-length scaled, one rotation);"
+                 " ee vs IK targets: head/palm frames vs the scaled-human targets; cycle: human -> robot -> human"
+                 " (retargeters that can reconstruct); violations in joint-frames; self-coll. in frames")
+    return "\n".join(lines)
+
+
+__all__ = ["EvalSpec", "Reconstructs", "load_eval", "parse_eval", "run_evaluation", "evaluate_clip", "summarise",
+           "format_table", "to_json", "spread", "cycle_error", "RetargetkitError"]
