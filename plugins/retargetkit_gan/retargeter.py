@@ -9,6 +9,7 @@ Pipeline entry (all keys optional)::
       threads: 1             # torch intra-op threads (process-wide; null leaves torch's setting).
                              # 1 by default: batch-1 inference gains nothing from more, and on a busy
                              # 2-core machine 2 threads spin-wait (measured 192 ms vs 3.5 ms per window)
+      stream: fast           # streaming step: fast (default) or reference (the plain full-window path)
 
 Offline (:meth:`GANRetargeter.retarget`): the clip is resampled to the
 model's frame rate, cut into 64-frame windows every ``stride`` frames (a clip
@@ -22,7 +23,17 @@ Streaming (:meth:`GANRetargeter.step`): a ring buffer of the last 64 frames
 at the model's frame rate (filled with the first frame at start-up) is
 translated at every new sample and only the latest output frame is used. The
 kernels are non-causal, so the last frame is a boundary frame: expect some
-jitter.
+jitter. ``stream: fast`` (default) computes exactly that with
+:mod:`retargetkit_gan.fast` (features of the new frame only, constant parts
+of the network precomputed, only the decoder frames the last output frame
+depends on: about 0.6 ms per step on one thread of the 2-core dev machine with
+warm caches, against about 5 ms); ``stream: reference``
+runs the plain path (whole-window features, ``GANSetup.human_to_robot`` on
+the window, ``JointMap.angles``). Both agree within 1e-4 rad (tested).
+
+Per step: :meth:`_human_motion` (the hook for anything that maps the
+incoming motion onto the model's human skeleton; identity here) ->
+:meth:`_frame_features` -> ring buffer -> :meth:`_latest_angles`.
 
 The checkpoint must be for this robot and its intermediate skeleton
 (:class:`~retargetkit.errors.CheckpointError` otherwise), and the human
@@ -49,10 +60,12 @@ from retargetkit.trajectory import JointTrajectory
 
 from . import checkpoint as ckpt
 from .data import window_signs
+from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
 from .model import GANSetup, ModelConfig, check_identity
 
 SHIPPED_MODEL = ("models", "gan.safetensors")
+STREAM_MODES = ("fast", "reference")
 
 
 def default_checkpoint(robot: RobotBundle) -> Path | None:
@@ -68,8 +81,11 @@ class GANRetargeter(Retargeter):
     required_roles = ("pelvis", "head", "left_hand", "right_hand")
 
     def __init__(self, robot: RobotBundle, human: Skeleton, checkpoint: str | Path, device: str = "cpu",
-                 stride: int = 32):
+                 stride: int = 32, stream: str = "fast"):
         super().__init__(robot, human)
+        if stream not in STREAM_MODES:
+            raise ConfigError(f"stream must be one of {', '.join(STREAM_MODES)}, got {stream!r}")
+        self.stream = stream
         self.checkpoint = Path(checkpoint)
         dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
         tensors, meta = ckpt.load(self.checkpoint, "cpu")
@@ -102,12 +118,20 @@ class GANRetargeter(Retargeter):
         self.stride = max(1, min(int(stride), self.window))
         self.jmap = self.setup.jmap
         self.n_slots = self.setup.dom_h.n_slots
+        # streaming fast path (constants derived once from the loaded weights)
+        self._net = StreamNet(self.setup, self.window) if stream == "fast" else None
+        self._frame_angles = FrameAngles(self.jmap, self.setup.kin["r"].E)
+        self._frame_feat: FrameFeatures | None = None
         self.reset()
 
     # -- core --------------------------------------------------------------------------
+    def _human_motion(self, motion: Motion) -> Motion:
+        """The incoming motion on the skeleton ``self.upper`` was built from (here: as it is)."""
+        return motion
+
     def _features(self, motion: Motion) -> np.ndarray:
         """``(T, C)`` human features at the motion's own frame rate (sign-continuous)."""
-        hm = self.upper.convert(motion)
+        hm = self.upper.convert(self._human_motion(motion))
         q = rot.make_continuous(hm.rotations)
         root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
         return self.setup.dom_h.features(q, root)
@@ -125,8 +149,28 @@ class GANRetargeter(Retargeter):
         q, _ = s.kin["r"].quats(y)
         return q.cpu().numpy().astype(np.float64)
 
+    def _frame_features(self, motion: Motion) -> np.ndarray:
+        """``(C,)`` human features of the last frame of ``motion`` (streaming)."""
+        if self.stream == "reference":
+            return self._features(motion.slice(motion.n_frames - 1))[0]
+        m = self._human_motion(motion)
+        if self._frame_feat is None or not self._frame_feat.fits(m.skeleton):
+            self._frame_feat = FrameFeatures(self.upper, self.setup.dom_h, m.skeleton)
+        return self._frame_feat(m)
+
+    def _latest_angles(self) -> np.ndarray:
+        """``(n,)`` joint values of the ring buffer's window's last frame (streaming)."""
+        window = self._ring[self._head:self._head + self.window]  # oldest first
+        if self._net is None:
+            return self._angles(self._translate(window[None])[0][-1:])[0]
+        q, beyond = self._frame_angles(self._net(window), self._prev)
+        return self._checked(q[None], beyond)[0]
+
     def _angles(self, quats: np.ndarray) -> np.ndarray:
-        q, beyond = self.jmap.angles(quats, self._prev)
+        return self._checked(*self.jmap.angles(quats, self._prev))
+
+    def _checked(self, q: np.ndarray, beyond: int) -> np.ndarray:
+        """Count beyond-limit values; hold the previous value (or home) where a value is not finite."""
         self._beyond += beyond
         bad = ~np.isfinite(q)
         if bad.any():
@@ -138,16 +182,26 @@ class GANRetargeter(Retargeter):
     # -- Retargeter API ----------------------------------------------------------------
     def reset(self, q0: np.ndarray | None = None) -> None:
         self._prev = None if q0 is None else np.clip(np.asarray(q0, dtype=np.float64), self.jmap.lo, self.jmap.hi)
-        self._buffer: np.ndarray | None = None
+        # ring buffer: each frame written twice, at i and i + window, so that the last
+        # ``window`` frames are always the contiguous rows ``head .. head + window``
+        self._ring: np.ndarray | None = None
+        self._head = 0
         self._last_feat: np.ndarray | None = None
         self._t_in = 0.0
         self._next_sample = 0.0
         self._out: np.ndarray | None = None
         self._beyond = 0
 
+    def _push(self, f: np.ndarray) -> None:
+        W = self.window
+        i = self._head  # the oldest frame's slot: overwritten by the newest
+        self._ring[i] = f
+        self._ring[i + W] = f
+        self._head = (i + 1) % W
+
     def step(self, motion: Motion) -> np.ndarray:
         """Joint values for the last frame of ``motion`` (streaming)."""
-        f = self._features(motion.slice(motion.n_frames - 1))[0]
+        f = self._frame_features(motion)
         if self._last_feat is not None:
             # keep each slot's quaternion on the same hemisphere as the buffer's last frame
             v, u = f.reshape(self.n_slots, 4), self._last_feat.reshape(self.n_slots, 4)
@@ -156,20 +210,20 @@ class GANRetargeter(Retargeter):
             v[flip] *= -1
             f = v.reshape(-1)
         pushed = False
-        if self._buffer is None:
-            self._buffer = np.repeat(f[None], self.window, 0)
+        if self._ring is None:
+            self._ring = np.repeat(f[None], 2 * self.window, 0)
+            self._head = 0
             self._next_sample = 1.0 / self.fps
             pushed = True
         else:
             self._t_in += 1.0 / motion.fps
             while self._t_in + 1e-9 >= self._next_sample:
-                self._buffer = np.concatenate([self._buffer[1:], f[None]])
+                self._push(f)
                 self._next_sample += 1.0 / self.fps
                 pushed = True
         self._last_feat = f
         if pushed or self._out is None:
-            quats = self._translate(self._buffer[None])[0][-1:]
-            self._out = self._angles(quats)[0]
+            self._out = self._latest_angles()
         return self._out.copy()
 
     def retarget(self, motion: Motion) -> JointTrajectory:
@@ -208,7 +262,7 @@ class GANRetargeter(Retargeter):
 
 def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext) -> GANRetargeter:
     c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "checkpoint", "device", "stride", "threads"))
+    c.only(("type", "checkpoint", "device", "stride", "threads", "stream"))
     if context.robot is None or context.human is None:
         raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
     path = c.get("checkpoint", None, types=str)
@@ -226,4 +280,5 @@ def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext
         torch.set_num_threads(int(threads))
     device = c.choice("device", ("cpu", "auto", "cuda"), "cpu")
     stride = int(c.number("stride", 32, minimum=1))
-    return GANRetargeter(context.robot, context.human, p, device=device, stride=stride)
+    stream = c.choice("stream", STREAM_MODES, "fast")
+    return GANRetargeter(context.robot, context.human, p, device=device, stride=stride, stream=stream)
