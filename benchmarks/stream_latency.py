@@ -71,7 +71,13 @@ def main() -> int:
         g.reset()
         return g
 
-    gan = build(args.stream)
+    from retargetkit.errors import CheckpointError
+
+    try:
+        gan = build(args.stream)
+    except CheckpointError as e:
+        print(f"error: {e} (pass --checkpoint PATH)", file=sys.stderr)
+        return 2
     other = build("reference" if args.stream == "fast" else "fast") if args.compare else None
     runs = [(gan, {"wall": [], "cpu": []})] + ([(other, {"wall": [], "cpu": []})] if other is not None else [])
     diff = 0.0
