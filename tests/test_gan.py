@@ -349,10 +349,15 @@ def test_retargeter_offline_and_streaming(trained, robot):
     lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
     assert traj.q.shape == (T, robot.n_joints) and np.isfinite(traj.q).all()
     assert ((traj.q >= lo - 1e-9) & (traj.q <= hi + 1e-9)).all()
+    from retargetkit.metrics import limit_violations
+
+    assert limit_violations(robot, traj)["velocity_limit_violations"] == 0
+    assert limit_violations(robot, traj)["max_velocity_ratio"] <= 0.95 + 1e-6
     g.reset()
     qs = np.array([g.step(m.slice(max(0, t - 3), t + 1)) for t in range(10)])
     assert qs.shape == (10, robot.n_joints) and np.isfinite(qs).all()
     assert ((qs >= lo - 1e-9) & (qs <= hi + 1e-9)).all()
+    assert (np.abs(np.diff(qs, axis=0)) <= 0.95 * robot.velocity_limits / 30.0 + 1e-9).all()
 
 
 def test_wrong_robot_and_corrupted_checkpoints_refused(trained, robot, tmp_path):
@@ -423,3 +428,19 @@ def test_limit_excess_zero_inside_positive_outside(robot):
     assert float(ex.detach()) == pytest.approx(0.09 / robot.n_joints, rel=1e-3)
     ex.backward()
     assert out.grad.abs().sum() > 0 and E == out.shape[1]
+
+
+def test_limit_velocity_zero_phase_and_bounded():
+    from retargetkit_gan.angles import limit_velocity
+
+    t = np.arange(200) / 30.0
+    q = np.stack([np.where(t > 3, 1.0, 0.0), 0.3 * np.sin(2 * np.pi * t)], 1)  # a step and a slow sine
+    vmax = np.array([2.0, 3.0])
+    out = limit_velocity(q, t, vmax)
+    v = np.abs(np.diff(out, axis=0)) / np.diff(t)[:, None]
+    assert (v <= vmax * (1 + 1e-9)).all()
+    assert np.allclose(out[:, 1], q[:, 1])  # within the limit: unchanged
+    # the step is smoothed symmetrically about its time (no lag), and stays in [0, 1]
+    assert out[:, 0].min() >= 0 and out[:, 0].max() <= 1
+    i = np.searchsorted(t, 3.0)
+    assert abs(out[i - 1, 0] + out[i, 0] - 1.0) < 0.1

@@ -153,3 +153,24 @@ class JointMap:
             for k in ks:
                 out[..., k, :] = qj[..., i, :]
         return out
+
+
+def limit_velocity(q: np.ndarray, times: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+    """``(T, n)`` joint values with every step's speed at most ``vmax`` (rad/s), zero phase.
+
+    The mean of a forward and a backward rate-limited pass: each pass keeps every
+    step within ``vmax * dt``, so their mean does too, and the mean does not lag
+    the way a one-sided limiter does. Values stay inside any interval that holds
+    the input (both passes do).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if len(q) < 2:
+        return q.copy()
+    step = np.diff(np.asarray(times, dtype=np.float64))[:, None] * np.asarray(vmax, dtype=np.float64)[None]
+    fwd = q.copy()
+    for t in range(1, len(q)):
+        fwd[t] = fwd[t - 1] + np.clip(q[t] - fwd[t - 1], -step[t - 1], step[t - 1])
+    bwd = q.copy()
+    for t in range(len(q) - 2, -1, -1):
+        bwd[t] = bwd[t + 1] + np.clip(q[t] - bwd[t + 1], -step[t], step[t])
+    return 0.5 * (fwd + bwd)

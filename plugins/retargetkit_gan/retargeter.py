@@ -10,6 +10,8 @@ Pipeline entry (all keys optional)::
                              # 1 by default: batch-1 inference gains nothing from more, and on a busy
                              # 2-core machine 2 threads spin-wait (measured 192 ms vs 3.5 ms per window)
       stream: fast           # streaming step: fast (default) or reference (the plain full-window path)
+      velocity_scale: 0.95   # joint speeds at most this fraction of the bundle's velocity limits
+                             # (offline: zero-phase limiter; streaming: per model sample); 0 disables
 
 Offline (:meth:`GANRetargeter.retarget`): the clip is resampled to the
 model's frame rate, cut into 64-frame windows every ``stride`` frames (a clip
@@ -17,7 +19,9 @@ shorter than a window is padded with its last frame), each window translated
 human -> robot, and overlapping outputs blended with a triangular weight;
 joint angles are then read frame by frame (twist about each declared axis,
 unwrapped against the previous frame, clamped to the limits) and resampled
-back to the clip's frames.
+back to the clip's frames; finally every joint's speed is limited to
+``velocity_scale`` x its velocity limit (mean of a forward and a backward
+rate-limited pass, so no lag), as the IK retargeters' velocity limits do.
 
 Streaming (:meth:`GANRetargeter.step`): a ring buffer of the last 64 frames
 at the model's frame rate (filled with the first frame at start-up) is
@@ -60,6 +64,7 @@ from retargetkit.trajectory import JointTrajectory
 
 from . import checkpoint as ckpt
 from .data import window_signs
+from .angles import limit_velocity
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
 from .model import GANSetup, ModelConfig, check_identity
@@ -81,11 +86,12 @@ class GANRetargeter(Retargeter):
     required_roles = ("pelvis", "head", "left_hand", "right_hand")
 
     def __init__(self, robot: RobotBundle, human: Skeleton, checkpoint: str | Path, device: str = "cpu",
-                 stride: int = 32, stream: str = "fast"):
+                 stride: int = 32, stream: str = "fast", velocity_scale: float = 0.95):
         super().__init__(robot, human)
         if stream not in STREAM_MODES:
             raise ConfigError(f"stream must be one of {', '.join(STREAM_MODES)}, got {stream!r}")
         self.stream = stream
+        self.vmax = float(velocity_scale) * np.asarray(robot.velocity_limits, dtype=np.float64)
         self.checkpoint = Path(checkpoint)
         dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
         tensors, meta = ckpt.load(self.checkpoint, "cpu")
@@ -190,6 +196,7 @@ class GANRetargeter(Retargeter):
         self._t_in = 0.0
         self._next_sample = 0.0
         self._out: np.ndarray | None = None
+        self._sample_at_out = 0.0
         self._beyond = 0
 
     def _push(self, f: np.ndarray) -> None:
@@ -223,7 +230,14 @@ class GANRetargeter(Retargeter):
                 pushed = True
         self._last_feat = f
         if pushed or self._out is None:
-            self._out = self._latest_angles()
+            n_new = max(1, int(round((self._next_sample - self._sample_at_out) * self.fps))) if self._out is not None else 0
+            q = self._latest_angles()
+            if self._out is not None and self.vmax.any():
+                lim = self.vmax * (n_new / self.fps)
+                q = self._out + np.clip(q - self._out, -lim, lim)
+                self._prev = q.copy()
+            self._out = q
+            self._sample_at_out = self._next_sample
         return self._out.copy()
 
     def retarget(self, motion: Motion) -> JointTrajectory:
@@ -255,6 +269,8 @@ class GANRetargeter(Retargeter):
         if src is not motion:
             # back to the clip's own frames (linear in joint space)
             q = np.stack([np.interp(motion.times, src.times, q[:, i]) for i in range(q.shape[1])], 1)
+        if self.vmax.any():
+            q = limit_velocity(q, motion.times, self.vmax)
         dt = (time.perf_counter() - t0) / max(motion.n_frames, 1)
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=np.full(motion.n_frames, dt),
                                info={"gan_checkpoint": str(self.checkpoint), "beyond_limits_before_clamp": int(self._beyond)})
@@ -262,7 +278,7 @@ class GANRetargeter(Retargeter):
 
 def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext) -> GANRetargeter:
     c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "checkpoint", "device", "stride", "threads", "stream"))
+    c.only(("type", "checkpoint", "device", "stride", "threads", "stream", "velocity_scale"))
     if context.robot is None or context.human is None:
         raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
     path = c.get("checkpoint", None, types=str)
@@ -281,4 +297,6 @@ def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext
     device = c.choice("device", ("cpu", "auto", "cuda"), "cpu")
     stride = int(c.number("stride", 32, minimum=1))
     stream = c.choice("stream", STREAM_MODES, "fast")
-    return GANRetargeter(context.robot, context.human, p, device=device, stride=stride, stream=stream)
+    vscale = float(c.number("velocity_scale", 0.95, minimum=0.0))
+    return GANRetargeter(context.robot, context.human, p, device=device, stride=stride, stream=stream,
+                         velocity_scale=vscale)
