@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -444,3 +446,14 @@ def test_limit_velocity_zero_phase_and_bounded():
     assert out[:, 0].min() >= 0 and out[:, 0].max() <= 1
     i = np.searchsorted(t, 3.0)
     assert abs(out[i - 1, 0] + out[i, 0] - 1.0) < 0.1
+
+
+def test_split_is_disjoint_and_test_excludes_validation():
+    import json
+
+    from retargetkit_gan.data import validation_subset
+
+    d = json.load(open(Path(__file__).parents[1] / "plugins" / "retargetkit_gan" / "splits" / "bandai2.json"))
+    train, robot_src, ev, test = (set(d[k]) for k in ("human_train", "robot_source", "eval", "test"))
+    assert not (train & robot_src) and not (train & ev) and not (robot_src & ev)  # unpaired sides, held-out eval
+    assert test == ev - set(validation_subset(d["eval"], 20)) and len(test) == d["counts"]["test"]

@@ -1,4 +1,5 @@
-# The GAN next to both IK retargeters on 20 held-out Bandai clips (the paper's Table I layout).
+# The GAN next to both IK retargeters on the 101 held-out Bandai test clips (the paper's Table I layout):
+# the split's 'test' list = 'eval' minus the 20 clips the trainer validates on (and picks best.safetensors by).
 # Run:  retargetkit eval examples/gan/eval.yaml [--json] [--out out/eval.json]
 #         [--set retargeters[0].checkpoint=runs/gan/torobo_bandai2_v1/best.safetensors]
 #         [--human-dir DIR]       # every *.bvh of DIR instead of the split
@@ -9,8 +10,8 @@ human:
   dir: ../shared/data/human/bandai2
   profile: bandai
   split: plugins/retargetkit_gan/splits/bandai2.json   # never used for training: the 'eval' list
-  subset: eval
-  clips: 20              # spread evenly over the sorted names (the trainer's validation clips)
+  subset: test           # 'eval' for all 121 held-out clips
+  clips: null            # all of them; N: that many spread evenly over the sorted names
 retargeters:
   - {type: gan, checkpoint: runs/gan/torobo_bandai2/best.safetensors}
   - {type: mink}
