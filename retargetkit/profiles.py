@@ -10,12 +10,28 @@ A profile is YAML (see ``plugins/retargetkit_humans/profiles/``)::
     roles: {pelvis: root, head: head, left_hand: l_hand, ...}
     spine_chain: [torso_1, ..., torso_7]
     end_effectors: {head: head, left_hand: l_hand, right_hand: r_hand}
+    tpose: {Hips: [0.7071, 0, 0, 0.7071]}   # optional, see below
+    forearm_twist: hand                     # optional: forearm (default) or hand
+
+``tpose`` gives, per joint, its world rotation (quaternion w, x, y, z in the
+file's axes) when the performer stands in the T-pose: facing ``forward``,
+upright, arms straight out sideways with the palms down, legs straight, feet
+flat. Joints not listed rest in that T-pose already (all rotations identity,
+as in mocopi files). The skeleton adapter (:mod:`retargetkit.adapter`) maps
+rotations between profiles relative to these frames.
+
+``forearm_twist`` says which joint carries the forearm's twist (pronation) in
+the device's files: ``forearm`` (optical mocap rigs such as Bandai's: the
+hand turns little about the forearm) or ``hand`` (mocopi's solver never
+twists the forearm and turns the wrist instead). The adapter moves the twist
+to where the target profile keeps it.
 """
 
 from __future__ import annotations
 
+import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -24,6 +40,7 @@ from .errors import ConfigError, ProfileError
 from .skeleton import BODY_ROLES, END_EFFECTOR_ROLES, Skeleton
 
 AXES = ("X", "Y", "Z", "-X", "-Y", "-Z")
+FOREARM_TWIST = ("forearm", "hand")
 
 
 @dataclass(frozen=True)
@@ -39,6 +56,10 @@ class HumanProfile:
     up: str = "Y"
     forward: str = "Z"
     description: str = ""
+    #: joint -> world rotation (w, x, y, z) at the T-pose; joints not listed: identity
+    tpose: Mapping[str, tuple[float, float, float, float]] = field(default_factory=dict)
+    #: which joint carries the forearm's twist in the files: "forearm" or "hand"
+    forearm_twist: str = "forearm"
 
     def match_score(self, skeleton: Skeleton) -> float:
         """Fraction of this profile's joints present in ``skeleton`` (1.0 = all)."""
@@ -60,7 +81,8 @@ def load_profile(path: str | os.PathLike) -> HumanProfile:
     p = Path(path)
     c = Checker(load_yaml(p), str(p))
     c.mapping()
-    c.only(("name", "description", "units", "up", "forward", "joints", "roles", "spine_chain", "end_effectors"))
+    c.only(("name", "description", "units", "up", "forward", "joints", "roles", "spine_chain", "end_effectors", "tpose",
+            "forearm_twist"))
     joints = c.get("joints", types=list)
     if not all(isinstance(j, str) for j in joints):
         raise c.error("expected a list of joint names", "joints")
@@ -83,11 +105,21 @@ def load_profile(path: str | os.PathLike) -> HumanProfile:
     for k, joint in enumerate(spine):
         if joint not in joints:
             raise c.error(f"joint {joint!r} is not in 'joints'", f"spine_chain[{k}]")
+    tpose = {}
+    for joint, q in dict(c.get("tpose", {}, types=dict)).items():
+        if joint not in joints:
+            raise c.error(f"joint {joint!r} is not in 'joints'", f"tpose.{joint}")
+        ok = isinstance(q, list) and len(q) == 4 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in q)
+        norm = math.sqrt(sum(float(x) ** 2 for x in q)) if ok else 0.0
+        if not ok or not 0.99 < norm < 1.01:
+            raise c.error("expected a unit quaternion [w, x, y, z]", f"tpose.{joint}")
+        tpose[joint] = tuple(float(x) / norm for x in q)
     return HumanProfile(
         name=c.get("name", types=str), joints=tuple(joints), roles=roles, end_effectors=ee,
         spine_chain=tuple(spine), units=c.choice("units", ("cm", "m", "mm"), "cm"),
         up=c.choice("up", AXES, "Y"), forward=c.choice("forward", AXES, "Z"),
-        description=c.get("description", "", types=str),
+        description=c.get("description", "", types=str), tpose=tpose,
+        forearm_twist=c.choice("forearm_twist", FOREARM_TWIST, "forearm"),
     )
 
 
