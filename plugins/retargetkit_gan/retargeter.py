@@ -36,12 +36,15 @@ runs the plain path (whole-window features, ``GANSetup.human_to_robot`` on
 the window, ``JointMap.angles``). Both agree within 1e-4 rad (tested).
 
 Per step: :meth:`_human_motion` (the hook for anything that maps the
-incoming motion onto the model's human skeleton; identity here) ->
+incoming motion onto the model's human skeleton: :mod:`.inputs`) ->
 :meth:`_frame_features` -> ring buffer -> :meth:`_latest_angles`.
 
 The checkpoint must be for this robot and its intermediate skeleton
 (:class:`~retargetkit.errors.CheckpointError` otherwise), and the human
-skeleton must have the joints the model's human skeleton was made from.
+skeleton must be of the model's layout, or of another profile with the roles
+of the model's skeleton: then each motion is adapted onto it by roles
+(:mod:`retargetkit_gan.inputs`, :mod:`retargetkit.adapter`; e.g. mocopi input
+to a Bandai model).
 """
 
 from __future__ import annotations
@@ -67,6 +70,7 @@ from .data import window_signs
 from .angles import limit_velocity
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
+from .inputs import HumanInput
 from .model import GANSetup, ModelConfig, check_identity
 
 SHIPPED_MODEL = ("models", "gan.safetensors")
@@ -96,11 +100,13 @@ class GANRetargeter(Retargeter):
         dev = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else ("cpu" if device == "auto" else device))
         tensors, meta = ckpt.load(self.checkpoint, "cpu")
         check_identity(meta, robot, str(self.checkpoint))
+        # another profile than the model's (e.g. mocopi for a Bandai model) is adapted by roles
+        self._input = HumanInput(human, meta, str(self.checkpoint))
         hmeta = meta.get("human_skeleton", {})
         ub = hmeta.get("upper_body", {})
         try:
             rest = np.asarray(ub["rest_rotations"], dtype=np.float64)
-            self.upper = build_upper_body(human, rest_rotations=rest)
+            self.upper = build_upper_body(self._input.skeleton, rest_rotations=rest)
         except (KeyError, ValueError) as e:
             raise CheckpointError(f"{self.checkpoint}: the human skeleton does not fit this checkpoint ({e})") from None
         want = list(hmeta.get("names", []))
@@ -132,8 +138,8 @@ class GANRetargeter(Retargeter):
 
     # -- core --------------------------------------------------------------------------
     def _human_motion(self, motion: Motion) -> Motion:
-        """The incoming motion on the skeleton ``self.upper`` was built from (here: as it is)."""
-        return motion
+        """The incoming motion on the skeleton ``self.upper`` was built from (adapted when its profile differs)."""
+        return self._input(motion)
 
     def _features(self, motion: Motion) -> np.ndarray:
         """``(T, C)`` human features at the motion's own frame rate (sign-continuous)."""
