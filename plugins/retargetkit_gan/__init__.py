@@ -10,10 +10,9 @@ from retargetkit.hookspecs import hookimpl
 
 
 def build_gan_retargeter(config, context):
-    from .evaluate import add_cycle_error
     from .retargeter import build_gan_retargeter as build
 
-    return add_cycle_error(build(config, context))  # + cycle_error_mm(motion) for 'retargetkit eval'
+    return build(config, context)
 
 
 @hookimpl

@@ -2,8 +2,8 @@
 
 ``retargetkit eval CONFIG.yaml`` (core, :mod:`retargetkit.evaluation`) compares
 retargeters on held-out clips; it calls ``cycle_error_mm(motion)`` on any
-retargeter that has it. The ``gan`` retargeter gets that method from
-:func:`add_cycle_error` (its factory calls it): the cycle h -> r -> h computed
+retargeter that has it. ``GANRetargeter.cycle_error_mm`` calls
+:func:`cycle_error_mm` here: the cycle h -> r -> h computed
 exactly as ``Trainer.validate`` computes ``cycle_mm``: non-overlapping
 64-frame windows (the last padded with its last frame, padding masked out),
 the robot motion made executable in between (twist angles, moved into the
@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import types
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -80,7 +79,7 @@ def clip_features(gan: Any, motion: "Motion") -> np.ndarray:
     from retargetkit import rotations as rot
 
     m = motion if abs(motion.fps - gan.fps) <= 1e-3 else motion.resample(gan.fps)
-    hm = gan.upper.convert(m)
+    hm = gan.upper.convert(gan._human_motion(m))
     q = rot.make_continuous(hm.rotations)
     root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
     return gan.setup.dom_h.features(q, root)
@@ -89,12 +88,6 @@ def clip_features(gan: Any, motion: "Motion") -> np.ndarray:
 def cycle_error_mm(gan: Any, motion: "Motion") -> float:
     """The cycle error (mm) of one clip through a built ``gan`` retargeter (see the module docstring)."""
     return window_cycle_errors_mm(gan.setup, [clip_features(gan, motion)])[0]
-
-
-def add_cycle_error(gan: Any) -> Any:
-    """Give a built ``gan`` retargeter its ``cycle_error_mm(motion)`` method (the evaluation protocol)."""
-    gan.cycle_error_mm = types.MethodType(cycle_error_mm, gan)
-    return gan
 
 
 # -- the old entry point ------------------------------------------------------------------

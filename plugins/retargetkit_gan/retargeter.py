@@ -191,6 +191,12 @@ class GANRetargeter(Retargeter):
         self._prev = q[-1].copy()
         return q
 
+    def cycle_error_mm(self, motion: Motion) -> float:
+        """Cycle reconstruction error h -> r (executable) -> h of ``motion`` in mm (``retargetkit eval``)."""
+        from .evaluate import cycle_error_mm
+
+        return cycle_error_mm(self, motion)
+
     # -- Retargeter API ----------------------------------------------------------------
     def reset(self, q0: np.ndarray | None = None) -> None:
         self._prev = None if q0 is None else np.clip(np.asarray(q0, dtype=np.float64), self.jmap.lo, self.jmap.hi)
