@@ -138,7 +138,8 @@ def test_cycle_error_is_the_trainers_validation_cycle(setup):
 
     tr = setup["trainer"]
     clips = [f for _, f in tr.val_clips]
-    per = window_cycle_errors_mm(tr.setup, clips)
+    with tr._averaged_weights():  # validation uses the averaged weights (train.ema)
+        per = window_cycle_errors_mm(tr.setup, clips)
     n = [len(f) for f in clips]
     assert np.dot(per, n) / sum(n) == pytest.approx(tr.validate()["cycle_mm"], rel=1e-5)
 

@@ -276,7 +276,8 @@ def _tiny_config(tmp_path):
 
     cfg = _merge(DEFAULTS, {
         "run_dir": str(tmp_path / "run"),
-        "train": {"steps": 12, "batch": 4, "lr": 1e-3, "seed": 0, "history": 4, "threads": 1, "device": "cpu"},
+        "train": {"steps": 12, "batch": 4, "lr": 1e-3, "seed": 0, "history": 4, "threads": 1, "device": "cpu",
+                  "ema": 0.9},
         "validate": {"every": 6, "clips": 1},
         "checkpoint": {"every": 6, "keep": 2},
         "log": {"every": 3},
@@ -323,6 +324,11 @@ def test_checkpoint_roundtrip_and_resume(trained):
     assert meta["robot"] == "torobo" and meta["step"] == tr.step
     assert meta["human_skeleton"]["names"] == list(tr.upper.skeleton.names)
     assert "stats.human.mean" in tensors and not any(k.endswith("pickle") for k in tensors)
+    # the model file holds the averaged weights (train.ema), the training checkpoint both
+    model, mmeta = ckpt.load(tr.run_dir / "model.safetensors")
+    k = next(k for k in tensors if k.startswith("ema.G."))
+    assert torch.equal(model[k[4:]], tensors[k]) and not torch.equal(tensors[k], tensors[k[4:]])
+    assert mmeta["kind"] == "model" and mmeta["weights"] == "ema 0.9" and not any(k.startswith(("D.", "opt_")) for k in model)
     assert (tr.run_dir / "checkpoints" / "last.json").is_file()
     tr2 = Trainer(cfg, resume=True, progress=False, datasets=data)
     assert tr2.step == tr.step

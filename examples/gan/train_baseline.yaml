@@ -41,6 +41,7 @@ train:
   history: 50
   threads: 1             # 1: on a shared, busy CPU two OpenMP threads spin-wait (7x the CPU per step measured)
   device: auto
+  ema: 0.998              # validation and the exported models use an exponential moving average of G's weights
 validate:
   every: 500
   clips: 20

@@ -25,6 +25,7 @@ and saves, every rank runs the same steps.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import hashlib
@@ -62,7 +63,7 @@ DEFAULTS: dict[str, Any] = {
     "model": {},
     "loss": {},
     "train": {"steps": 100000, "batch": 32, "lr": 2e-4, "betas": [0.9, 0.999], "seed": 0, "reverse_p": 0.5,
-              "history": 50, "threads": 1, "device": "auto", "max_minutes": None},
+              "history": 50, "threads": 1, "device": "auto", "max_minutes": None, "ema": 0.0},
     "validate": {"every": 500, "clips": 20},
     "checkpoint": {"every": 1000, "keep": 3},
     "log": {"every": 25},
@@ -208,6 +209,12 @@ class Trainer:
         self.pools = {"h": HistoryPool(int(tc["history"]), self.rng), "r": HistoryPool(int(tc["history"]), self.rng)}
         self.best = math.inf
         self.last_losses: dict[str, float] = {}  # of the last step, this rank
+        # exponential moving average of G's weights (train.ema: decay; 0 = off): validation,
+        # model.safetensors and best.safetensors use the averaged weights
+        self.ema_decay = float(tc.get("ema") or 0.0)
+        self._ema: dict[str, torch.Tensor] | None = None
+        if self.ema_decay > 0:
+            self._ema = {k: p.detach().clone() for k, p in s.G.named_parameters()}
         if state is not None:
             self._restore(*state, str(last))
 
@@ -308,6 +315,7 @@ class Trainer:
         self.opt_g.zero_grad(set_to_none=True)
         terms["total"].backward()
         self.opt_g.step()
+        self._update_ema()
         for p in D.parameters():
             p.requires_grad_(True)
         real_h, real_r = s.slot_positions("h", pos["h"]), s.slot_positions("r", pos["r"])
@@ -323,9 +331,52 @@ class Trainer:
         res["d_human"], res["d_robot"] = float(ld_h.detach()), float(ld_r.detach())
         return res
 
+    # -- weight averaging ----------------------------------------------------------------
+    @torch.no_grad()
+    def _update_ema(self) -> None:
+        if self._ema is None:
+            return
+        d = min(self.ema_decay, (1.0 + self.step) / (10.0 + self.step))  # short warm-up
+        for k, p in self.setup.G.named_parameters():
+            self._ema[k].mul_(d).add_(p.detach(), alpha=1.0 - d)
+
+    @contextlib.contextmanager
+    def _averaged_weights(self):
+        """G temporarily holds the averaged weights (no-op without ``train.ema``)."""
+        if self._ema is None:
+            yield
+            return
+        G = self.setup.G
+        live = {k: p.detach().clone() for k, p in G.named_parameters()}
+        with torch.no_grad():
+            for k, p in G.named_parameters():
+                p.copy_(self._ema[k])
+        try:
+            yield
+        finally:
+            with torch.no_grad():
+                for k, p in G.named_parameters():
+                    p.copy_(live[k])
+
+    def _model_file(self, path: Path, meta: dict) -> None:
+        """An inference-only model (G, averaged when ``train.ema``, + statistics)."""
+        with self._averaged_weights():
+            t = {k: v.detach().clone() for k, v in ckpt.module_state("G", self.setup.G).items()}
+        for k, name in (("h", "human"), ("r", "robot")):
+            m, sd = self.setup.stats[k]
+            t[f"stats.{name}.mean"], t[f"stats.{name}.std"] = m, sd
+        meta = {k: v for k, v in meta.items() if k not in ("optim_g", "optim_d", "rng")}
+        meta["kind"] = "model"
+        meta["weights"] = f"ema {self.ema_decay}" if self._ema is not None else "last"
+        ckpt.save(path, t, meta)
+
     # -- validation --------------------------------------------------------------------
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
+        with self._averaged_weights():
+            return self._validate()
+
+    def _validate(self) -> dict[str, float]:
         s = self.setup
         self.G.eval()
         W = self.model_cfg.window
@@ -402,6 +453,8 @@ class Trainer:
             m, sd = s.stats[k]
             t[f"stats.{name}.mean"], t[f"stats.{name}.std"] = m, sd
         t["rng.torch"] = torch.get_rng_state()
+        if self._ema is not None:
+            t.update({f"ema.G.{k}": v for k, v in self._ema.items()})
         return t
 
     def save(self, final: bool = False) -> Path:
@@ -413,7 +466,7 @@ class Trainer:
         numbered = d / f"step_{self.step:07d}.safetensors"
         ckpt.save(numbered, tensors, meta)
         ckpt.save(d / "last.safetensors", tensors, meta)
-        ckpt.export_model(d / "last.safetensors", self.run_dir / "model.safetensors")
+        self._model_file(self.run_dir / "model.safetensors", meta)
         keep = int(self.cfg["checkpoint"]["keep"])
         old = sorted(d.glob("step_*.safetensors"))[:-keep] if keep > 0 else []
         for p in old:
@@ -426,6 +479,10 @@ class Trainer:
         s = self.setup
         ckpt.load_module_state("G", self.G, tensors, path)
         ckpt.load_module_state("D", self.D, tensors, path)
+        if self._ema is not None:
+            for k, p in self.setup.G.named_parameters():
+                e = tensors.get(f"ema.G.{k}")
+                self._ema[k] = (e if e is not None else p.detach()).to(p.device, p.dtype).clone()
         ckpt._unflatten_optimizer("opt_g", tensors, meta["optim_g"], self.opt_g)
         ckpt._unflatten_optimizer("opt_d", tensors, meta["optim_d"], self.opt_d)
         s.set_stats("h", tensors["stats.human.mean"].cpu().numpy(), tensors["stats.human.std"].cpu().numpy())
@@ -562,7 +619,7 @@ class Trainer:
                 meta = self._meta()
                 tensors = self._tensors(meta)
                 ckpt.save(self.run_dir / "checkpoints" / "best_train.safetensors", tensors, meta)
-                ckpt.export_model(self.run_dir / "checkpoints" / "best_train.safetensors", self.run_dir / "best.safetensors")
+                self._model_file(self.run_dir / "best.safetensors", meta)
         self.plot()
         return v
 
