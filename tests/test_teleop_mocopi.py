@@ -21,8 +21,13 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.parametrize("retargeter", ["mink", "placo"])
+@pytest.mark.parametrize("retargeter", ["mink", "placo", "gan"])
 def test_mocopi_replay_into_teleop(tmp_path, shared_dir, retargeter):
+    if retargeter == "gan":
+        from retargetkit_gan.retargeter import default_checkpoint
+
+        if default_checkpoint(get_robot("torobo")) is None:
+            pytest.skip("the torobo bundle ships no GAN model (models/gan.safetensors)")
     chair = shared_dir / "data" / "human" / "mocopi" / "chair.bvh"
     port = free_udp_port()
     rec = tmp_path / "rec.jsonl"
