@@ -52,7 +52,8 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 
 
 def short(*more: str) -> list[str]:
-    return ["--set", "source.stop=3", *more]
+    """3 s of the quickstart with its two IK retargeters (the viewer is the subject here, not the gan)."""
+    return ["--set", "source.stop=3", "--set", "retargeters=[{type: mink}, {type: placo}]", *more]
 
 
 # -- a small DevTools-protocol client -------------------------------------------------------------
