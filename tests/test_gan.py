@@ -463,3 +463,17 @@ def test_split_is_disjoint_and_test_excludes_validation():
     train, robot_src, ev, test = (set(d[k]) for k in ("human_train", "robot_source", "eval", "test"))
     assert not (train & robot_src) and not (train & ev) and not (robot_src & ev)  # unpaired sides, held-out eval
     assert test == ev - set(validation_subset(d["eval"], 20)) and len(test) == d["counts"]["test"]
+
+
+def test_learning_rate_schedule(trained):
+    tr = trained[0]
+    tc = dict(tr.cfg["train"])
+    try:
+        tr.cfg["train"].update(lr=1e-3, steps=100, lr_decay_start=0.5, lr_final=0.1)
+        assert tr.lr_at(0) == tr.lr_at(50) == pytest.approx(1e-3)
+        assert tr.lr_at(75) == pytest.approx(0.55e-3) and tr.lr_at(100) == pytest.approx(1e-4)
+        tr.cfg["train"]["lr_decay_start"] = None
+        assert tr.lr_at(100) == pytest.approx(1e-3)
+    finally:
+        tr.cfg["train"].clear()
+        tr.cfg["train"].update(tc)

@@ -32,9 +32,11 @@ loss:
   ee_velocity: per_second # the paper: (delta f_ee) / (delta t) ...
   ee_normalise: height  # ... in coordinates with head height 1.0
 train:
-  steps: 200000
+  steps: 7000             # the shipped model's budget (about 1.7 h on one core of the 2-core dev machine)
   batch: 32              # windows per domain
   lr: 2.0e-4
+  lr_decay_start: 0.6     # from 60 % of the steps, linear down to ...
+  lr_final: 0.1           # ... 0.1 x lr at the last step
   betas: [0.9, 0.999]
   seed: 0
   reverse_p: 0.5

@@ -63,7 +63,8 @@ DEFAULTS: dict[str, Any] = {
     "model": {},
     "loss": {},
     "train": {"steps": 100000, "batch": 32, "lr": 2e-4, "betas": [0.9, 0.999], "seed": 0, "reverse_p": 0.5,
-              "history": 50, "threads": 1, "device": "auto", "max_minutes": None, "ema": 0.0},
+              "history": 50, "threads": 1, "device": "auto", "max_minutes": None, "ema": 0.0,
+              "lr_decay_start": None, "lr_final": 0.1},
     "validate": {"every": 500, "clips": 20},
     "checkpoint": {"every": 1000, "keep": 3},
     "log": {"every": 25},
@@ -312,6 +313,7 @@ class Trainer:
             qrr, _ = s.kin["r"].quats(s.denormalise("r", out["rr"]))
             excess = s.jmap.torch_limit_excess(qhr) + s.jmap.torch_limit_excess(qrr)
         terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess)
+        self._set_lr()
         self.opt_g.zero_grad(set_to_none=True)
         terms["total"].backward()
         self.opt_g.step()
@@ -330,6 +332,26 @@ class Trainer:
         res = {k: float(v.detach()) for k, v in terms.items()}
         res["d_human"], res["d_robot"] = float(ld_h.detach()), float(ld_r.detach())
         return res
+
+    def lr_at(self, step: int) -> float:
+        """Learning rate of ``step``: constant, then (``train.lr_decay_start``: a fraction of
+        ``train.steps``) linear down to ``lr_final`` x lr at the last step."""
+        tc = self.cfg["train"]
+        lr, start = float(tc["lr"]), tc.get("lr_decay_start")
+        if start is None:
+            return lr
+        total = int(tc["steps"])
+        s0 = float(start) * total
+        if step <= s0 or total <= s0:
+            return lr
+        f = min(1.0, (step - s0) / (total - s0))
+        return lr * (1.0 - (1.0 - float(tc.get("lr_final", 0.1))) * f)
+
+    def _set_lr(self) -> None:
+        lr = self.lr_at(self.step)
+        for opt in (self.opt_g, self.opt_d):
+            for g in opt.param_groups:
+                g["lr"] = lr
 
     # -- weight averaging ----------------------------------------------------------------
     @torch.no_grad()
