@@ -33,11 +33,12 @@ if TYPE_CHECKING:
 SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
 
 
-def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray]) -> list[float]:
+def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray], executable: bool = True) -> list[float]:
     """Per clip: mean h -> r (executable) -> h joint error (mm) of raw human features ``(T, C)``.
 
     The computation of ``Trainer.validate``'s ``cycle_mm`` (which is the
-    frame-weighted mean of these over its clips).
+    frame-weighted mean of these over its clips); ``executable=False``: its
+    ``cycle_raw_mm`` (the robot motion as decoded, free rotations included).
     """
     import torch
 
@@ -66,7 +67,8 @@ def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray]) -> li
             for b in range(0, x.shape[0], 64):
                 xb, mb = x[b:b + 64], mask[b:b + 64]
                 p_h = s.positions("h", xb)
-                xhr_f, _, _ = s.feasible_robot(s.human_to_robot(xb))
+                xhr = s.human_to_robot(xb)
+                xhr_f = s.feasible_robot(xhr)[0] if executable else xhr
                 p_hrh = s.positions("h", s.robot_to_human(xhr_f))
                 d = (p_hrh[:, :, real] - p_h[:, :, real]).norm(dim=-1).mean(-1)
                 total += float((d * mb).sum())
