@@ -14,7 +14,6 @@ from retargetkit.motion import Motion  # noqa: E402
 from test_gan import bandai_like, robot, tpose_reference, upper  # noqa: E402,F401  (fixtures)
 
 REPO = Path(__file__).resolve().parents[1]
-V1 = REPO / "runs" / "gan" / "torobo_bandai2_v1" / "best.safetensors"
 TOL = 1e-4  # rad
 # float32 rounding (~1e-6 in the network's quaternions, in either path) moves a twist angle by about
 # 2e-6 / h with h = hypot(w, v.a): on the random model h drops to 0.02 on some frames, so there the
@@ -124,18 +123,21 @@ def test_stream_mode_is_checked(tmp_path, upper, robot):
         _build(robot, bandai_like(), path, "fastest")
 
 
-def test_fast_step_equals_reference_v1_checkpoint(robot):
+def test_fast_step_equals_reference_shipped_model(robot):
     from conftest import shared_path
     from retargetkit.bvh import read_bvh
     from retargetkit.profiles import with_profile
 
-    if not V1.is_file():
-        pytest.skip(f"{V1} not present (a local training run)")
+    from retargetkit_gan.retargeter import default_checkpoint
+
+    model = default_checkpoint(robot)  # the bundle's shipped model
+    if model is None:
+        pytest.skip("the torobo bundle ships no GAN model")
     clips = sorted(shared_path("data", "human", "bandai2").glob("dataset-2_wave-both-hands_normal_*.bvh"))
     if not clips:
         pytest.skip("no bandai clip")
     motion = read_bvh(clips[0])
     motion = motion.with_skeleton(with_profile(motion.skeleton))
-    fast, ref = _build(robot, motion.skeleton, V1, "fast"), _build(robot, motion.skeleton, V1, "reference")
+    fast, ref = _build(robot, motion.skeleton, model, "fast"), _build(robot, motion.skeleton, model, "reference")
     worst = _stream_both(fast, ref, motion, 150)
     assert worst <= TOL, worst
