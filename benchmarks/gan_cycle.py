@@ -54,10 +54,12 @@ def main() -> int:
     out = {}
     for ck in cks:
         ex, raw, n = [], [], []
+        g = None
         for name in names:
             m = read_bvh(str(hdir / name))
             m = m.with_skeleton(with_profile(m.skeleton, "bandai"))
-            g = registry.build("retargeter", "gan", {"checkpoint": ck}, BuildContext(robot=robot, human=m.skeleton, fps=m.fps))
+            if g is None or m.skeleton != g.human:  # rebuilt only for another skeleton (as retargetkit eval does)
+                g = registry.build("retargeter", "gan", {"checkpoint": ck}, BuildContext(robot=robot, human=m.skeleton, fps=m.fps))
             f = clip_features(g, m)
             ex += window_cycle_errors_mm(g.setup, [f])
             raw += window_cycle_errors_mm(g.setup, [f], executable=False)

@@ -477,3 +477,16 @@ def test_learning_rate_schedule(trained):
     finally:
         tr.cfg["train"].clear()
         tr.cfg["train"].update(tc)
+
+
+@pytest.mark.parametrize("item, message", [("train.ema=abc", "train.ema: expected a number"),
+                                           ("train.ema=1.5", "train.ema: expected a number in"),
+                                           ("train.lr_decay_start=fast", "train.lr_decay_start: expected a number"),
+                                           ("train.lr_final=-1", "train.lr_final: expected a number in")])
+def test_training_schedule_keys_checked(item, message):
+    from retargetkit.errors import ConfigError
+    from retargetkit_gan.train import load_config
+
+    cfg = Path(__file__).parents[1] / "examples" / "gan" / "train.yaml"
+    with pytest.raises(ConfigError, match=message):
+        load_config(cfg, [item])

@@ -13,7 +13,6 @@ from retargetkit import rotations as rot  # noqa: E402
 from retargetkit.motion import Motion  # noqa: E402
 from test_gan import bandai_like, robot, tpose_reference, upper  # noqa: E402,F401  (fixtures)
 
-REPO = Path(__file__).resolve().parents[1]
 TOL = 1e-4  # rad
 # float32 rounding (~1e-6 in the network's quaternions, in either path) moves a twist angle by about
 # 2e-6 / h with h = hypot(w, v.a): on the random model h drops to 0.02 on some frames, so there the

@@ -129,16 +129,17 @@ def load_module_state(prefix: str, module: torch.nn.Module, tensors: Mapping[str
         raise CheckpointError(f"{path}: weights do not fit this network ({str(e).splitlines()[0]})") from None
 
 
+def save_model(dst: str | Path, tensors: Mapping[str, torch.Tensor], meta: Mapping[str, Any]) -> None:
+    """An inference-only model file: the generators and statistics of ``tensors``, no optimiser or RNG state."""
+    keep = {k: v for k, v in tensors.items() if k.startswith(("G.", "stats."))}
+    meta = {k: v for k, v in meta.items() if k not in ("optim_g", "optim_d", "rng")}
+    save(dst, keep, dict(meta, kind="model"))
+
+
 def export_model(src: str | Path, dst: str | Path) -> None:
     """An inference-only copy of a training checkpoint (generators and statistics)."""
-    tensors, meta = load(src)
-    keep = {k: v for k, v in tensors.items() if k.startswith(("G.", "stats."))}
-    meta = dict(meta)
-    for k in ("optim_g", "optim_d", "rng"):
-        meta.pop(k, None)
-    meta["kind"] = "model"
-    save(dst, keep, meta)
+    save_model(dst, *load(src))
 
 
-__all__ = ["save", "load", "export_model", "skeleton_hash", "module_state", "load_module_state",
+__all__ = ["save", "load", "save_model", "export_model", "skeleton_hash", "module_state", "load_module_state",
            "_flatten_optimizer", "_unflatten_optimizer", "FORMAT"]

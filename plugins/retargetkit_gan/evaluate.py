@@ -42,27 +42,12 @@ def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray], execu
     """
     import torch
 
-    from .data import window_signs
-    from .train import window_root
-
     s = setup
-    W, S = s.cfg.window, s.dom_h.n_slots
     real = torch.tensor([j for j in s.dom_h.real_joints if j != 0], device=s.device)
     out = []
     with torch.no_grad():
         for f in clips:
-            wins, valid = [], []
-            for a in range(0, len(f), W):
-                w = f[a:a + W]
-                valid.append(len(w))
-                if len(w) < W:
-                    w = np.concatenate([w, np.repeat(w[-1:], W - len(w), 0)])
-                wins.append(window_signs(w, S))
-            x = torch.from_numpy(np.stack(wins).transpose(0, 2, 1).astype(np.float32).copy()).to(s.device)
-            x = s.normalise("h", window_root(x, S, s.cfg.root))
-            mask = torch.zeros(x.shape[0], W, device=s.device)
-            for i, n in enumerate(valid):
-                mask[i, :n] = 1.0
+            x, mask = s.clip_windows([f])
             total = 0.0
             for b in range(0, x.shape[0], 64):
                 xb, mb = x[b:b + 64], mask[b:b + 64]
@@ -78,13 +63,7 @@ def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray], execu
 
 def clip_features(gan: Any, motion: "Motion") -> np.ndarray:
     """Raw human features of ``motion`` at the model's frame rate, as training reads a clip."""
-    from retargetkit import rotations as rot
-
-    m = motion if abs(motion.fps - gan.fps) <= 1e-3 else motion.resample(gan.fps)
-    hm = gan.upper.convert(gan._human_motion(m))
-    q = rot.make_continuous(hm.rotations)
-    root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
-    return gan.setup.dom_h.features(q, root)
+    return gan._features(motion if abs(motion.fps - gan.fps) <= 1e-3 else motion.resample(gan.fps))
 
 
 def cycle_error_mm(gan: Any, motion: "Motion") -> float:

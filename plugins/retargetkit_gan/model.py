@@ -16,6 +16,7 @@ from retargetkit.errors import CheckpointError, ConfigError
 
 from .angles import JointMap
 from .checkpoint import skeleton_hash
+from .data import window_signs
 from .domain import Kinematics, make_domain, slot_positions
 from .losses import EndEffectorTable
 from .network import Discriminators, Generators
@@ -50,6 +51,16 @@ class ModelConfig:
         d = asdict(self)
         d["pools"] = list(self.pools)
         return d
+
+
+def window_root(x: torch.Tensor, n_slots: int, root_mode: str) -> torch.Tensor:
+    """``root: window``: make the global slot's horizontal position relative to the window's first frame."""
+    if root_mode != "window":
+        return x
+    g = slice(4 * (n_slots - 1), 4 * (n_slots - 1) + 3)
+    x = x.clone()
+    x[:, g] = x[:, g] - x[:, g][:, :, :1] * torch.tensor([1.0, 0.0, 1.0], device=x.device)[:, None]
+    return x
 
 
 class GANSetup:
@@ -88,6 +99,30 @@ class GANSetup:
 
     def statics(self, key: str, batch: int):
         return self.G.statics("human" if key == "h" else "robot", self.offsets[key].expand(batch, -1))
+
+    # -- inputs ------------------------------------------------------------------------
+    def human_windows(self, windows) -> torch.Tensor:
+        """``(N, T, C)`` raw human feature windows -> normalised network input ``(N, C, T)``
+        (per-window sign rule, ``root: window`` rebasing)."""
+        S = self.dom_h.n_slots
+        x = np.stack([window_signs(w, S) for w in windows]).transpose(0, 2, 1).astype(np.float32)
+        x = torch.from_numpy(np.ascontiguousarray(x)).to(self.device)
+        return self.normalise("h", window_root(x, S, self.cfg.root))
+
+    def clip_windows(self, clips) -> tuple[torch.Tensor, torch.Tensor]:
+        """Non-overlapping windows of raw human clips ``(T, C)`` (the last of each padded with its
+        last frame) as network input, and a ``(N, window)`` mask of the real frames."""
+        W = self.cfg.window
+        wins, valid = [], []
+        for f in clips:
+            for a in range(0, len(f), W):
+                w = f[a:a + W]
+                valid.append(len(w))
+                wins.append(w if len(w) == W else np.concatenate([w, np.repeat(w[-1:], W - len(w), 0)]))
+        mask = torch.zeros(len(wins), W, device=self.device)
+        for i, n in enumerate(valid):
+            mask[i, :n] = 1.0
+        return self.human_windows(wins), mask
 
     # -- kinematics --------------------------------------------------------------------
     def positions(self, key: str, x_norm, project: bool = False):

@@ -66,7 +66,6 @@ from retargetkit.skeleton import Skeleton
 from retargetkit.trajectory import JointTrajectory
 
 from . import checkpoint as ckpt
-from .data import window_signs
 from .angles import limit_velocity
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
@@ -151,12 +150,8 @@ class GANRetargeter(Retargeter):
     @torch.no_grad()
     def _translate(self, windows: np.ndarray) -> np.ndarray:
         """``(N, T, C_h)`` raw human windows -> ``(N, T, E_r, 4)`` robot edge quaternions."""
-        from .train import window_root
-
         s = self.setup
-        x = torch.from_numpy(np.stack([window_signs(w, self.n_slots) for w in windows]).transpose(0, 2, 1).copy())
-        x = x.to(s.device, torch.float32)
-        x = s.normalise("h", window_root(x, self.n_slots, self.cfg.root))
+        x = s.human_windows(windows)
         y = s.denormalise("r", s.human_to_robot(x))
         q, _ = s.kin["r"].quats(y)
         return q.cpu().numpy().astype(np.float64)
@@ -208,7 +203,6 @@ class GANRetargeter(Retargeter):
         self._t_in = 0.0
         self._next_sample = 0.0
         self._out: np.ndarray | None = None
-        self._sample_at_out = 0.0
         self._beyond = 0
 
     def _push(self, f: np.ndarray) -> None:
@@ -228,28 +222,26 @@ class GANRetargeter(Retargeter):
             flip[-1] = False
             v[flip] *= -1
             f = v.reshape(-1)
-        pushed = False
+        n_new = 0  # model samples pushed by this call
         if self._ring is None:
             self._ring = np.repeat(f[None], 2 * self.window, 0)
             self._head = 0
             self._next_sample = 1.0 / self.fps
-            pushed = True
+            n_new = 1
         else:
             self._t_in += 1.0 / motion.fps
             while self._t_in + 1e-9 >= self._next_sample:
                 self._push(f)
                 self._next_sample += 1.0 / self.fps
-                pushed = True
+                n_new += 1
         self._last_feat = f
-        if pushed or self._out is None:
-            n_new = max(1, int(round((self._next_sample - self._sample_at_out) * self.fps))) if self._out is not None else 0
+        if n_new or self._out is None:
             q = self._latest_angles()
             if self._out is not None and self.vmax.any():
-                lim = self.vmax * (n_new / self.fps)
+                lim = self.vmax * (n_new / self.fps)  # at most vmax per model sample since the last output
                 q = self._out + np.clip(q - self._out, -lim, lim)
                 self._prev = q.copy()
             self._out = q
-            self._sample_at_out = self._next_sample
         return self._out.copy()
 
     def retarget(self, motion: Motion) -> JointTrajectory:

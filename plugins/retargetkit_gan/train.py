@@ -46,9 +46,9 @@ from retargetkit.errors import CheckpointError, ConfigError
 
 from . import checkpoint as ckpt
 from .data import (WindowSet, human_clip_features, load_arrays, load_split, robot_clip_features, save_arrays,
-                   validation_subset, window_signs)
+                   validation_subset)
 from .losses import LossConfig, discriminator_loss, generator_losses, lsgan
-from .model import GANSetup, ModelConfig, check_identity
+from .model import GANSetup, ModelConfig, check_identity, window_root
 from .robot_data import resolve_config_path
 
 DEFAULT_SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
@@ -110,6 +110,10 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     if bad:
         raise ConfigError(f"unknown keys {sorted(bad)} (allowed: {', '.join(LossConfig.keys())})", str(path), "loss")
     ModelConfig.from_mapping(cfg["model"])
+    tc = Checker(cfg["train"], str(path), "train")
+    tc.number("ema", 0.0, minimum=0.0, maximum=0.999999)
+    tc.number("lr_decay_start", None, minimum=0.0, maximum=1.0)
+    tc.number("lr_final", 0.1, minimum=0.0, maximum=1.0)
     if cfg["run_dir"] is None:
         cfg["run_dir"] = f"runs/{cfg['name']}"
     cfg["_config_path"] = str(path)
@@ -120,16 +124,6 @@ def pick_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
-
-
-def window_root(x: torch.Tensor, n_slots: int, root_mode: str) -> torch.Tensor:
-    """``root: window``: make the global slot's horizontal position relative to the window's first frame."""
-    if root_mode != "window":
-        return x
-    g = slice(4 * (n_slots - 1), 4 * (n_slots - 1) + 3)
-    x = x.clone()
-    x[:, g] = x[:, g] - x[:, g][:, :, :1] * torch.tensor([1.0, 0.0, 1.0], device=x.device)[:, None]
-    return x
 
 
 class HistoryPool:
@@ -387,10 +381,7 @@ class Trainer:
         for k, name in (("h", "human"), ("r", "robot")):
             m, sd = self.setup.stats[k]
             t[f"stats.{name}.mean"], t[f"stats.{name}.std"] = m, sd
-        meta = {k: v for k, v in meta.items() if k not in ("optim_g", "optim_d", "rng")}
-        meta["kind"] = "model"
-        meta["weights"] = f"ema {self.ema_decay}" if self._ema is not None else "last"
-        ckpt.save(path, t, meta)
+        ckpt.save_model(path, t, dict(meta, weights=f"ema {self.ema_decay}" if self._ema is not None else "last"))
 
     # -- validation --------------------------------------------------------------------
     @torch.no_grad()
@@ -401,23 +392,7 @@ class Trainer:
     def _validate(self) -> dict[str, float]:
         s = self.setup
         self.G.eval()
-        W = self.model_cfg.window
-        S = s.dom_h.n_slots
-        wins, valid = [], []
-        for _, f in self.val_clips:
-            T = len(f)
-            for a in range(0, T, W):
-                w = f[a:a + W]
-                n = len(w)
-                if n < W:
-                    w = np.concatenate([w, np.repeat(w[-1:], W - n, 0)])
-                wins.append(window_signs(w, S))
-                valid.append(n)
-        x = torch.from_numpy(np.stack(wins).transpose(0, 2, 1).copy()).to(self.device)
-        x = s.normalise("h", window_root(x, S, self.model_cfg.root))
-        mask = torch.zeros(x.shape[0], W, device=self.device)
-        for i, n in enumerate(valid):
-            mask[i, :n] = 1.0
+        x, mask = s.clip_windows([f for _, f in self.val_clips])
         real = torch.tensor([j for j in s.dom_h.real_joints if j != 0], device=self.device)
         to_mm = 1000.0
         tot = {"cycle_mm": 0.0, "cycle_raw_mm": 0.0, "ae_mm": 0.0, "limb_cm": 0.0, "beyond": 0.0}
