@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .motion import Motion
 from .robot import RobotBundle
 from .skeleton import Skeleton
 from .trajectory import JointTrajectory
@@ -73,12 +72,7 @@ def robot_limbs(robot: RobotBundle, roles: tuple[str, ...] = EE_ROLES) -> list[L
 
 def robot_positions_m(robot: RobotBundle, traj: JointTrajectory) -> np.ndarray:
     """``(T, J, 3)`` joint positions (m) of the robot's intermediate skeleton driven by ``traj``."""
-    inter = robot.intermediate
-    q = robot.trajectory_q(traj)
-    rotations = inter.rotations_from_q(q, list(robot.joint_names))
-    root = np.broadcast_to(inter.skeleton.offsets[0], (traj.n_frames, 3))
-    fps = traj.fps if traj.fps > 0 else 30.0
-    return Motion(inter.skeleton, rotations, root, fps).positions() * inter.skeleton.scale_to_m
+    return robot.trajectory_motion(traj).positions() * robot.intermediate.skeleton.scale_to_m
 
 
 def kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:

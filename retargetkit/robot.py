@@ -44,6 +44,7 @@ from .errors import RobotBundleError
 from .skeleton import BODY_ROLES, END_EFFECTOR_ROLES, Skeleton
 
 if TYPE_CHECKING:
+    from .motion import Motion
     from .trajectory import JointTrajectory
 
 ROBOT_KEYS = (
@@ -172,6 +173,17 @@ class RobotBundle:
         for i, n in enumerate(traj.joint_names):
             q[:, self.joint_index(n)] = traj.q[:, i]
         return q
+
+    def trajectory_motion(self, traj: "JointTrajectory", fps: float | None = None) -> "Motion":
+        """``traj`` as a motion of the intermediate BVH skeleton (root fixed at its offset), at
+        ``fps`` (default: the trajectory's, else 30)."""
+        from .motion import Motion
+
+        inter = self.intermediate
+        rotations = inter.rotations_from_q(self.trajectory_q(traj), list(self.joint_names))
+        root = np.broadcast_to(inter.skeleton.offsets[0], (traj.n_frames, 3))
+        fps = fps or traj.fps
+        return Motion(inter.skeleton, rotations, root, fps if fps and fps > 0 else 30.0)
 
     def clamp(self, q: np.ndarray) -> np.ndarray:
         return np.clip(q, self.joint_ranges[:, 0], self.joint_ranges[:, 1])

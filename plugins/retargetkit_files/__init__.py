@@ -80,11 +80,8 @@ def read_joints_csv(path: str | Path) -> JointTrajectory:
 
 
 def robot_motion(robot: RobotBundle, traj: JointTrajectory, fps: float) -> Motion:
-    """The trajectory as a motion of the robot's intermediate BVH skeleton."""
-    inter = robot.intermediate
-    rotations = inter.rotations_from_q(traj.q, list(traj.joint_names))
-    root = np.broadcast_to(inter.skeleton.offsets[0], (traj.n_frames, 3))
-    return Motion(inter.skeleton, rotations, root, fps if fps > 0 else 30.0)
+    """The trajectory as a motion of the robot's intermediate BVH skeleton (:meth:`RobotBundle.trajectory_motion`)."""
+    return robot.trajectory_motion(traj, fps)
 
 
 class FilesSink(RobotSink):

@@ -91,12 +91,12 @@ def random_joint_motion(lo: np.ndarray, hi: np.ndarray, vmax: np.ndarray, home: 
 
 def _write_clip(folder: Path, robot, traj: JointTrajectory, fps: float) -> None:
     from retargetkit.bvh import write_bvh
-    from retargetkit_files import robot_motion, write_joints_csv
+    from retargetkit_files import write_joints_csv
 
     tmp = folder.with_name(folder.name + ".partial")
     tmp.mkdir(parents=True, exist_ok=True)
     write_joints_csv(tmp / "joints.csv", traj)
-    write_bvh(robot_motion(robot, traj, fps), tmp / "motion.bvh")
+    write_bvh(robot.trajectory_motion(traj, fps), tmp / "motion.bvh")
     if folder.exists():
         import shutil
 
