@@ -61,12 +61,11 @@ def load_split(path: str | Path) -> dict:
 
 
 def validation_subset(names: Sequence[str], n: int) -> list[str]:
-    """``n`` names spread evenly over the sorted list (deterministic)."""
-    names = sorted(names)
-    if n >= len(names):
-        return names
-    idx = np.linspace(0, len(names) - 1, n).round().astype(int)
-    return [names[i] for i in idx]
+    """``n`` names spread evenly over the sorted list (deterministic): :func:`retargetkit.evaluation.spread`,
+    so ``retargetkit eval`` with ``clips: n`` picks the trainer's validation clips."""
+    from retargetkit.evaluation import spread
+
+    return spread(names, n)
 
 
 # -- sign handling -------------------------------------------------------------------
