@@ -61,6 +61,7 @@ from .errors import ConfigError, RetargetkitError
 from .limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 from .motion import Motion
 from .pipeline import StageSpec, _stage, apply_overrides
+from .splits import spread
 
 TOP_KEYS = ("robot", "human", "retargeters", "name", "description")
 HUMAN_KEYS = ("dir", "profile", "split", "subset", "clips", "names")
@@ -87,15 +88,6 @@ class EvalSpec:
     retargeters: list[StageSpec]
     name: str = "eval"
     raw: dict[str, Any] = field(default_factory=dict)
-
-
-def spread(names: Sequence[str], n: int | None) -> list[str]:
-    """``n`` names spread evenly over the sorted list (all when ``n`` is None or too big)."""
-    names = sorted(names)
-    if n is None or n >= len(names):
-        return names
-    idx = np.linspace(0, len(names) - 1, n).round().astype(int)
-    return [names[i] for i in idx]
 
 
 def _resolve(p: str, base: Path | None) -> Path:

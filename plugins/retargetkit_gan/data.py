@@ -146,19 +146,78 @@ class WindowSet:
 
 
 # -- per-clip feature extraction -----------------------------------------------------
-def human_clip_features(path: str | Path, upper, domain, profile: str = "bandai", fps: float | None = None) -> np.ndarray:
-    """``(T, C)`` features of one human BVH clip (sign-continuous over time)."""
+def read_human_clip(path: str | Path, profile: str | None):
+    """A human BVH clip with its profile's roles."""
     from retargetkit.bvh import read_bvh
     from retargetkit.profiles import with_profile
 
     m = read_bvh(str(path))
-    m = m.with_skeleton(with_profile(m.skeleton, profile))
-    if fps and abs(m.fps - fps) > 1e-3:
-        m = m.resample(fps)
-    hm = upper.convert(m)
+    return m.with_skeleton(with_profile(m.skeleton, profile))
+
+
+def mirror_pairs(skeleton) -> list[int]:
+    """Per joint of ``skeleton``, its left/right partner (itself on the midline).
+
+    Partners come from the profile's role symmetry (``left_*`` <-> ``right_*``);
+    a tip follows its parent's partner."""
+    idx = {n: i for i, n in enumerate(skeleton.names)}
+    out = list(range(skeleton.n_joints))
+    for role, joint in skeleton.roles.items():
+        if role.startswith("left_"):
+            other = skeleton.roles.get("right_" + role[5:])
+            if other in idx and joint in idx:
+                out[idx[joint]], out[idx[other]] = idx[other], idx[joint]
+    for j, p in enumerate(skeleton.parents):
+        if p >= 0 and out[p] != p and out[j] == j:
+            kids = [k for k, q in enumerate(skeleton.parents) if q == out[p] and out[k] == k and k != j]
+            if len(kids) == 1:  # the tip below the partner
+                out[j], out[kids[0]] = kids[0], j
+    return out
+
+
+def mirror_motion(motion, pairs: Sequence[int], left: np.ndarray):
+    """The motion reflected through the body's sagittal plane (normal ``left``), left and right swapped.
+
+    On a skeleton whose rest frames are the world axes (the GAN's T-pose upper body),
+    a rotation reflects as ``R' = M R M`` with ``M = I - 2 n n^T``: quaternion
+    ``(w, v) -> (w, -M v)``; the root translation as ``M p``."""
+    from retargetkit.motion import Motion
+
+    n = np.asarray(left, float) / np.linalg.norm(left)
+    M = np.eye(3) - 2.0 * np.outer(n, n)
+    q = motion.rotations[:, list(pairs)]
+    v = -(q[..., 1:] @ M.T)
+    q2 = np.concatenate([q[..., :1], v], axis=-1)
+    p = motion.root_translation @ M.T
+    return Motion(motion.skeleton, q2, p, motion.fps)
+
+
+def time_scaled(motion, factor: float, fps: float):
+    """The motion played ``factor`` times faster, sampled at ``fps``."""
+    from dataclasses import replace
+
+    return replace(motion.resample(fps / factor), fps=float(fps))
+
+
+def human_features(motion, upper, domain, fps: float | None = None, mirror: bool = False,
+                   time_scale: float = 1.0) -> np.ndarray:
+    """``(T, C)`` features of a human motion (of ``upper``'s source skeleton; sign-continuous over time),
+    optionally mirrored left/right and/or played ``time_scale`` times faster."""
+    if time_scale != 1.0:
+        motion = time_scaled(motion, time_scale, fps or motion.fps)
+    elif fps and abs(motion.fps - fps) > 1e-3:
+        motion = motion.resample(fps)
+    hm = upper.convert(motion)
+    if mirror:
+        hm = mirror_motion(hm, mirror_pairs(hm.skeleton), np.cross(upper.up, upper.forward))
     q = rot.make_continuous(hm.rotations)
     root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
     return domain.features(q, root)
+
+
+def human_clip_features(path: str | Path, upper, domain, profile: str = "bandai", fps: float | None = None) -> np.ndarray:
+    """``(T, C)`` features of one human BVH clip (sign-continuous over time)."""
+    return human_features(read_human_clip(path, profile), upper, domain, fps)
 
 
 def robot_clip_features(q: np.ndarray, joint_names: Sequence[str], robot, domain) -> np.ndarray:

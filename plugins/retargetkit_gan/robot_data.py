@@ -130,7 +130,7 @@ def parse_config(path: str | Path) -> dict:
     cfg = {
         "robot": c.get("robot", "torobo", types=str),
         "out": c.get("out", types=str),
-        "human_dir": c.get("human_dir", "../shared/data/human/bandai2", types=str),
+        "human_dir": c.get("human_dir", "../shared/data/human/bandai2", types=(str, list)),
         "profile": c.get("profile", "bandai", types=str),
         "split": c.get("split", None),
         "ik": {
@@ -203,19 +203,28 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     # (a) IK of the robot-source clips
     if cfg["ik"]["enabled"]:
         split = load_split(resolve_config_path(cfg["split"], cfg["_base"]) if cfg["split"] else DEFAULT_SPLIT)
-        human_dir = resolve_config_path(cfg["human_dir"], cfg["_base"])
+        hd = cfg["human_dir"]
+        human_dirs = [resolve_config_path(str(d), cfg["_base"]) for d in ([hd] if isinstance(hd, str) else hd)]
         names = split["robot_source"]
         if cfg["ik"]["max_clips"] is not None:
             names = names[: int(cfg["ik"]["max_clips"])]
-        if not human_dir.is_dir():
-            raise ConfigError(f"human clip folder {human_dir} not found", cfg.get("_path"), "human_dir")
+        for human_dir in human_dirs:
+            if not human_dir.is_dir():
+                raise ConfigError(f"human clip folder {human_dir} not found", cfg.get("_path"), "human_dir")
+
+        def locate(name: str) -> Path:
+            for d in human_dirs:
+                if (d / name).is_file():
+                    return d / name
+            raise ConfigError(f"robot-source clip {name} is in none of {', '.join(map(str, human_dirs))}",
+                              cfg.get("_path"), "human_dir")
         retargeter = None
         frames, seconds = 0, 0.0
         for name in tqdm(names, desc="IK clips", disable=not progress):
             folder = out / "ik" / Path(name).stem
             if (folder / "joints.csv").exists():
                 continue
-            m = read_bvh(str(human_dir / name))
+            m = read_bvh(str(locate(name)))
             m = m.with_skeleton(with_profile(m.skeleton, cfg["profile"]))
             if retargeter is None:
                 ctx = BuildContext(robot=robot, human=m.skeleton, fps=m.fps, key="ik")

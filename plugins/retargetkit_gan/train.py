@@ -57,7 +57,8 @@ DEFAULTS: dict[str, Any] = {
     "name": "gan",
     "run_dir": None,
     "robot": "torobo",
-    "human": {"dir": "../shared/data/human/bandai2", "profile": "bandai", "split": None, "max_clips": None},
+    "human": {"dir": "../shared/data/human/bandai2", "profile": "bandai", "split": None, "max_clips": None,
+              "extra": [], "skeleton": None, "augment": {"mirror": False, "time_scale": []}},
     "robot_data": "runs/robot_data/torobo",
     "cache_dir": "runs/cache",
     "model": {},
@@ -103,6 +104,8 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     for item in overrides:
         _apply_override(cfg, item)
     for section in ("human", "train", "validate", "checkpoint", "log"):
+        if not isinstance(cfg[section], Mapping):
+            raise ConfigError(f"expected a mapping, got {type(cfg[section]).__name__}", str(path), section)
         extra = set(cfg[section]) - set(DEFAULTS[section])
         if extra:
             raise ConfigError(f"unknown keys {sorted(extra)} (allowed: {', '.join(DEFAULTS[section])})", str(path), section)
@@ -215,53 +218,104 @@ class Trainer:
 
     # -- data --------------------------------------------------------------------------
     def _load_data(self, state):
-        from retargetkit.bvh import read_bvh
-        from retargetkit.profiles import with_profile
+        """Human windows (split clips + ``extra``, on the model's human skeleton, augmented) and robot windows.
 
+        ``human.dir`` is a folder or a list of folders searched in order for each
+        clip of the split; ``human.skeleton`` ({path, profile}) names a BVH file
+        whose skeleton the model is trained on (default: the first training
+        clip's); clips of another layout are re-expressed on it by the skeleton
+        adapter (:mod:`retargetkit.adapter`). ``human.augment``: ``mirror``
+        adds every training clip mirrored left/right, ``time_scale`` adds it
+        played at each listed speed factor."""
+        from retargetkit.adapter import SkeletonAdapter
+
+        from .data import human_features, read_human_clip
         from .human import build_upper_body
         from .robot_data import load_robot_clips
 
         hc = self.cfg["human"]
+        where = self.cfg.get("_config_path")
         split = load_split(resolve_config_path(hc["split"], self.base) if hc["split"] else DEFAULT_SPLIT)
-        hdir = resolve_config_path(hc["dir"], self.base)
-        if not hdir.is_dir():
-            raise ConfigError(f"human clip folder {hdir} not found", self.cfg.get("_config_path"), "human.dir")
+        dirs = [resolve_config_path(d, self.base) for d in ([hc["dir"]] if isinstance(hc["dir"], str) else hc["dir"])]
+        for d in dirs:
+            if not d.is_dir():
+                raise ConfigError(f"human clip folder {d} not found", where, "human.dir")
+
+        def locate(name: str) -> Path:
+            for d in dirs:
+                if (d / name).is_file():
+                    return d / name
+            raise ConfigError(f"clip {name} of the split is in none of {', '.join(map(str, dirs))}", where, "human.dir")
+
         train_names = split["human_train"]
         if hc.get("max_clips"):
             train_names = validation_subset(train_names, int(hc["max_clips"]))
-        val_names = validation_subset(split["eval"], int(self.cfg["validate"]["clips"]))
-        ref = read_bvh(str(hdir / split["human_train"][0]))
-        ref = ref.with_skeleton(with_profile(ref.skeleton, hc["profile"]))
+        val_names = split.get("validation") or validation_subset(split["eval"], int(self.cfg["validate"]["clips"]))
+        extra = []  # (path, profile): always trained on
+        for i, e in enumerate(hc.get("extra") or []):
+            if not isinstance(e, Mapping) or "path" not in e:
+                raise ConfigError("expected {path: FILE.bvh, profile: NAME}", where, f"human.extra[{i}]")
+            ep = resolve_config_path(str(e["path"]), self.base)
+            if not ep.is_file():
+                raise ConfigError(f"{ep} not found", where, f"human.extra[{i}].path")
+            extra.append((ep, e.get("profile", hc["profile"])))
+        sk_cfg = hc.get("skeleton")
+        if sk_cfg:
+            ref_path = resolve_config_path(str(sk_cfg["path"]), self.base)
+            if not ref_path.is_file():
+                raise ConfigError(f"{ref_path} not found", where, "human.skeleton.path")
+            ref = read_human_clip(ref_path, sk_cfg.get("profile", hc["profile"]))
+        else:
+            ref = read_human_clip(locate(train_names[0]), hc["profile"])
         if state is not None:
             rest = np.array(state[1]["human_skeleton"]["upper_body"]["rest_rotations"])
             upper = build_upper_body(ref.skeleton, rest_rotations=rest)
         else:
-            upper = build_upper_body(ref.skeleton, ref)
+            upper = build_upper_body(ref.skeleton, None if sk_cfg else ref)
         from .domain import make_domain
 
         dom_h = make_domain("human", upper.skeleton, self.model_cfg.pools, root_mode=self.model_cfg.root)
-        key = hashlib.sha256(json.dumps([sorted(train_names), sorted(val_names), upper.metadata(),
+        aug = dict(hc.get("augment") or {})
+        variants = [(False, 1.0)]
+        if aug.get("mirror"):
+            variants.append((True, 1.0))
+        for f in aug.get("time_scale") or []:
+            variants.append((False, float(f)))
+        adapters: dict[str, Any] = {}
+
+        def features(path: Path, profile: str, mirror: bool, speed: float) -> np.ndarray:
+            m = read_human_clip(path, profile)
+            if m.skeleton != ref.skeleton:
+                if profile not in adapters:
+                    adapters[profile] = SkeletonAdapter(m.skeleton, ref.skeleton)
+                m = adapters[profile](m)
+            return human_features(m, upper, dom_h, self.model_cfg.fps, mirror, speed).astype(np.float32)
+
+        items = [(n, locate(n), hc["profile"], v) for n in train_names for v in variants]
+        items += [(p.name, p, prof, v) for p, prof in extra for v in variants]
+        keys = [f"{n}|{int(mi)}|{sp:g}" for n, _, _, (mi, sp) in items]
+        val_items = [(n, locate(n), hc["profile"], (False, 1.0)) for n in val_names]
+        key = hashlib.sha256(json.dumps([keys, sorted(val_names), upper.metadata(), [str(p) for p, _ in extra],
                                          self.model_cfg.root, self.model_cfg.fps]).encode()).hexdigest()[:12]
         cache = resolve_config_path(self.cfg["cache_dir"], self.base) / f"gan_human_{key}.npz"
+        all_items = items + val_items
+        all_keys = keys + [f"val|{n}" for n in val_names]
         if cache.is_file():
             arr = load_arrays(cache)
-            names = list(arr["names"])
-            feats = [arr[f"clip_{i}"] for i in range(len(names))]
+            feats = [arr[f"clip_{i}"] for i in range(len(all_keys))]
         else:
-            names = list(train_names) + list(val_names)
             feats = []
             from tqdm import tqdm
 
-            for n in tqdm(names, desc="reading human clips", disable=not (self.progress and self.rank == 0),
-                            mininterval=5):
-                feats.append(human_clip_features(hdir / n, upper, dom_h, hc["profile"], self.model_cfg.fps).astype(np.float32))
+            for n, path, prof, (mi, sp) in tqdm(all_items, desc="reading human clips",
+                                                disable=not (self.progress and self.rank == 0), mininterval=5):
+                feats.append(features(path, prof, mi, sp))
             if self.rank == 0:
-                save_arrays(cache, names=np.array(names), **{f"clip_{i}": f for i, f in enumerate(feats)})
-        by_name = dict(zip(names, feats))
+                save_arrays(cache, names=np.array(all_keys), **{f"clip_{i}": f for i, f in enumerate(feats)})
         W = self.model_cfg.window
         S = dom_h.n_slots
-        human_train = WindowSet.from_clips([by_name[n] for n in train_names], train_names, W, S, True)
-        val = [(n, by_name[n]) for n in val_names]
+        human_train = WindowSet.from_clips(feats[:len(items)], keys, W, S, True)
+        val = [(n, f) for n, f in zip(val_names, feats[len(items):])]
         rdir = resolve_config_path(self.cfg["robot_data"], self.base)
         clips, rnames = load_robot_clips(rdir, self.robot)
         if not clips:
