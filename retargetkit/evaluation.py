@@ -8,10 +8,14 @@ An evaluation file names a robot, a set of human BVH clips and retargeters::
       profile: bandai                 # default: detected from the joints
       split: plugins/retargetkit_gan/splits/bandai2.json   # JSON: subset name -> file names
       subset: eval                    # which list of the split (default eval)
+      # subsets: [test, unseen]       # or several lists, each summarised on its own (side by side)
       clips: 20                       # that many, spread evenly over the sorted names
       # names: [a.bvh, b.bvh]         # or an explicit list (instead of split)
     retargeters: [{type: gan, checkpoint: runs/gan/torobo_bandai2/best.safetensors}, {type: mink}, {type: placo}]
 
+``dir`` may be a list of folders, searched in order for each clip (e.g. both
+Bandai datasets for the leave-content-out split, whose ``test`` list is the
+in-distribution report and ``unseen`` the motion contents never trained on).
 Without ``split`` and ``names`` every ``*.bvh`` of ``dir`` is used. Paths are
 taken as typed (relative to the current directory), else relative to the
 evaluation file's folder or a folder above it. Retargeters are built through
@@ -30,10 +34,10 @@ Metrics per retargeter and clip (:func:`evaluate_clip`):
   (:class:`retargetkit.targets.TargetBuilder`: root-relative, no alignment;
   what the IK retargeters minimise);
 * ``cycle_error_mm``: for a retargeter that can map its robot motion back to
-  the human (an optional method ``cycle_error_mm(motion) -> float``, see
-  :class:`Reconstructs`): human -> robot (as executed) -> human, mean over the
-  human's non-root joints, root at the origin, mm at the human's scale;
-  ``None`` for the others;
+  the human (an optional method ``cycle_error_mm(motion, trajectory) -> float``,
+  see :class:`Reconstructs`): human -> robot (its output trajectory, as
+  executed) -> human, mean over the human's non-root joints, root at the
+  origin, mm at the human's scale; ``None`` for the others;
 * ``joint_limit_violations`` (joint-frames outside the range),
   ``velocity_limit_violations``, ``jerk_rms`` (rad/s^3), ``self_collision_frames``,
   ``ms_per_frame`` (wall time of the offline retarget call).
@@ -64,16 +68,17 @@ from .pipeline import StageSpec, _stage, apply_overrides
 from .splits import spread
 
 TOP_KEYS = ("robot", "human", "retargeters", "name", "description")
-HUMAN_KEYS = ("dir", "profile", "split", "subset", "clips", "names")
+HUMAN_KEYS = ("dir", "profile", "split", "subset", "subsets", "clips", "names")
 
 
 @runtime_checkable
 class Reconstructs(Protocol):
     """A retargeter that can map its robot motion back onto the human (e.g. the GAN)."""
 
-    def cycle_error_mm(self, motion: Motion) -> float:
-        """Human -> robot (executable) -> human error of ``motion``: mean over the
-        human's non-root joints, root at the origin, mm at the human's scale."""
+    def cycle_error_mm(self, motion: Motion, trajectory: Any = None) -> float:
+        """Human -> robot -> human error of ``motion`` through ``trajectory`` (the
+        retargeter's output for it, as the robot executes it): mean over the human's
+        non-root joints, root at the origin, mm at the human's scale."""
 
 
 @dataclass
@@ -88,6 +93,16 @@ class EvalSpec:
     retargeters: list[StageSpec]
     name: str = "eval"
     raw: dict[str, Any] = field(default_factory=dict)
+    #: subset name -> its clips, when the file asks for several subsets (``human.subsets``)
+    subsets: dict[str, list[str]] = field(default_factory=dict)
+    #: every folder searched for a clip (``human_dir`` first)
+    human_dirs: list[Path] = field(default_factory=list)
+
+    def clip_path(self, name: str) -> Path:
+        for d in self.human_dirs or [self.human_dir]:
+            if (d / name).is_file():
+                return d / name
+        return self.human_dir / name
 
 
 def _resolve(p: str, base: Path | None) -> Path:
@@ -102,11 +117,12 @@ def _resolve(p: str, base: Path | None) -> Path:
     return q
 
 
-def _split_names(c: Checker, base: Path | None) -> list[str]:
+def _split_names(c: Checker, base: Path | None, subset: str | None = None) -> list[str]:
     import json
 
     path = _resolve(c.get("split", types=str), base)
-    subset = c.get("subset", "eval", types=str)
+    if subset is None:
+        subset = c.get("subset", "eval", types=str)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -119,7 +135,8 @@ def _split_names(c: Checker, base: Path | None) -> list[str]:
     return [str(n) for n in lists[subset]]
 
 
-def _clip_names(c: Checker, hdir: Path, base: Path | None, all_files: bool, n_clips: int | None) -> list[str]:
+def _clip_names(c: Checker, hdirs: list[Path], base: Path | None, all_files: bool, n_clips: int | None,
+                subset: str | None = None) -> list[str]:
     m = c.mapping()
     if not all_files and "names" in m and "split" in m:
         raise c.error("give either names or split, not both", "human.names")
@@ -128,18 +145,19 @@ def _clip_names(c: Checker, hdir: Path, base: Path | None, all_files: bool, n_cl
         if not names or not all(isinstance(n, str) for n in names):
             raise c.error("expected a non-empty list of BVH file names", "human.names")
     elif not all_files and "split" in m:
-        names = _split_names(c, base)
+        names = _split_names(c, base, subset)
     else:
-        names = [p.name for p in hdir.glob("*.bvh")]
+        names = sorted({p.name for d in hdirs for p in d.glob("*.bvh")})
         if not names:
-            raise c.error(f"no *.bvh files in {hdir}", "human.dir")
+            raise c.error(f"no *.bvh files in {', '.join(map(str, hdirs))}", "human.dir")
     if n_clips is None and not all_files:
         n = c.number("clips", None, minimum=1)
         n_clips = None if n is None else int(n)
     names = spread(names, n_clips)
     for n in names:
-        if not (hdir / n).is_file():
-            raise c.error(f"clip {n} not found in {hdir}", "human.names" if "names" in m else "human.split")
+        if not any((d / n).is_file() for d in hdirs):
+            raise c.error(f"clip {n} not found in {', '.join(map(str, hdirs))}",
+                          "human.names" if "names" in m else "human.split")
     return names
 
 
@@ -164,15 +182,30 @@ def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None 
     hc.only(HUMAN_KEYS)
     base = Path(p) if p else None
     if human_dir is not None:
-        hdir = Path(human_dir).expanduser()
-        if not hdir.is_dir():
-            raise ConfigError(f"--human-dir {hdir}: not a folder")
+        hdirs = [Path(human_dir).expanduser()]
+        if not hdirs[0].is_dir():
+            raise ConfigError(f"--human-dir {hdirs[0]}: not a folder")
     else:
-        hdir = _resolve(hc.get("dir", types=str), base)
-        if not hdir.is_dir():
-            raise hc.error(f"human clip folder {hdir} not found", "human.dir")
+        d = hc.get("dir", types=(str, list))
+        if isinstance(d, list) and (not d or not all(isinstance(x, str) for x in d)):
+            raise hc.error("expected a folder or a non-empty list of folders", "human.dir")
+        hdirs = [_resolve(x, base) for x in ([d] if isinstance(d, str) else d)]
+        for x in hdirs:
+            if not x.is_dir():
+                raise hc.error(f"human clip folder {x} not found", "human.dir")
     profile = hc.get("profile", None, types=str)
-    clips = _clip_names(hc, hdir, base, human_dir is not None, n_clips)
+    subsets: dict[str, list[str]] = {}
+    if human_dir is None and "subsets" in hc.mapping():
+        if "subset" in hc.mapping():
+            raise hc.error("give either subset or subsets, not both", "human.subsets")
+        want = hc.get("subsets", types=list)
+        if not want or not all(isinstance(x, str) for x in want) or "split" not in hc.mapping():
+            raise hc.error("expected a non-empty list of the split's list names (needs split:)", "human.subsets")
+        for sub in want:
+            subsets[sub] = _clip_names(hc, hdirs, base, False, n_clips, sub)
+        clips = list(dict.fromkeys(n for v in subsets.values() for n in v))
+    else:
+        clips = _clip_names(hc, hdirs, base, human_dir is not None, n_clips)
     rts = c.get("retargeters", types=list)
     if not rts:
         raise ConfigError(f"needs at least one retargeter (installed: "
@@ -184,7 +217,7 @@ def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None 
             raise ConfigError(f"two retargeters named {s.name!r}; give one a 'name:'", p, f"{s.key}.name")
         seen.add(s.name)
     name = c.get("name", Path(p).stem if p else "eval", types=str)
-    return EvalSpec(Path(p) if p else None, robot, hdir, profile, clips, stages, name, dict(data))
+    return EvalSpec(Path(p) if p else None, robot, hdirs[0], profile, clips, stages, name, dict(data), subsets, hdirs)
 
 
 def load_eval(path: str | Path, overrides: Sequence[str] = (), human_dir: str | None = None,
@@ -195,11 +228,12 @@ def load_eval(path: str | Path, overrides: Sequence[str] = (), human_dir: str | 
 
 
 # -- metrics ------------------------------------------------------------------------------
-def cycle_error(retargeter: Any, motion: Motion) -> float | None:
-    """The retargeter's own cycle error of ``motion`` (mm), or None when it cannot reconstruct."""
+def cycle_error(retargeter: Any, motion: Motion, trajectory: Any = None) -> float | None:
+    """The retargeter's own cycle error of ``motion`` (mm) through its output ``trajectory``,
+    or None when it cannot reconstruct."""
     if not isinstance(retargeter, Reconstructs):
         return None
-    v = retargeter.cycle_error_mm(motion)
+    v = retargeter.cycle_error_mm(motion, trajectory)
     return float(v) if v is not None and math.isfinite(float(v)) else None
 
 
@@ -218,7 +252,7 @@ def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np
         "frames": traj.n_frames,
         "ee_error_cm": ee,
         "ee_target_error_cm": {k: v["rms"] for k, v in tgt.items()},
-        "cycle_error_mm": cycle_error(retargeter, motion),
+        "cycle_error_mm": cycle_error(retargeter, motion, traj),
         "joint_limit_violations": lim["joint_limit_violations"],
         "velocity_limit_violations": lim["velocity_limit_violations"],
         "nan_values": lim["nan_values"],
@@ -259,7 +293,7 @@ def _read_clip(spec: EvalSpec, name: str) -> Motion:
     from .bvh import read_bvh
     from .profiles import with_profile
 
-    m = read_bvh(str(spec.human_dir / name))
+    m = read_bvh(str(spec.clip_path(name)))
     return m.with_skeleton(with_profile(m.skeleton, spec.profile))
 
 
@@ -293,13 +327,19 @@ def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None
         "name": spec.name,
         "config": str(spec.path) if spec.path else None,
         "robot": robot.name,
-        "human": {"dir": str(spec.human_dir), "profile": spec.profile, "clips": list(spec.clips)},
+        "human": {"dir": str(spec.human_dir), "dirs": [str(d) for d in spec.human_dirs or [spec.human_dir]],
+                  "profile": spec.profile, "clips": list(spec.clips),
+                  **({"subsets": {k: list(v) for k, v in spec.subsets.items()}} if spec.subsets else {})},
         "retargeters": {},
     }
     for s in spec.retargeters:
         cfg = {k: v for k, v in s.config.items() if k != "type"}
-        result["retargeters"][s.name] = {"type": s.type, "config": cfg,
-                                         "summary": summarise(rows[s.name], robot.n_joints), "clips": rows[s.name]}
+        entry = {"type": s.type, "config": cfg, "summary": summarise(rows[s.name], robot.n_joints),
+                 "clips": rows[s.name]}
+        if spec.subsets:
+            entry["subsets"] = {sub: summarise([r for r in rows[s.name] if r["clip"] in set(names)], robot.n_joints)
+                                for sub, names in spec.subsets.items()}
+        result["retargeters"][s.name] = entry
     result["wall_s"] = time.perf_counter() - t_start
     return result
 
@@ -326,23 +366,34 @@ def _f(v: float | None, fmt: str = "{:.1f}") -> str:
 
 
 def format_table(result: Mapping[str, Any]) -> str:
-    """The paper's Table I layout: rows = retargeters, columns = head / L hand / R hand, plus the rest."""
+    """The paper's Table I layout: rows = retargeters, columns = head / L hand / R hand, plus the rest;
+    with several subsets, one block per subset (e.g. in-distribution ``test`` next to ``unseen``)."""
     h = result["human"]
-    frames = next(iter(result["retargeters"].values()))["summary"]["frames"] if result["retargeters"] else 0
-    lines = [f"{len(h['clips'])} clips ({frames} frames) from {h['dir']} onto {result['robot']}",
-             f"{'':<12} {'ee error vs human (cm)':^22}  {'ee vs IK targets (cm)':^22}  {'cycle':>6}  {'limit':>6}"
-             f"  {'vel.':>6}  {'self-':>6}  {'jerk':>8}  {'ms per':>6}",
-             f"{'retargeter':<12} {'head':>6} {'L hand':>7} {'R hand':>7}  {'head':>6} {'L hand':>7} {'R hand':>7}"
-             f"  {'mm':>6}  {'viol.':>6}  {'viol.':>6}  {'coll.':>6}  {'rad/s^3':>8}  {'frame':>6}"]
-    for name, r in result["retargeters"].items():
-        s = r["summary"]
-        ee, tg = s["ee_error_cm"], s["ee_target_error_cm"]
-        lines.append(
-            f"{name:<12} {_f(ee.get('head')):>6} {_f(ee.get('left_hand')):>7} {_f(ee.get('right_hand')):>7}"
-            f"  {_f(tg.get('head')):>6} {_f(tg.get('left_hand')):>7} {_f(tg.get('right_hand')):>7}"
-            f"  {_f(s['cycle_error_mm']):>6}  {s['joint_limit_violations']:>6}  {s['velocity_limit_violations']:>6}"
-            f"  {s['self_collision_frames']:>6}  {s['jerk_rms']:>8.0f}"
-            f"  {s['ms_per_frame']:>6.2f}")
+    blocks: list[tuple[str, int, dict[str, Mapping[str, Any]]]] = []
+    if h.get("subsets"):
+        for sub, names in h["subsets"].items():
+            blocks.append((f"subset {sub}: {len(names)} clips", len(names),
+                           {n: r["subsets"][sub] for n, r in result["retargeters"].items()}))
+    else:
+        blocks.append((f"{len(h['clips'])} clips", len(h["clips"]),
+                       {n: r["summary"] for n, r in result["retargeters"].items()}))
+    lines: list[str] = []
+    for title, _, sums in blocks:
+        frames = next(iter(sums.values()))["frames"] if sums else 0
+        lines += [f"{title} ({frames} frames) from {', '.join(h.get('dirs') or [h['dir']])} onto {result['robot']}",
+                  f"{'':<12} {'ee error vs human (cm)':^22}  {'ee vs IK targets (cm)':^22}  {'cycle':>6}  {'limit':>6}"
+                  f"  {'vel.':>6}  {'self-':>6}  {'jerk':>8}  {'ms per':>6}",
+                  f"{'retargeter':<12} {'head':>6} {'L hand':>7} {'R hand':>7}  {'head':>6} {'L hand':>7} {'R hand':>7}"
+                  f"  {'mm':>6}  {'viol.':>6}  {'viol.':>6}  {'coll.':>6}  {'rad/s^3':>8}  {'frame':>6}"]
+        for name, s in sums.items():
+            ee, tg = s["ee_error_cm"], s["ee_target_error_cm"]
+            lines.append(
+                f"{name:<12} {_f(ee.get('head')):>6} {_f(ee.get('left_hand')):>7} {_f(ee.get('right_hand')):>7}"
+                f"  {_f(tg.get('head')):>6} {_f(tg.get('left_hand')):>7} {_f(tg.get('right_hand')):>7}"
+                f"  {_f(s['cycle_error_mm']):>6}  {s['joint_limit_violations']:>6}  {s['velocity_limit_violations']:>6}"
+                f"  {s['self_collision_frames']:>6}  {s['jerk_rms']:>8.0f}"
+                f"  {s['ms_per_frame']:>6.2f}")
+        lines.append("")
     lines.append("ee error: limb-relative (each end effector from its limb base, limb-length scaled, one rotation);"
                  " ee vs IK targets: head/palm frames vs the scaled-human targets; cycle: human -> robot -> human"
                  " (retargeters that can reconstruct); violations in joint-frames; self-coll. in frames")

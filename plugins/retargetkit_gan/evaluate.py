@@ -1,7 +1,7 @@
 """The GAN's part of ``retargetkit eval``: its cycle error, and the old ``python -m`` entry as a thin alias.
 
 ``retargetkit eval CONFIG.yaml`` (core, :mod:`retargetkit.evaluation`) compares
-retargeters on held-out clips; it calls ``cycle_error_mm(motion)`` on any
+retargeters on held-out clips; it calls ``cycle_error_mm(motion, trajectory)`` on any
 retargeter that has it. ``GANRetargeter.cycle_error_mm`` calls
 :func:`cycle_error_mm` here: the cycle h -> r -> h computed
 exactly as ``Trainer.validate`` computes ``cycle_mm``: non-overlapping
@@ -66,9 +66,44 @@ def clip_features(gan: Any, motion: "Motion") -> np.ndarray:
     return gan._features(motion if abs(motion.fps - gan.fps) <= 1e-3 else motion.resample(gan.fps))
 
 
-def cycle_error_mm(gan: Any, motion: "Motion") -> float:
-    """The cycle error (mm) of one clip through a built ``gan`` retargeter (see the module docstring)."""
-    return window_cycle_errors_mm(gan.setup, [clip_features(gan, motion)])[0]
+def cycle_error_mm(gan: Any, motion: "Motion", trajectory: Any = None) -> float:
+    """The cycle error (mm) of one clip through a built ``gan`` retargeter (see the module docstring).
+
+    With ``trajectory`` (the retargeter's output for ``motion``): human -> that robot
+    motion, as executed (refined, velocity-limited) -> human through ``G_rh``; without:
+    the network's own executable robot motion, window by window (the trainer's ``cycle_mm``)."""
+    feats = clip_features(gan, motion)
+    if trajectory is None:
+        return window_cycle_errors_mm(gan.setup, [feats])[0]
+    return trajectory_cycle_error_mm(gan, feats, motion, trajectory)
+
+
+def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, motion: "Motion", trajectory: Any) -> float:
+    """Mean h -> r -> h joint error (mm) where r is the joint trajectory the robot executes.
+
+    The trajectory is resampled to the model's frame rate (linear in joint space), cut
+    into the same non-overlapping windows as the human clip, mapped to robot features
+    (:meth:`.refine.Refiner.robot_features`' construction) and back through ``G_rh``."""
+    import torch
+
+    s = gan.setup
+    q = gan.robot.trajectory_q(trajectory)
+    t_model = np.arange(len(feats)) / gan.fps
+    q = np.stack([np.interp(t_model, np.asarray(trajectory.times, float), q[:, i]) for i in range(q.shape[1])], 1)
+    x_h, mask = s.clip_windows([feats])
+    N, _, W = x_h.shape
+    pad = N * W - len(q)
+    if pad > 0:
+        q = np.concatenate([q, np.repeat(q[-1:], pad, 0)])
+    real = torch.tensor([j for j in s.dom_h.real_joints if j != 0], device=s.device)
+    with torch.no_grad():
+        qt = torch.as_tensor(q, dtype=torch.float32, device=s.device).reshape(N, W, -1)
+        eq = s.jmap.torch_edge_quats(qt, s.kin["r"].E)
+        feat = torch.cat([eq, eq.new_zeros(N, W, 1, 4)], dim=2).reshape(N, W, -1).permute(0, 2, 1)
+        p_h = s.positions("h", x_h)
+        p_hrh = s.positions("h", s.robot_to_human(s.normalise("r", feat)))
+        d = (p_hrh[:, :, real] - p_h[:, :, real]).norm(dim=-1).mean(-1)
+        return float((d * mask).sum() / mask.sum().clamp_min(1.0)) * 1000.0
 
 
 # -- the old entry point ------------------------------------------------------------------

@@ -12,6 +12,11 @@ Pipeline entry (all keys optional)::
       stream: fast           # streaming step: fast (default) or reference (the plain full-window path)
       velocity_scale: 0.95   # joint speeds at most this fraction of the bundle's velocity limits
                              # (offline: zero-phase limiter; streaming: per model sample); 0 disables
+      refine: true           # refinement at inference (retargetkit_gan.refine): a few gradient steps
+                             # on the network's angles (cycle, limb-relative end effectors, capsule
+                             # self-collision, smoothness); false: the pure network; or a mapping
+                             # of RefineConfig keys (steps, lr, cycle, limb, collision, ...)
+      stream_refine: true    # the streaming step refines the newest frame too (limb, collision)
 
 Offline (:meth:`GANRetargeter.retarget`): the clip is resampled to the
 model's frame rate, cut into 64-frame windows every ``stride`` frames (a clip
@@ -19,7 +24,8 @@ shorter than a window is padded with its last frame), each window translated
 human -> robot, and overlapping outputs blended with a triangular weight;
 joint angles are then read frame by frame (twist about each declared axis,
 unwrapped against the previous frame, clamped to the limits) and resampled
-back to the clip's frames; finally every joint's speed is limited to
+back to the clip's frames (with ``refine``, the angles are first refined at the
+model's rate: :mod:`retargetkit_gan.refine`); finally every joint's speed is limited to
 ``velocity_scale`` x its velocity limit (mean of a forward and a backward
 rate-limited pass, so no lag), as the IK retargeters' velocity limits do.
 
@@ -66,6 +72,7 @@ from retargetkit.skeleton import Skeleton
 from retargetkit.trajectory import JointTrajectory
 
 from . import checkpoint as ckpt
+from .refine import RefineConfig, Refiner
 from .angles import limit_velocity
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
@@ -89,7 +96,8 @@ class GANRetargeter(Retargeter):
     required_roles = ("pelvis", "head", "left_hand", "right_hand")
 
     def __init__(self, robot: RobotBundle, human: Skeleton, checkpoint: str | Path, device: str = "cpu",
-                 stride: int = 32, stream: str = "fast", velocity_scale: float = 0.95):
+                 stride: int = 32, stream: str = "fast", velocity_scale: float = 0.95,
+                 refine: RefineConfig | None = None, stream_refine: bool = True):
         super().__init__(robot, human)
         if stream not in STREAM_MODES:
             raise ConfigError(f"stream must be one of {', '.join(STREAM_MODES)}, got {stream!r}")
@@ -133,6 +141,11 @@ class GANRetargeter(Retargeter):
         self._net = StreamNet(self.setup, self.window) if stream == "fast" else None
         self._frame_angles = FrameAngles(self.jmap, self.setup.kin["r"].E)
         self._frame_feat: FrameFeatures | None = None
+        self.refine_cfg = refine
+        self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None)
+                        if refine is not None else None)
+        self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
+        self.last_refine: dict | None = None
         self.reset()
 
     # -- core --------------------------------------------------------------------------
@@ -186,11 +199,12 @@ class GANRetargeter(Retargeter):
         self._prev = q[-1].copy()
         return q
 
-    def cycle_error_mm(self, motion: Motion) -> float:
-        """Cycle reconstruction error h -> r (executable) -> h of ``motion`` in mm (``retargetkit eval``)."""
+    def cycle_error_mm(self, motion: Motion, trajectory: JointTrajectory | None = None) -> float:
+        """Cycle reconstruction error h -> r (executable) -> h of ``motion`` in mm (``retargetkit eval``):
+        through ``trajectory`` (this retargeter's output, as executed) when given, else the network's own."""
         from .evaluate import cycle_error_mm
 
-        return cycle_error_mm(self, motion)
+        return cycle_error_mm(self, motion, trajectory)
 
     # -- Retargeter API ----------------------------------------------------------------
     def reset(self, q0: np.ndarray | None = None) -> None:
@@ -237,12 +251,21 @@ class GANRetargeter(Retargeter):
         self._last_feat = f
         if n_new or self._out is None:
             q = self._latest_angles()
+            if self.stream_refine:
+                q = self.refiner.refine_frame(q, self._limb_of(f), self._out)
+                self._prev = q.copy()
             if self._out is not None and self.vmax.any():
                 lim = self.vmax * (n_new / self.fps)  # at most vmax per model sample since the last output
                 q = self._out + np.clip(q - self._out, -lim, lim)
                 self._prev = q.copy()
             self._out = q
         return self._out.copy()
+
+    @torch.no_grad()
+    def _limb_of(self, f: np.ndarray) -> torch.Tensor:
+        """The human's limb-relative end effectors ``(3, 3)`` of one raw feature frame."""
+        x = torch.as_tensor(f, dtype=torch.float32, device=self.setup.device)[None, :, None]
+        return self.setup.ee["h"].limb_relative(self.setup.kin["h"](x))[0, 0]
 
     def retarget(self, motion: Motion) -> JointTrajectory:
         """Whole clip, offline (sliding windows, blended)."""
@@ -270,6 +293,9 @@ class GANRetargeter(Retargeter):
                 wsum[s:s + W] += tri
         quats = rot.normalize(out / wsum[:, None, None])[:T]
         q = self._angles(quats)
+        if self.refiner is not None:
+            x_h, mask = self.setup.clip_windows([feat])
+            q, self.last_refine = self.refiner.refine_clip(q, x_h, mask)
         if src is not motion:
             # back to the clip's own frames (linear in joint space)
             q = np.stack([np.interp(motion.times, src.times, q[:, i]) for i in range(q.shape[1])], 1)
@@ -282,7 +308,7 @@ class GANRetargeter(Retargeter):
 
 def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext) -> GANRetargeter:
     c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "checkpoint", "device", "stride", "threads", "stream", "velocity_scale"))
+    c.only(("type", "checkpoint", "device", "stride", "threads", "stream", "velocity_scale", "refine", "stream_refine"))
     if context.robot is None or context.human is None:
         raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
     path = c.get("checkpoint", None, types=str)
@@ -302,5 +328,10 @@ def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext
     stride = int(c.number("stride", 32, minimum=1))
     stream = c.choice("stream", STREAM_MODES, "fast")
     vscale = float(c.number("velocity_scale", 0.95, minimum=0.0))
+    try:
+        refine = RefineConfig.from_mapping(c.get("refine", True, types=(bool, dict)))
+    except ConfigError as e:  # the key path inside refine:, prefixed with this retargeter's
+        raise c.error(e.reason, f"{context.key}.{e.key}" if context.key else e.key) from None
+    stream_refine = bool(c.get("stream_refine", True, types=bool))
     return GANRetargeter(context.robot, context.human, p, device=device, stride=stride, stream=stream,
-                         velocity_scale=vscale)
+                         velocity_scale=vscale, refine=refine, stream_refine=stream_refine)

@@ -1,13 +1,7 @@
-"""Which robot body pairs the IK keeps apart (self-collision avoidance), from the MJCF.
+"""mink's self-collision limit and the per-frame collision guard of both IK back ends.
 
-Both back ends avoid the same body pairs: every pair of bodies with
-collidable geoms (``contype``/``conaffinity`` compatible) that can move
-relative to each other, minus the pairs MuJoCo itself never collides
-(same weld, parent-child, ``<exclude>``), minus the pairs already in
-contact at the robot's home pose or its T-pose (neighbours that overlap
-by design), minus the pairs whose bounding spheres never come near each
-other over random joint configurations (a fixed-seed sample of the joint
-ranges: such pairs cannot collide in practice and only cost solver time).
+Both back ends avoid the same body pairs, chosen by the core's
+:mod:`retargetkit.collisions` (re-exported here).
 """
 
 from __future__ import annotations
@@ -15,99 +9,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from retargetkit.collisions import _compatible, collidable_geoms, collision_body_pairs, geom_pairs  # noqa: F401
 from retargetkit.robot import RobotBundle
-
-
-def collidable_geoms(model: mujoco.MjModel) -> dict[int, list[int]]:
-    """Body id -> ids of its geoms that take part in collisions (world geoms excluded)."""
-    out: dict[int, list[int]] = {}
-    for g in range(model.ngeom):
-        b = int(model.geom_bodyid[g])
-        if b == 0 or not (model.geom_contype[g] or model.geom_conaffinity[g]):
-            continue
-        out.setdefault(b, []).append(g)
-    return out
-
-
-def _excluded(model: mujoco.MjModel) -> set[tuple[int, int]]:
-    out = set()
-    for i in range(model.nexclude):
-        sig = int(model.exclude_signature[i])
-        a, b = sig >> 16, sig & 0xFFFF
-        out.add((min(a, b), max(a, b)))
-    return out
-
-
-def _compatible(model: mujoco.MjModel, g1: int, g2: int) -> bool:
-    return bool(model.geom_contype[g1] & model.geom_conaffinity[g2] or model.geom_contype[g2] & model.geom_conaffinity[g1])
-
-
-def collision_body_pairs(model: mujoco.MjModel, bundle: RobotBundle, qadr: np.ndarray,
-                         clearance: float = 0.0, samples: int = 2000, near: float = 0.05,
-                         seed: int = 0) -> list[tuple[str, str]]:
-    """Body-name pairs to keep apart (see the module docstring)."""
-    geoms = collidable_geoms(model)
-    weld = model.body_weldid
-    parent = model.body_parentid
-    excluded = _excluded(model)
-    dists = []
-    for q in (bundle.home, bundle.q_from_mapping(bundle.intermediate.tpose)):
-        data = mujoco.MjData(model)
-        data.qpos[qadr] = np.clip(q, bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1])
-        mujoco.mj_kinematics(model, data)
-        dists.append(data)
-    bodies = sorted(geoms)
-    fromto = np.zeros(6)
-    pairs = []
-    for i, a in enumerate(bodies):
-        for b in bodies[i + 1:]:
-            wa, wb = int(weld[a]), int(weld[b])
-            if wa == wb or int(weld[parent[wa]]) == wb or int(weld[parent[wb]]) == wa:
-                continue
-            if (min(a, b), max(a, b)) in excluded or (min(wa, wb), max(wa, wb)) in excluded:
-                continue
-            gp = [(g1, g2) for g1 in geoms[a] for g2 in geoms[b] if _compatible(model, g1, g2)]
-            if not gp:
-                continue
-            touching = False
-            for d in dists:
-                for g1, g2 in gp:
-                    if mujoco.mj_geomDistance(model, d, g1, g2, clearance + 0.01, fromto) <= clearance:
-                        touching = True
-                        break
-                if touching:
-                    break
-            if not touching:
-                pairs.append((b, a, gp))
-    return [(model.body(b).name, model.body(a).name) for b, a, _ in _ever_near(model, bundle, qadr, pairs, samples, near, seed)]
-
-
-def _ever_near(model, bundle, qadr, pairs, samples: int, near: float, seed: int):
-    """The pairs whose geoms' bounding spheres come within ``near`` in some sampled configuration."""
-    if not pairs or samples <= 0:
-        return pairs
-    g1 = np.array([g for _, _, gp in pairs for g, _ in gp])
-    g2 = np.array([g for _, _, gp in pairs for _, g in gp])
-    owner = np.array([k for k, (_, _, gp) in enumerate(pairs) for _ in gp])
-    reach = model.geom_rbound[g1] + model.geom_rbound[g2] + near
-    rng = np.random.default_rng(seed)
-    lo, hi = bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1]
-    data = mujoco.MjData(model)
-    hit = np.zeros(len(pairs), dtype=bool)
-    for _ in range(samples):
-        data.qpos[qadr] = rng.uniform(lo, hi)
-        mujoco.mj_kinematics(model, data)
-        d = np.linalg.norm(data.geom_xpos[g1] - data.geom_xpos[g2], axis=1)
-        hit[owner[d <= reach]] = True
-        if hit.all():
-            break
-    return [p for p, h in zip(pairs, hit) if h]
-
-
-def geom_pairs(model: mujoco.MjModel, body_pairs: list[tuple[str, str]]) -> list[tuple[list[int], list[int]]]:
-    """mink collision pairs (geom-id groups) for body pairs."""
-    geoms = collidable_geoms(model)
-    return [(geoms[model.body(a).id], geoms[model.body(b).id]) for a, b in body_pairs]
 
 
 def collision_limit(model: mujoco.MjModel, body_pairs: list[tuple[str, str]], margin: float, distance: float,
