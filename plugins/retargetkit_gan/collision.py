@@ -57,6 +57,7 @@ class SelfCollision:
         self.model = kin.model
         self.data = mujoco.MjData(self.model)
         self.qadr = kin.qpos_adr
+        self.dof_adr = kin.dof_adr
         if list(joint_names) != list(robot.joint_names):
             raise ValueError("joint values must be in the bundle's joint order")
         if body_pairs is None:
@@ -83,20 +84,22 @@ class SelfCollision:
     def n_pairs(self) -> int:
         return len(self.g1)
 
-    def near_contacts(self, q: np.ndarray) -> list[tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray, float]]:
+    def near_contacts(self, q: np.ndarray, within: float | None = None
+                      ) -> list[tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray, float]]:
         """For joint values ``(N, n)``: ``(frame, body a, body b, witness a, witness b (body frames), n, d0)``
-        of every geom pair nearer than ``margin``."""
+        of every geom pair nearer than ``within`` (default: the margin)."""
         mj, m, d = self._mj, self.model, self.data
+        within = self.margin if within is None else float(within)
         out = []
         for t in range(len(q)):
             d.qpos[:] = m.qpos0
             d.qpos[self.qadr] = q[t]
             mj.mj_kinematics(m, d)
             gap = np.linalg.norm(d.geom_xpos[self.g1] - d.geom_xpos[self.g2], axis=1) - self.reach
-            for k in np.nonzero(gap < self.margin)[0]:
+            for k in np.nonzero(gap < within)[0]:
                 g1, g2 = int(self.g1[k]), int(self.g2[k])
-                dist = mj.mj_geomDistance(m, d, g1, g2, self.margin, self._fromto)
-                if dist >= self.margin:
+                dist = mj.mj_geomDistance(m, d, g1, g2, within, self._fromto)
+                if dist >= within:
                     continue
                 pa, pb = self._fromto[:3].copy(), self._fromto[3:].copy()
                 v = pb - pa
@@ -111,6 +114,29 @@ class SelfCollision:
                 lb = d.xmat[bb].reshape(3, 3).T @ (pb - d.xpos[bb])
                 out.append((t, ba, bb, la, lb, n, float(dist)))
         return out
+
+    def contact_rows(self, q: np.ndarray, within: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """For one configuration ``(n,)``: rows ``(K, n)`` and distances ``(K,)`` of the pairs nearer than
+        ``within``, so that to first order ``d(q + dq) = d + rows @ dq`` (MuJoCo's point Jacobians at
+        the witness points)."""
+        mj, m, d = self._mj, self.model, self.data
+        contacts = self.near_contacts(np.asarray(q, dtype=np.float64)[None], within)
+        if not contacts:
+            return np.zeros((0, len(self.qadr))), np.zeros(0)
+        mj.mj_comPos(m, d)  # mj_jac needs the com-based quantities of this configuration
+        dof = self.dof_adr
+        jp = np.zeros((3, m.nv))
+        rows, dist = [], []
+        for _, ba, bb, la, lb, n, d0 in contacts:
+            pa = d.xpos[ba] + d.xmat[ba].reshape(3, 3) @ la
+            pb = d.xpos[bb] + d.xmat[bb].reshape(3, 3) @ lb
+            mj.mj_jac(m, d, jp, None, pa, ba)
+            Ja = jp[:, dof].copy()
+            mj.mj_jac(m, d, jp, None, pb, bb)
+            Jb = jp[:, dof].copy()
+            rows.append(n @ (Jb - Ja))
+            dist.append(d0)
+        return np.array(rows), np.array(dist)
 
     def frames_in_contact(self, q: np.ndarray) -> int:
         """How many of the ``(N, n)`` configurations have a pair closer than the margin."""

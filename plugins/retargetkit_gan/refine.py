@@ -23,10 +23,11 @@ prior      squared distance to the network's own angles (rad)
 =========  =========================================================================
 
 Offline (:meth:`Refiner.refine_clip`): the whole clip at once, the cycle term
-over non-overlapping model windows. Streaming (:meth:`Refiner.refine_frame`):
-only the newest frame's angles, warm-started from the network's output, with
-the limb, collision, prior and a closeness term to the previous command (no
-cycle: it needs whole windows). The velocity limits are applied afterwards by
+over non-overlapping model windows. Streaming (:class:`FrameRefiner`): only
+the newest frame's angles, warm-started from the previous frame's refined
+angles and pulled towards the network's output, by damped Gauss-Newton
+steps on the limb, collision, prior and a closeness term to the previous
+command (no cycle: it needs whole windows), within a millisecond. The velocity limits are applied afterwards by
 the retargeter, as for the pure network.
 
 This is an optimisation at inference, not the paper's method: ``refine: false``
@@ -50,17 +51,18 @@ from .angles import limit_velocity
 class RefineConfig:
     """Weights and budget of the refinement (``refine:`` in a gan retargeter's config)."""
 
-    steps: int = 40          # offline Adam steps per clip
-    lr: float = 0.02         # rad per step (Adam)
+    steps: int = 80          # offline Adam steps per clip
+    lr: float = 0.03         # rad per step (Adam)
     cycle: float = 1.0
-    limb: float = 0.5
+    limb: float = 2.0
     collision: float = 2000.0
     smooth: float = 0.05
     prior: float = 0.0
     margin: float = 0.01     # m kept between capsules
-    stream_steps: int = 4    # streaming: steps on the newest frame
+    stream_steps: int = 2    # streaming: Gauss-Newton steps on the newest frame
     stream_prior: float = 0.02
-    stream_previous: float = 0.05
+    stream_previous: float = 0.01
+    stream_collision: float = 20.0  # streaming: weight of the active collision rows
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any] | bool | None, where: str = "refine") -> "RefineConfig | None":
@@ -172,24 +174,163 @@ class Refiner:
         return q.detach()[:T].cpu().numpy().astype(np.float64), {"first": first, "last": last}
 
     # -- streaming ---------------------------------------------------------------------
-    def refine_frame(self, q_net: np.ndarray, limb_h: torch.Tensor, prev: np.ndarray | None) -> np.ndarray:
-        """Refine one frame's angles ``(n,)`` against the human's limb vectors ``(3 ee, 3)``."""
+    def frame_refiner(self) -> "FrameRefiner":
+        return FrameRefiner(self.robot, self.s, self.cfg, self.collision)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` over the last axis without its axis bookkeeping (a few microseconds matter here)."""
+    a, b = np.broadcast_arrays(a, b)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+
+
+class FrameRefiner:
+    """Streaming: the newest frame's angles by damped Gauss-Newton steps (numpy, a fraction of a ms).
+
+    Minimises ``limb * |limb_r(q) - limb_h|^2 + stream_prior * |q - q_net|^2 +
+    stream_previous * |q - q_prev|^2`` with analytic Jacobians of the robot's
+    intermediate skeleton (each actuated joint turns its subtree about its world
+    axis), plus, for every geom pair nearer than ``margin``, a row that asks its
+    distance (MuJoCo's, linearised with MuJoCo's point Jacobians) back to the margin
+    (weight ``stream_collision``). The joint ranges are kept by clamping."""
+
+    def __init__(self, robot, setup, cfg: RefineConfig, collision=None):
+        inter = robot.intermediate
+        sk = inter.skeleton
+        self.cfg = cfg
+        self.collision = collision
+        self.robot = robot
+        self.setup = setup
+        self._human = None
+        self.parents = list(sk.parents)
+        self.offsets = np.asarray(sk.offsets, dtype=np.float64) * sk.scale_to_m
+        self.joint_names = list(robot.joint_names)
+        jm = setup.jmap
+        self.lo, self.hi = jm.lo, jm.hi
+        ee = setup.ee["r"]
+        self.ee_joint = ee.joint.cpu().numpy()
+        self.ee_base = ee.base.cpu().numpy()
+        self.ee_len = ee.length.cpu().numpy().astype(np.float64)
+        # per robot joint: the skeleton joints it drives (rotation axes in the rest frame, signs)
+        self.drives: list[list[int]] = [[] for _ in self.joint_names]
+        for j, name in enumerate(inter.robot_joint):
+            if name is not None and name in self.joint_names:
+                self.drives[self.joint_names.index(name)].append(j)
+        # (robot joint, skeleton joint) drive pairs, as flat arrays
+        pairs = [(i, j) for i, js in enumerate(self.drives) for j in js]
+        self.k_robot = np.array([i for i, _ in pairs], dtype=int)
+        self.k_skel = np.array([j for _, j in pairs], dtype=int)
+        self.k_parent = np.array([self.parents[j] for j in self.k_skel], dtype=int)
+        self.k_axis = np.asarray(inter.axis, dtype=np.float64)[self.k_skel]
+        self.k_sign = np.asarray(inter.sign, dtype=np.float64)[self.k_skel]
+        self.k_q0 = np.array([inter.tpose.get(self.joint_names[i], 0.0) for i in self.k_robot])
+        J = sk.n_joints
+        anc = np.zeros((J, J), dtype=bool)  # anc[a, j]: j is a or an ancestor of a
+        for a in range(J):
+            k = a
+            while k >= 0:
+                anc[a, k] = True
+                k = self.parents[k]
+        self.mask_ee = anc[self.ee_joint][:, self.k_skel].astype(np.float64)  # (E, K)
+        self.mask_base = anc[self.ee_base][:, self.k_skel].astype(np.float64)
+
+    def _fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions ``(J, 3)`` (m) and world rotation matrices ``(J, 3, 3)`` of the intermediate skeleton."""
+        J = len(self.parents)
+        local = np.broadcast_to(np.eye(3), (J, 3, 3)).copy()
+        theta = self.k_sign * (q[self.k_robot] - self.k_q0)
+        a = self.k_axis
+        K = np.zeros((len(a), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+        st, ct = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
+        Rk = np.eye(3) + st * K + (1 - ct) * (K @ K)
+        seen: set[int] = set()
+        for k, j in enumerate(self.k_skel):  # the first drive of a skeleton joint wins
+            if j not in seen:
+                local[j] = Rk[k]
+                seen.add(j)
+        G = np.empty((J, 3, 3))
+        pos = np.empty((J, 3))
+        for j, p in enumerate(self.parents):
+            if p < 0:
+                G[j], pos[j] = local[j], self.offsets[j]
+            else:
+                G[j] = G[p] @ local[j]
+                pos[j] = pos[p] + G[p] @ self.offsets[j]
+        return pos, G
+
+    def limb_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Limb-relative end effectors ``(3 ee, 3)`` and their Jacobian ``(3 ee * 3, n)``."""
+        pos, G = self._fk(q)
+        vec = (pos[self.ee_joint] - pos[self.ee_base]) / self.ee_len[:, None]
+        Gp = np.where((self.k_parent >= 0)[:, None, None], G[np.maximum(self.k_parent, 0)], np.eye(3))
+        w = self.k_sign[:, None] * np.einsum("kij,kj->ki", Gp, self.k_axis)  # (K, 3) world axes
+        pj = pos[self.k_skel]  # (K, 3)
+        de = _cross(w[None], pos[self.ee_joint][:, None] - pj[None]) * self.mask_ee[..., None]
+        db = _cross(w[None], pos[self.ee_base][:, None] - pj[None]) * self.mask_base[..., None]
+        d = (de - db) / self.ee_len[:, None, None]  # (E, K, 3)
+        Jm = np.zeros((len(self.ee_joint), 3, len(q)))
+        np.add.at(Jm, (slice(None), slice(None), self.k_robot), d.transpose(0, 2, 1))
+        return vec, Jm.reshape(-1, len(q))
+
+    def human_limb(self, f: np.ndarray) -> np.ndarray:
+        """The human's limb-relative end effectors ``(3 ee, 3)`` of one raw human feature frame ``(C,)``
+        (edge FK of the human domain in numpy, as :class:`~.domain.Kinematics` does in torch)."""
+        from retargetkit import rotations as rot
+
+        if self._human is None:
+            kin = self.setup.kin["h"]
+            ee = self.setup.ee["h"]
+            self._human = (kin.groups, kin.offsets.cpu().numpy().astype(np.float64), kin.E, kin.J,
+                           ee.joint.cpu().numpy(), ee.base.cpu().numpy(), ee.length.cpu().numpy().astype(np.float64))
+        groups, off, E, J, ej, eb, el = self._human
+        q = np.asarray(f, dtype=np.float64).reshape(-1, 4)[:E]
+        R = rot.to_matrix(q / np.maximum(np.sqrt((q * q).sum(-1, keepdims=True)), 1e-8))
+        world = np.zeros((E, 3, 3))
+        pos = np.zeros((J, 3))
+        for ks, pe, pj, cj in groups:
+            w = R[ks] if pe[0] < 0 else world[pe] @ R[ks]
+            world[ks] = w
+            pos[cj] = pos[pj] + (w @ off[cj][:, :, None])[..., 0]
+        return (pos[ej] - pos[eb]) / el[:, None]
+
+    def __call__(self, q_net: np.ndarray, limb_h: np.ndarray, prev: np.ndarray | None,
+                 reach: np.ndarray | None = None) -> np.ndarray:
+        """The refined angles of the newest frame: warm-started from ``prev`` (the robot's last command;
+        the network's ``q_net`` at the first frame, which then takes more steps) and, with ``reach``
+        (rad per joint), kept within ``prev +- reach`` (what the velocity limits allow by the next sample)."""
         c = self.cfg
-        q0 = torch.as_tensor(q_net, dtype=torch.float32, device=self.s.device)[None]
-        qp = None if prev is None else torch.as_tensor(prev, dtype=torch.float32, device=self.s.device)[None]
-        q = q0.clone().requires_grad_(True)
-        opt = torch.optim.Adam([q], lr=c.lr)
-        for _ in range(c.stream_steps):
-            eq = self.s.jmap.torch_edge_quats(q[None], self.E)
-            loss = c.limb * (self.robot_limb(eq)[0, 0] - limb_h).pow(2).sum(-1).mean()
-            loss = loss + c.stream_prior * (q - q0).pow(2).sum()
-            if qp is not None:
-                loss = loss + c.stream_previous * (q - qp).pow(2).sum()
+        q_net = np.asarray(q_net, dtype=np.float64)
+        q = np.clip(q_net if prev is None else np.asarray(prev, dtype=np.float64), self.lo, self.hi)
+        lo, hi = self.lo, self.hi
+        if prev is not None and reach is not None:
+            lo, hi = np.maximum(lo, prev - reach), np.minimum(hi, prev + reach)
+        n = len(q)
+        limb_h = np.asarray(limb_h, dtype=np.float64).reshape(-1, 3)
+        for _ in range(c.stream_steps if prev is not None else 5 * c.stream_steps):
+            vec, Jl = self.limb_and_jacobian(q)
+            rows = [np.sqrt(c.limb) * Jl, np.sqrt(c.stream_prior) * np.eye(n)]
+            rhs = [np.sqrt(c.limb) * (limb_h - vec).reshape(-1), np.sqrt(c.stream_prior) * (q_net - q)]
+            if prev is not None and c.stream_previous > 0:
+                rows.append(np.sqrt(c.stream_previous) * np.eye(n))
+                rhs.append(np.sqrt(c.stream_previous) * (prev - q))
+            A, b = np.concatenate(rows), np.concatenate(rhs)
+            H, g = A.T @ A + 1e-6 * np.eye(n), A.T @ b
+            dq = np.linalg.solve(H, g)
             if self.collision is not None:
-                loss = loss + c.collision * self.collision.cost(q)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            with torch.no_grad():
-                q.copy_(torch.minimum(torch.maximum(q, self.lo), self.hi))
-        return q.detach()[0].cpu().numpy().astype(np.float64)
+                # active set: pairs within reach whose linearised distance after the step would fall below
+                # the margin get a row asking it back to the margin (weight ``collision``), then re-solve
+                R, d = self.collision.contact_rows(q, self.collision.margin + 0.05)
+                active = np.zeros(len(d), dtype=bool)
+                for _ in range(3):
+                    new = (d + R @ dq < self.collision.margin) & ~active
+                    if not new.any():
+                        break
+                    active |= new
+                    w = c.stream_collision
+                    Ra = R[active]
+                    dq = np.linalg.solve(H + w * Ra.T @ Ra, g + w * Ra.T @ (self.collision.margin - d[active]))
+            q = np.clip(q + dq, lo, hi)
+        return q

@@ -145,6 +145,7 @@ class GANRetargeter(Retargeter):
         self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None)
                         if refine is not None else None)
         self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
+        self._frame_refiner = self.refiner.frame_refiner() if self.stream_refine else None
         self.last_refine: dict | None = None
         self.reset()
 
@@ -217,6 +218,7 @@ class GANRetargeter(Retargeter):
         self._t_in = 0.0
         self._next_sample = 0.0
         self._out: np.ndarray | None = None
+        self._target: np.ndarray | None = None
         self._beyond = 0
 
     def _push(self, f: np.ndarray) -> None:
@@ -249,23 +251,21 @@ class GANRetargeter(Retargeter):
                 self._next_sample += 1.0 / self.fps
                 n_new += 1
         self._last_feat = f
-        if n_new or self._out is None:
+        if n_new or self._target is None:
             q = self._latest_angles()
             if self.stream_refine:
-                q = self.refiner.refine_frame(q, self._limb_of(f), self._out)
+                reach = None
+                q = self._frame_refiner(q, self._frame_refiner.human_limb(f), self._out, reach)
                 self._prev = q.copy()
-            if self._out is not None and self.vmax.any():
-                lim = self.vmax * (n_new / self.fps)  # at most vmax per model sample since the last output
-                q = self._out + np.clip(q - self._out, -lim, lim)
-                self._prev = q.copy()
-            self._out = q
+            self._target = q
+        # every call moves the output towards the latest target, at most vmax x the input's frame time
+        # (so input faster than the model's rate stays within the limits frame by frame)
+        if self._out is None or not self.vmax.any():
+            self._out = self._target.copy()
+        else:
+            lim = self.vmax / max(float(motion.fps), 1e-9)
+            self._out = self._out + np.clip(self._target - self._out, -lim, lim)
         return self._out.copy()
-
-    @torch.no_grad()
-    def _limb_of(self, f: np.ndarray) -> torch.Tensor:
-        """The human's limb-relative end effectors ``(3, 3)`` of one raw feature frame."""
-        x = torch.as_tensor(f, dtype=torch.float32, device=self.setup.device)[None, :, None]
-        return self.setup.ee["h"].limb_relative(self.setup.kin["h"](x))[0, 0]
 
     def retarget(self, motion: Motion) -> JointTrajectory:
         """Whole clip, offline (sliding windows, blended)."""
