@@ -61,7 +61,8 @@ def _build(robot, sk, checkpoint, stream):
     from retargetkit import registry
     from retargetkit.context import BuildContext
 
-    return registry.build("retargeter", "gan", {"checkpoint": str(checkpoint), "stream": stream},
+    # the network's two streaming paths, without the refinement (which amplifies 1e-5 differences)
+    return registry.build("retargeter", "gan", {"checkpoint": str(checkpoint), "stream": stream, "stream_refine": False},
                           BuildContext(robot=robot, human=sk, fps=30.0))
 
 

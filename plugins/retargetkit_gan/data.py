@@ -21,7 +21,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,15 +35,14 @@ SPLIT_NAMES = ("human_train", "robot_source", "eval")
 
 # -- split ---------------------------------------------------------------------------
 def split_of(name: str) -> str:
-    h = int(hashlib.sha256(Path(name).name.encode()).hexdigest()[:8], 16) % 100
-    if h < 10:
-        return "eval"
-    if h < 40:
-        return "robot_source"
-    return "human_train"
+    """The hash side of a clip (:func:`retargetkit.splits.hash_side`)."""
+    from retargetkit.splits import hash_side
+
+    return hash_side(name)
 
 
 def make_split(names: Iterable[str]) -> dict:
+    """The hash split of ``names`` (no content held out; see :func:`retargetkit.splits.content_split`)."""
     out = {k: [] for k in SPLIT_NAMES}
     for n in sorted(Path(x).name for x in names):
         out[split_of(n)].append(n)

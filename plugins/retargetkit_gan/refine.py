@@ -171,7 +171,8 @@ class Refiner:
                     q[:T] = torch.as_tensor(qn, dtype=q.dtype, device=q.device)
                     if pad > 0:
                         q[T:] = q[T - 1]
-        return q.detach()[:T].cpu().numpy().astype(np.float64), {"first": first, "last": last}
+        out = np.clip(q.detach()[:T].cpu().numpy().astype(np.float64), self.s.jmap.lo, self.s.jmap.hi)  # float32 -> ranges
+        return out, {"first": first, "last": last}
 
     # -- streaming ---------------------------------------------------------------------
     def frame_refiner(self) -> "FrameRefiner":

@@ -3,7 +3,8 @@
 Pipeline entry (all keys optional)::
 
     - type: gan
-      checkpoint: runs/gan/torobo_bandai2/model.safetensors   # default: the bundle's shipped model
+      checkpoint: runs/gan/torobo_bandai2/model.safetensors   # default: the bundle's shipped model for the
+                             # input's profile (models/gan*.safetensors), else models/gan.safetensors
       device: cpu            # or auto / cuda
       stride: 32             # offline: window stride (frames at the model's fps)
       threads: 1             # torch intra-op threads (process-wide; null leaves torch's setting).
@@ -83,11 +84,36 @@ SHIPPED_MODEL = ("models", "gan.safetensors")
 STREAM_MODES = ("fast", "reference")
 
 
-def default_checkpoint(robot: RobotBundle) -> Path | None:
-    """The bundle's shipped model: ``gan.checkpoint`` in robot.yaml, else ``models/gan.safetensors``."""
+def shipped_models(robot: RobotBundle) -> dict[str, Path]:
+    """Human profile -> file of every GAN model the bundle ships (``models/gan*.safetensors``; the profile
+    is read from the JSON metadata beside each, ``human_skeleton.profile``). ``gan.safetensors`` first."""
+    import json
+
+    folder = robot.root / SHIPPED_MODEL[0]
+    files = sorted(folder.glob("gan*.safetensors"), key=lambda f: (f.name != SHIPPED_MODEL[1], f.name))
+    out: dict[str, Path] = {}
+    for f in files:
+        try:
+            meta = json.loads(f.with_suffix(".json").read_text(encoding="utf-8"))
+            profile = meta["human_skeleton"]["profile"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue  # no readable metadata: not offered by profile (it can still be named as checkpoint:)
+        if isinstance(profile, str):
+            out.setdefault(profile, f)
+    return out
+
+
+def default_checkpoint(robot: RobotBundle, human: Skeleton | None = None) -> Path | None:
+    """The bundle's shipped model for ``human``: ``gan.checkpoint`` in robot.yaml if set; else the shipped
+    model trained on ``human``'s profile (e.g. the mocopi model for mocopi input); else ``models/gan.safetensors``
+    (other profiles are then adapted onto its skeleton by roles)."""
     g = robot.extra.get("gan") if isinstance(robot.extra, Mapping) else None
     if isinstance(g, Mapping) and g.get("checkpoint"):
         return robot.root / str(g["checkpoint"])
+    if human is not None and human.profile:
+        match = shipped_models(robot).get(human.profile)
+        if match is not None:
+            return match
     p = robot.root.joinpath(*SHIPPED_MODEL)
     return p if p.is_file() else None
 
@@ -313,7 +339,7 @@ def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext
         raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
     path = c.get("checkpoint", None, types=str)
     if path is None:
-        p = default_checkpoint(context.robot)
+        p = default_checkpoint(context.robot, context.human)
         if p is None:
             raise CheckpointError(
                 f"no checkpoint given and robot bundle {context.robot.name!r} ships no GAN model "

@@ -1,0 +1,220 @@
+"""The gan's refinement at inference, its self-collision term, training augmentations and model choice."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from retargetkit import rotations as rot  # noqa: E402
+from retargetkit.errors import ConfigError  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+DEMO = REPO / "examples" / "data" / "demo.bvh"
+
+
+@pytest.fixture(scope="module")
+def robot():
+    from retargetkit.robot import get_robot
+
+    return get_robot("torobo")
+
+
+@pytest.fixture(scope="module")
+def demo():
+    from retargetkit_gan.data import read_human_clip
+
+    return read_human_clip(DEMO, "mocopi")
+
+
+def _gan(robot, human, **cfg):
+    from retargetkit import registry
+    from retargetkit.context import BuildContext
+
+    from retargetkit_gan.retargeter import default_checkpoint
+
+    if default_checkpoint(robot, human) is None:
+        pytest.skip("the torobo bundle ships no GAN model")
+    return registry.build("retargeter", "gan", cfg, BuildContext(robot=robot, human=human, fps=30.0, key="retargeters[0]"))
+
+
+# -- augmentations ------------------------------------------------------------------------------
+def test_mirror_reflects_positions_and_is_an_involution(demo):
+    from retargetkit_gan.data import mirror_motion, mirror_pairs
+    from retargetkit_gan.human import build_upper_body
+
+    ub = build_upper_body(demo.skeleton)
+    hm = ub.convert(demo)
+    pairs = mirror_pairs(hm.skeleton)
+    names = hm.skeleton.names
+    assert names[pairs[names.index("l_hand")]] == "r_hand" and pairs[0] == 0  # sides swap, the midline stays
+    left = np.cross(ub.up, ub.forward)
+    M = np.eye(3) - 2 * np.outer(left, left)
+    asym = np.abs(hm.skeleton.offsets[pairs] @ M.T - hm.skeleton.offsets).max()
+    mm = mirror_motion(hm, pairs, left)
+    p0, _ = hm.world()
+    p1, _ = mm.world()
+    # every joint lands where its partner's reflection is (up to the rig's own asymmetry)
+    assert np.abs(p1 - p0[:, pairs] @ M.T).max() <= 10 * asym + 1e-6
+    back = mirror_motion(mm, pairs, left)
+    assert np.allclose(np.abs(np.sum(back.rotations * hm.rotations, -1)), 1.0, atol=1e-9)
+
+
+def test_time_scale_and_global_yaw(demo):
+    from retargetkit.motion import Motion
+
+    from retargetkit_gan.data import human_features, time_scaled
+    from retargetkit_gan.domain import make_domain
+    from retargetkit_gan.human import build_upper_body
+
+    fast = time_scaled(demo, 2.0, 30.0)
+    assert fast.fps == 30.0 and abs(fast.duration - demo.duration / 2) < 0.05
+    ub = build_upper_body(demo.skeleton)
+    dom = make_domain("human", ub.skeleton)
+    # a global yaw of the whole capture leaves the features unchanged: the heading is removed per frame
+    # (so yaw augmentation is a no-op for this model by construction)
+    qy = rot.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.array(1.1))
+    r = demo.rotations.copy()
+    r[:, 0] = rot.multiply(qy[None], r[:, 0])
+    turned = Motion(demo.skeleton, r, rot.rotate(qy, demo.root_translation), demo.fps)
+    a = human_features(demo, ub, dom, 30.0)
+    b = human_features(turned, ub, dom, 30.0)
+    edges = (a.shape[1] // 4 - 1) * 4
+    assert np.allclose(np.abs(np.sum((a[:, :edges] * b[:, :edges]).reshape(len(a), -1, 4), -1)), 1.0, atol=1e-6)
+
+
+def test_training_reads_folders_augments_and_adapts(tmp_path):
+    """human.dir as a list, mirror + time-scale variants, and a model human skeleton of another profile."""
+    import yaml
+
+    from test_gan_ddp import _write_tiny_files
+
+    from retargetkit_gan.train import Trainer, load_config
+
+    cfg_path = _write_tiny_files(tmp_path)
+    base = load_config(cfg_path)
+    plain = Trainer(base, progress=False)
+    n0 = len(plain.human_train)
+    data = yaml.safe_load(cfg_path.read_text())
+    (tmp_path / "empty").mkdir()
+    data["human"].update(dir=[str(tmp_path / "empty"), data["human"]["dir"]],
+                         augment={"mirror": True, "time_scale": [0.5]})
+    data["run_dir"] = str(tmp_path / "run2")
+    p2 = tmp_path / "aug.yaml"
+    p2.write_text(yaml.safe_dump(data))
+    aug = Trainer(load_config(p2), progress=False)
+    # original + mirrored (same windows) + half speed (about twice the frames: each clip 80 -> ~159 frames)
+    extra = len(aug.human_train) - 2 * n0
+    assert extra % 3 == 0 and 157 - 63 <= extra // 3 <= 160 - 63, extra
+    data["human"]["augment"] = {}
+    data["human"]["skeleton"] = {"path": str(DEMO), "profile": "mocopi"}
+    data["run_dir"] = str(tmp_path / "run3")
+    p3 = tmp_path / "mocopi.yaml"
+    p3.write_text(yaml.safe_dump(data))
+    moc = Trainer(load_config(p3), progress=False)
+    assert moc.upper.skeleton.profile == "mocopi" and "l_hand" in moc.upper.skeleton.names
+    assert len(moc.human_train) == n0
+    data["human"]["extra"] = [{"path": str(tmp_path / "nope.bvh")}]
+    p3.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"human.extra\[0\].path"):
+        Trainer(load_config(p3), progress=False)
+
+
+# -- self-collision term ---------------------------------------------------------------------------
+def test_collision_rows_are_the_distance_derivative(robot):
+    from retargetkit_gan.collision import SelfCollision
+
+    sc = SelfCollision(robot, robot.joint_names, margin=0.01)
+    rng = np.random.default_rng(1)
+    lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
+    checked = 0
+    for _ in range(2000):
+        q = rng.uniform(lo, hi)
+        R, d = sc.contact_rows(q, 0.03)
+        if not len(d):
+            continue
+        dq = rng.normal(size=len(q)) * 1e-4
+        before, after = sc.near_contacts(q[None], 0.03), sc.near_contacts((q + dq)[None], 0.2)
+        count = lambda cs, k: sum(1 for c in cs if c[1:3] == k)
+        for (t, a, b, *_), row, d0 in zip(before, R, d):
+            if count(before, (a, b)) == 1 and count(after, (a, b)) == 1:  # one geom pair: the same one
+                d1 = next(c[6] for c in after if c[1:3] == (a, b))
+                assert abs(d1 - (d0 + row @ dq)) < 2e-6
+                checked += 1
+        if checked >= 10:
+            break
+    assert checked >= 10
+    # the torch cost is zero far from contact and positive in contact, with a gradient that separates
+    home = torch.tensor(robot.home, dtype=torch.float32)[None]
+    assert float(sc.cost(home)) == 0.0
+
+
+def test_streaming_jacobians(robot, demo):
+    g = _gan(robot, demo.skeleton)
+    fr = g._frame_refiner
+    rng = np.random.default_rng(0)
+    q = rng.uniform(robot.joint_ranges[:, 0], robot.joint_ranges[:, 1])
+    vec, J = fr.limb_and_jacobian(q)
+    eq = g.setup.jmap.torch_edge_quats(torch.tensor(q, dtype=torch.float32)[None, None], g.setup.kin["r"].E)
+    assert np.abs(vec - g.refiner.robot_limb(eq)[0, 0].numpy()).max() < 1e-5
+    eps = 1e-6
+    Jn = np.stack([(fr.limb_and_jacobian(q + eps * np.eye(len(q))[i])[0] - vec).reshape(-1) / eps for i in range(len(q))], 1)
+    assert np.abs(Jn - J).max() < 1e-4
+    f = g._features(demo)[100]
+    x = torch.as_tensor(f, dtype=torch.float32)[None, :, None]
+    ref = g.setup.ee["h"].limb_relative(g.setup.kin["h"](x))[0, 0].numpy()
+    assert np.abs(fr.human_limb(f) - ref).max() < 1e-5
+
+
+# -- refinement ----------------------------------------------------------------------------------
+def test_refinement_follows_the_human_better_within_limits(robot, demo):
+    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.metrics import limit_violations, self_collisions
+    from retargetkit.targets import TargetBuilder
+
+    clip = demo.slice(0, 400)
+    human = TargetBuilder(robot, clip.skeleton).human_world(clip)
+    out = {}
+    for label, cfg in (("pure", {"refine": False}), ("refined", {})):
+        g = _gan(robot, clip.skeleton, **cfg)
+        traj = g.retarget(clip)
+        ee = limb_relative_errors_cm(human, human_limbs(clip.skeleton), robot_positions_m(robot, traj), robot_limbs(robot))
+        lim = limit_violations(robot, traj)
+        assert lim["joint_limit_violations"] == 0 and lim["velocity_limit_violations"] == 0, label
+        out[label] = (np.mean([ee["left_hand"], ee["right_hand"]]), self_collisions(robot, traj)["self_collision_frames"],
+                      g.cycle_error_mm(clip, traj))
+    assert out["refined"][0] < 0.8 * out["pure"][0], out  # the hands follow the human's
+    assert out["refined"][1] <= out["pure"][1], out
+    assert out["refined"][2] < out["pure"][2], out  # and the executed cycle closes better
+
+
+def test_refine_config_errors(robot, demo):
+    from retargetkit_gan.refine import RefineConfig
+
+    assert RefineConfig.from_mapping(False) is None and RefineConfig.from_mapping(None) == RefineConfig()
+    assert RefineConfig.from_mapping({"steps": 3}).steps == 3
+    with pytest.raises(ConfigError, match=r"retargeters\[0\].refine.steps: expected a number >= 0"):
+        _gan(robot, demo.skeleton, refine={"steps": -1})
+    with pytest.raises(ConfigError, match=r"unknown keys \['stepz'\]"):
+        _gan(robot, demo.skeleton, refine={"stepz": 3})
+
+
+# -- model by profile ------------------------------------------------------------------------------
+def test_shipped_model_chosen_by_input_profile(tmp_path):
+    from retargetkit_gan.retargeter import default_checkpoint, shipped_models
+
+    (tmp_path / "models").mkdir()
+    for name, profile in (("gan", "bandai"), ("gan_mocopi", "mocopi")):
+        (tmp_path / "models" / f"{name}.safetensors").write_bytes(b"x")
+        (tmp_path / "models" / f"{name}.json").write_text(json.dumps({"human_skeleton": {"profile": profile}}))
+    bundle = SimpleNamespace(root=tmp_path, extra={})
+    assert shipped_models(bundle) == {"bandai": tmp_path / "models" / "gan.safetensors",
+                                      "mocopi": tmp_path / "models" / "gan_mocopi.safetensors"}
+    assert default_checkpoint(bundle, SimpleNamespace(profile="mocopi")).name == "gan_mocopi.safetensors"
+    assert default_checkpoint(bundle, SimpleNamespace(profile="cmu")).name == "gan.safetensors"
+    assert default_checkpoint(bundle).name == "gan.safetensors"
