@@ -125,6 +125,18 @@ def test_training_reads_folders_augments_and_adapts(tmp_path):
         Trainer(load_config(p3), progress=False)
 
 
+def test_training_with_the_collision_term(tmp_path):
+    from test_gan_ddp import _write_tiny_files
+
+    from retargetkit_gan.train import Trainer, load_config
+
+    cfg = load_config(_write_tiny_files(tmp_path), ["loss.collision=2000", "train.steps=2"])
+    tr = Trainer(cfg, progress=False)
+    row = tr.train_step()
+    assert "collision" in row and np.isfinite(row["collision"]) and row["collision"] >= 0
+    assert np.isfinite(row["total"])
+
+
 # -- self-collision term ---------------------------------------------------------------------------
 def test_collision_rows_are_the_distance_derivative(robot):
     from retargetkit_gan.collision import SelfCollision

@@ -206,6 +206,7 @@ class Trainer:
         self.opt_d = torch.optim.Adam(self.D.parameters(), lr=tc["lr"], betas=tuple(tc["betas"]))
         self.pools = {"h": HistoryPool(int(tc["history"]), self.rng), "r": HistoryPool(int(tc["history"]), self.rng)}
         self.best = math.inf
+        self._collision = None  # the self-collision term's geometry, built on first use
         self.last_losses: dict[str, float] = {}  # of the last step, this rank
         # exponential moving average of G's weights (train.ema: decay; 0 = off): validation,
         # model.safetensors and best.safetensors use the averaged weights
@@ -360,7 +361,15 @@ class Trainer:
             qhr, _ = s.kin["r"].quats(s.denormalise("r", out["hr"]))
             qrr, _ = s.kin["r"].quats(s.denormalise("r", out["rr"]))
             excess = s.jmap.torch_limit_excess(qhr) + s.jmap.torch_limit_excess(qrr)
-        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess)
+        coll = None
+        if self.loss_cfg.collision > 0:
+            if self._collision is None:
+                from .collision import SelfCollision
+
+                self._collision = SelfCollision(self.robot, self.robot.joint_names, 0.01, self.device)
+            ang = s.feasible_robot(out["hr"])[1]  # (B, T, n) what the robot would execute
+            coll = self._collision.cost(ang[:, ::4].reshape(-1, ang.shape[-1]))
+        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess, coll)
         self._set_lr()
         self.opt_g.zero_grad(set_to_none=True)
         terms["total"].backward()
@@ -563,7 +572,7 @@ class Trainer:
         train_csv = self.run_dir / "train.csv"
         val_csv = self.run_dir / "val.csv"
         cols = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
-                "d_human", "d_robot", "limits", "cycle"]
+                "d_human", "d_robot", "limits", "cycle", "collision"]
         new_file = not train_csv.exists() or self.step == 0
         if rank0 and not new_file:  # only rank 0 writes the logs
             # a resumed run: keep the rows up to this step, under the current header

@@ -4,7 +4,9 @@ model: torobo.xml
 license: >-
   BSD-3-Clause. Kinematics, inertials, joint ranges and actuator gains follow the Torobo model of
   MuJoCo Menagerie (torobo/torobo.xml, BSD-3-Clause, Tokyo Robotics / DeepMind); the primitive
-  geometry of torobo.xml is retargetkit's own.
+  geometry of torobo.xml is retargetkit's own. The pretrained GAN models in models/ are trained on the
+  Bandai Namco Research motion datasets 1 and 2 (CC BY-NC 4.0: non-commercial use, with attribution to
+  Bandai Namco Research Inc.) and mocopi recordings (MIT); see models/MODEL_CARD.md.
 description: >-
   Torobo upper body on a fixed base: 3 torso joints, two 7-joint arms, 3 head joints (20 hinges).
   Faces +x, left = +y, z up; the fingers are fixed.
