@@ -42,7 +42,9 @@ Metrics per retargeter and clip (:func:`evaluate_clip`):
   ``velocity_limit_violations``, ``jerk_rms`` (rad/s^3), ``self_collision_frames``,
   ``ms_per_frame`` (wall time of the offline retarget call).
 
-Summaries (:func:`summarise`): per-clip errors averaged over clips, except
+Summaries (:func:`summarise`), overall, per subset (``subsets``) and per motion
+content (``contents``, from the file names: :func:`retargetkit.splits.clip_content`):
+per-clip errors averaged over clips, except
 ``cycle_error_mm``, which is averaged over all frames (clips weighted by their
 length, as the GAN trainer's validation does) and ``jerk_rms`` (RMS over all
 frames); violation counts are summed.
@@ -65,7 +67,7 @@ from .errors import ConfigError, RetargetkitError
 from .limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 from .motion import Motion
 from .pipeline import StageSpec, _stage, apply_overrides
-from .splits import spread
+from .splits import clip_content, spread
 
 TOP_KEYS = ("robot", "human", "retargeters", "name", "description")
 HUMAN_KEYS = ("dir", "profile", "split", "subset", "subsets", "clips", "names")
@@ -339,6 +341,10 @@ def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None
         if spec.subsets:
             entry["subsets"] = {sub: summarise([r for r in rows[s.name] if r["clip"] in set(names)], robot.n_joints)
                                 for sub, names in spec.subsets.items()}
+        by_content: dict[str, list[dict[str, Any]]] = {}
+        for r in rows[s.name]:
+            by_content.setdefault(clip_content(r["clip"]), []).append(r)
+        entry["contents"] = {c: summarise(v, robot.n_joints) for c, v in sorted(by_content.items())}
         result["retargeters"][s.name] = entry
     result["wall_s"] = time.perf_counter() - t_start
     return result

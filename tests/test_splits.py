@@ -93,6 +93,7 @@ def test_eval_reports_each_subset(tmp_path):
     subs = res["retargeters"]["mink"]["subsets"]
     assert subs["test"]["clips"] == 2 and subs["unseen"]["clips"] == 1
     assert res["retargeters"]["mink"]["summary"]["clips"] == 3
+    assert {k: v["clips"] for k, v in res["retargeters"]["mink"]["contents"].items()} == {"walk": 2, "slash": 1}
     table = format_table(res)
     assert "subset test: 2 clips" in table and "subset unseen: 1 clips" in table
     with pytest.raises(Exception, match="subset or subsets"):
