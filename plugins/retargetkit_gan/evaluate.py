@@ -83,7 +83,7 @@ def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, motion: "Motion", tra
 
     The trajectory is resampled to the model's frame rate (linear in joint space), cut
     into the same non-overlapping windows as the human clip, mapped to robot features
-    (:meth:`.refine.Refiner.robot_features`' construction) and back through ``G_rh``."""
+    (:meth:`.model.GANSetup.robot_features`) and back through ``G_rh``."""
     import torch
 
     s = gan.setup
@@ -98,10 +98,8 @@ def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, motion: "Motion", tra
     real = torch.tensor([j for j in s.dom_h.real_joints if j != 0], device=s.device)
     with torch.no_grad():
         qt = torch.as_tensor(q, dtype=torch.float32, device=s.device).reshape(N, W, -1)
-        eq = s.jmap.torch_edge_quats(qt, s.kin["r"].E)
-        feat = torch.cat([eq, eq.new_zeros(N, W, 1, 4)], dim=2).reshape(N, W, -1).permute(0, 2, 1)
         p_h = s.positions("h", x_h)
-        p_hrh = s.positions("h", s.robot_to_human(s.normalise("r", feat)))
+        p_hrh = s.positions("h", s.robot_to_human(s.robot_features(qt)[0]))
         d = (p_hrh[:, :, real] - p_h[:, :, real]).norm(dim=-1).mean(-1)
         return float((d * mask).sum() / mask.sum().clamp_min(1.0)) * 1000.0
 

@@ -155,10 +155,14 @@ class GANSetup:
         hi = torch.as_tensor(self.jmap.hi, dtype=raw.dtype, device=raw.device)
         beyond = ((raw < lo - 1e-6) | (raw > hi + 1e-6)).float().mean()
         ang = torch.minimum(torch.maximum(raw, lo), hi)
-        eq = self.jmap.torch_edge_quats(ang, kin.E)  # (B, T, E, 4)
+        return self.robot_features(ang)[0], ang, beyond
+
+    def robot_features(self, angles):
+        """Joint values ``(B, T, n)`` -> normalised robot features ``(B, C, T)`` and edge quaternions ``(B, T, E, 4)``."""
+        eq = self.jmap.torch_edge_quats(angles, self.kin["r"].E)
         B, T = eq.shape[:2]
         feat = torch.cat([eq, eq.new_zeros(B, T, 1, 4)], dim=2).reshape(B, T, -1).permute(0, 2, 1)
-        return self.normalise("r", feat), ang, beyond
+        return self.normalise("r", feat), eq
 
     # -- identity ----------------------------------------------------------------------
     def identity_meta(self) -> dict:

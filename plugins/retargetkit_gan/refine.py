@@ -107,13 +107,6 @@ class Refiner:
         self.vmax = None if vmax is None else np.asarray(vmax, dtype=np.float64)
 
     # -- pieces ------------------------------------------------------------------------
-    def robot_features(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Joint values ``(B, T, n)`` -> normalised robot features ``(B, C, T)`` and edge quaternions."""
-        eq = self.s.jmap.torch_edge_quats(q, self.E)
-        B, T = eq.shape[:2]
-        feat = torch.cat([eq, eq.new_zeros(B, T, 1, 4)], dim=2).reshape(B, T, -1).permute(0, 2, 1)
-        return self.s.normalise("r", feat), eq
-
     def robot_limb(self, eq: torch.Tensor) -> torch.Tensor:
         return self.s.ee["r"].limb_relative(self.s.kin["r"].fk_quats(eq))
 
@@ -139,7 +132,7 @@ class Refiner:
         first = last = None
         times = np.arange(T) / float(s.cfg.fps)
         for it in range(c.steps + 1):
-            x_r, eq = self.robot_features(q.reshape(N, W, n))
+            x_r, eq = s.robot_features(q.reshape(N, W, n))
             terms = {}
             if c.cycle > 0:
                 p = s.positions("h", s.robot_to_human(x_r))
