@@ -172,6 +172,25 @@ class Refiner:
         return FrameRefiner(self.robot, self.s, self.cfg, self.collision)
 
 
+def _bounded_step(H: np.ndarray, g: np.ndarray, dq: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  passes: int = 4) -> np.ndarray:
+    """The minimiser of ``dq^T H dq / 2 - g^T dq`` within ``lo <= dq <= hi``, approximately: joints whose
+    unconstrained step leaves the box are fixed at the bound and the others re-solved (a few passes)."""
+    free = np.ones(len(dq), dtype=bool)
+    step = dq.copy()
+    for _ in range(passes):
+        out = free & ((step < lo) | (step > hi))
+        if not out.any():
+            break
+        free &= ~out
+        step = np.clip(step, lo, hi)
+        if free.any():
+            fixed = ~free
+            rhs = g[free] - H[np.ix_(free, fixed)] @ step[fixed]
+            step[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+    return np.clip(step, lo, hi)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` over the last axis without its axis bookkeeping (a few microseconds matter here)."""
     a, b = np.broadcast_arrays(a, b)
@@ -311,11 +330,12 @@ class FrameRefiner:
                 rows.append(np.sqrt(c.stream_previous) * np.eye(n))
                 rhs.append(np.sqrt(c.stream_previous) * (prev - q))
             A, b = np.concatenate(rows), np.concatenate(rhs)
-            H, g = A.T @ A + 1e-6 * np.eye(n), A.T @ b
+            H0, g0 = A.T @ A + 1e-6 * np.eye(n), A.T @ b
+            H, g = H0, g0
             dq = np.linalg.solve(H, g)
             if self.collision is not None:
                 # active set: pairs within reach whose linearised distance after the step would fall below
-                # the margin get a row asking it back to the margin (weight ``collision``), then re-solve
+                # the margin get a row asking it back to the margin (weight ``stream_collision``), then re-solve
                 R, d = self.collision.contact_rows(q, self.collision.margin + 0.05)
                 active = np.zeros(len(d), dtype=bool)
                 for _ in range(3):
@@ -323,8 +343,9 @@ class FrameRefiner:
                     if not new.any():
                         break
                     active |= new
-                    w = c.stream_collision
-                    Ra = R[active]
-                    dq = np.linalg.solve(H + w * Ra.T @ Ra, g + w * Ra.T @ (self.collision.margin - d[active]))
-            q = np.clip(q + dq, lo, hi)
+                    Ra, w = R[active], c.stream_collision
+                    H = H0 + w * Ra.T @ Ra
+                    g = g0 + w * Ra.T @ (self.collision.margin - d[active])
+                    dq = np.linalg.solve(H, g)
+            q = q + _bounded_step(H, g, dq, lo - q, hi - q)
         return q

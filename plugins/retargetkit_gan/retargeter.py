@@ -280,7 +280,7 @@ class GANRetargeter(Retargeter):
         if n_new or self._target is None:
             q = self._latest_angles()
             if self.stream_refine:
-                reach = None
+                reach = None  # a velocity box inside the solve tracked worse (respond: 37.6 vs 22.6 cm left hand)
                 q = self._frame_refiner(q, self._frame_refiner.human_limb(f), self._out, reach)
                 self._prev = q.copy()
             self._target = q
