@@ -230,3 +230,21 @@ def test_shipped_model_chosen_by_input_profile(tmp_path):
     assert default_checkpoint(bundle, SimpleNamespace(profile="mocopi")).name == "gan_mocopi.safetensors"
     assert default_checkpoint(bundle, SimpleNamespace(profile="cmu")).name == "gan.safetensors"
     assert default_checkpoint(bundle).name == "gan.safetensors"
+
+
+@pytest.mark.parametrize("human, message", [
+    ("{dir: 5}", "human.dir: expected str or list, got 5"),
+    ("{dir: []}", "human.dir: expected a folder or a non-empty list of folders"),
+    ("{augment: {time_scale: [0]}}", "human.augment.time_scale: expected a list of speed factors in [0.1, 10]"),
+    ("{augment: {mirorr: true}}", "human.augment.mirorr: unknown key"),
+    ("{extra: [{pth: a.bvh}]}", "human.extra[0].pth: unknown key (allowed: path, profile)"),
+    ("{skeleton: {profile: mocopi}}", "human.skeleton.path: missing required key"),
+])
+def test_bad_human_data_keys_give_one_line(tmp_path, human, message):
+    from conftest import run_cli
+
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text(f"name: t\nhuman: {human}\n")
+    r = run_cli("train", str(cfg))
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -113,6 +113,26 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     if bad:
         raise ConfigError(f"unknown keys {sorted(bad)} (allowed: {', '.join(LossConfig.keys())})", str(path), "loss")
     ModelConfig.from_mapping(cfg["model"])
+    hc = Checker(cfg["human"], str(path), "human")
+    d = hc.get("dir", types=(str, list))
+    if isinstance(d, list) and (not d or not all(isinstance(x, str) for x in d)):
+        raise hc.error("expected a folder or a non-empty list of folders", "human.dir")
+    ac = hc.sub("augment", {})
+    ac.only(("mirror", "time_scale"))
+    ac.get("mirror", False, types=bool)
+    ts = ac.get("time_scale", [], types=list)
+    if not all(isinstance(f, (int, float)) and not isinstance(f, bool) and 0.1 <= f <= 10 for f in ts):
+        raise ac.error(f"expected a list of speed factors in [0.1, 10], got {ts!r}", "human.augment.time_scale")
+    if hc.get("skeleton", None) is not None:
+        sc = hc.sub("skeleton")
+        sc.only(("path", "profile"))
+        sc.get("path", types=str)
+        sc.get("profile", None, types=str)
+    for i, e in enumerate(hc.get("extra", [], types=list)):
+        ec = hc.child(f"extra[{i}]", e)
+        ec.only(("path", "profile"))
+        ec.get("path", types=str)
+        ec.get("profile", None, types=str)
     tc = Checker(cfg["train"], str(path), "train")
     tc.number("ema", 0.0, minimum=0.0, maximum=0.999999)
     tc.number("lr_decay_start", None, minimum=0.0, maximum=1.0)
