@@ -1,6 +1,6 @@
 """Cycle reconstruction error h -> r -> h of GAN models on held-out Bandai clips, executable and raw.
 
-    python benchmarks/gan_cycle.py [CHECKPOINT ...] [--subset test] [--json]
+    python benchmarks/gan_cycle.py [CHECKPOINT ...] [--split FILE] [--subset test] [--json]
 
 For each checkpoint (default: the Torobo bundle's shipped model), over every
 clip of the split's ``--subset`` (default ``test``: held-out, never used for
@@ -28,7 +28,9 @@ SHARED = ROOT.parent / "shared"
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="*", help="GAN checkpoints (default: the bundle's shipped model)")
-    ap.add_argument("--subset", default="test", help="list of plugins/retargetkit_gan/splits/bandai2.json (default test)")
+    ap.add_argument("--split", help="split file (default plugins/retargetkit_gan/splits/bandai2.json; e.g. "
+                                    "splits/bandai_content.json with --subset unseen)")
+    ap.add_argument("--subset", default="test", help="list of the split (default test)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
 
@@ -44,22 +46,24 @@ def main() -> int:
     from retargetkit_gan.evaluate import SPLIT, clip_features, window_cycle_errors_mm
     from retargetkit_gan.retargeter import default_checkpoint
 
-    hdir = SHARED / "data" / "human" / "bandai2"
-    if not hdir.is_dir():
-        print(f"skipped: ../shared not found ({hdir})")
+    dirs = [SHARED / "data" / "human" / d for d in ("bandai2", "bandai1")]
+    if not dirs[0].is_dir():
+        print(f"skipped: ../shared not found ({dirs[0]})")
         return 0
     robot = get_robot("torobo")
     cks = a.checkpoints or [str(default_checkpoint(robot))]
-    names = json.loads(SPLIT.read_text())[a.subset]
+    names = json.loads(Path(a.split or SPLIT).read_text())[a.subset]
+    find = lambda n: next((d / n for d in dirs if (d / n).is_file()), dirs[0] / n)
     out = {}
     for ck in cks:
         ex, raw, n = [], [], []
         g = None
         for name in names:
-            m = read_bvh(str(hdir / name))
+            m = read_bvh(str(find(name)))
             m = m.with_skeleton(with_profile(m.skeleton, "bandai"))
             if g is None or m.skeleton != g.human:  # rebuilt only for another skeleton (as retargetkit eval does)
-                g = registry.build("retargeter", "gan", {"checkpoint": ck}, BuildContext(robot=robot, human=m.skeleton, fps=m.fps))
+                g = registry.build("retargeter", "gan", {"checkpoint": ck, "refine": False},
+                                   BuildContext(robot=robot, human=m.skeleton, fps=m.fps))
             f = clip_features(g, m)
             ex += window_cycle_errors_mm(g.setup, [f])
             raw += window_cycle_errors_mm(g.setup, [f], executable=False)
