@@ -217,7 +217,7 @@ def test_refine_config_errors(robot, demo):
 
 
 # -- model by profile ------------------------------------------------------------------------------
-def test_shipped_model_chosen_by_input_profile(tmp_path):
+def test_shipped_model_chosen_by_input_profile(tmp_path, caplog):
     from retargetkit_gan.retargeter import default_checkpoint, shipped_models
 
     (tmp_path / "models").mkdir()
@@ -230,6 +230,11 @@ def test_shipped_model_chosen_by_input_profile(tmp_path):
     assert default_checkpoint(bundle, SimpleNamespace(profile="mocopi")).name == "gan_mocopi.safetensors"
     assert default_checkpoint(bundle, SimpleNamespace(profile="cmu")).name == "gan.safetensors"
     assert default_checkpoint(bundle).name == "gan.safetensors"
+    (tmp_path / "models" / "gan_broken.safetensors").write_bytes(b"x")
+    (tmp_path / "models" / "gan_broken.json").write_text("{not json")
+    with caplog.at_level("WARNING", logger="retargetkit.gan"):
+        assert "broken" not in str(shipped_models(bundle))
+    assert "gan_broken.safetensors has no readable metadata" in caplog.text
 
 
 @pytest.mark.parametrize("human, message", [

@@ -138,10 +138,6 @@ class SelfCollision:
             dist.append(d0)
         return np.array(rows), np.array(dist)
 
-    def frames_in_contact(self, q: np.ndarray) -> int:
-        """How many of the ``(N, n)`` configurations have a pair closer than the margin."""
-        return len({c[0] for c in self.near_contacts(q)})
-
     def cost(self, q: torch.Tensor) -> torch.Tensor:
         """``sum over near pairs of max(0, margin - d(q))^2`` / frames, for joint values ``(N, n)``."""
         qn = q.detach().cpu().numpy().astype(np.float64)

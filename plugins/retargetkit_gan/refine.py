@@ -103,7 +103,6 @@ class Refiner:
         self.hi = torch.as_tensor(setup.jmap.hi, dtype=torch.float32, device=dev)
         self.collision = SelfCollision(robot, robot.joint_names, cfg.margin, dev) if cfg.collision > 0 else None
         self.real = torch.tensor([j for j in setup.dom_h.real_joints if j != 0], device=dev)
-        self.E = setup.kin["r"].E
         self.vmax = None if vmax is None else np.asarray(vmax, dtype=np.float64)
 
     # -- pieces ------------------------------------------------------------------------

@@ -56,6 +56,8 @@ to a Bandai model).
 
 from __future__ import annotations
 
+import logging
+
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -80,6 +82,7 @@ from .human import build_upper_body
 from .inputs import HumanInput
 from .model import GANSetup, ModelConfig, check_identity
 
+log = logging.getLogger("retargetkit.gan")
 SHIPPED_MODEL = ("models", "gan.safetensors")
 STREAM_MODES = ("fast", "reference")
 
@@ -96,8 +99,10 @@ def shipped_models(robot: RobotBundle) -> dict[str, Path]:
         try:
             meta = json.loads(f.with_suffix(".json").read_text(encoding="utf-8"))
             profile = meta["human_skeleton"]["profile"]
-        except (OSError, ValueError, KeyError, TypeError):
-            continue  # no readable metadata: not offered by profile (it can still be named as checkpoint:)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            # no readable metadata: not offered by profile (it can still be named as checkpoint:)
+            log.warning("gan: %s has no readable metadata beside it (%s); not offered for any profile", f, e)
+            continue
         if isinstance(profile, str):
             out.setdefault(profile, f)
     return out
