@@ -67,7 +67,7 @@ from .errors import ConfigError, RetargetkitError
 from .limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 from .motion import Motion
 from .pipeline import StageSpec, _stage, apply_overrides
-from .splits import clip_content, spread
+from .splits import clip_content, find_clip, spread
 
 TOP_KEYS = ("robot", "human", "retargeters", "name", "description")
 HUMAN_KEYS = ("dir", "profile", "split", "subset", "subsets", "clips", "names")
@@ -101,10 +101,7 @@ class EvalSpec:
     human_dirs: list[Path] = field(default_factory=list)
 
     def clip_path(self, name: str) -> Path:
-        for d in self.human_dirs or [self.human_dir]:
-            if (d / name).is_file():
-                return d / name
-        return self.human_dir / name
+        return find_clip(name, self.human_dirs or [self.human_dir]) or self.human_dir / name
 
 
 def _resolve(p: str, base: Path | None) -> Path:
@@ -157,7 +154,7 @@ def _clip_names(c: Checker, hdirs: list[Path], base: Path | None, all_files: boo
         n_clips = None if n is None else int(n)
     names = spread(names, n_clips)
     for n in names:
-        if not any((d / n).is_file() for d in hdirs):
+        if find_clip(n, hdirs) is None:
             raise c.error(f"clip {n} not found in {', '.join(map(str, hdirs))}",
                           "human.names" if "names" in m else "human.split")
     return names

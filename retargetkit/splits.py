@@ -54,6 +54,14 @@ def clip_content(name: str) -> str:
     return re.sub(r"[\s_\-.]*\d+$", "", stem) or stem
 
 
+def find_clip(name: str, folders: Sequence[Path]) -> Path | None:
+    """The first of ``folders`` that holds the clip file ``name`` (its path), or None."""
+    for d in folders:
+        if (Path(d) / name).is_file():
+            return Path(d) / name
+    return None
+
+
 def spread(names: Sequence[str], n: int | None) -> list[str]:
     """``n`` names spread evenly over the sorted list (all when ``n`` is None or too big)."""
     import numpy as np

@@ -147,10 +147,9 @@ class Refiner:
             if c.prior > 0:
                 terms["prior"] = c.prior * (q[:T] - q0).pow(2).sum(-1).mean()
             loss = sum(terms.values())
-            vals = {k: float(v.detach()) for k, v in terms.items()}
-            if first is None:
-                first = vals
-            last = vals
+            if it == 0 or it == c.steps:
+                vals = {k: float(v.detach()) for k, v in terms.items()}
+                first, last = (vals, vals) if it == 0 else (first, vals)
             if it == c.steps:
                 break
             opt.zero_grad(set_to_none=True)
@@ -220,6 +219,7 @@ class FrameRefiner:
         self.joint_names = list(robot.joint_names)
         jm = setup.jmap
         self.lo, self.hi = jm.lo, jm.hi
+        self._eye = np.eye(len(self.joint_names))
         ee = setup.ee["r"]
         self.ee_joint = ee.joint.cpu().numpy()
         self.ee_base = ee.base.cpu().numpy()
@@ -308,28 +308,24 @@ class FrameRefiner:
             pos[cj] = pos[pj] + (w @ off[cj][:, :, None])[..., 0]
         return (pos[ej] - pos[eb]) / el[:, None]
 
-    def __call__(self, q_net: np.ndarray, limb_h: np.ndarray, prev: np.ndarray | None,
-                 reach: np.ndarray | None = None) -> np.ndarray:
+    def __call__(self, q_net: np.ndarray, limb_h: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
         """The refined angles of the newest frame: warm-started from ``prev`` (the robot's last command;
-        the network's ``q_net`` at the first frame, which then takes more steps) and, with ``reach``
-        (rad per joint), kept within ``prev +- reach`` (what the velocity limits allow by the next sample)."""
+        the network's ``q_net`` at the first frame, which then takes more steps), within the joint ranges.
+        (A velocity box around ``prev`` inside the solve was tried and tracked worse: docs/gan.md.)"""
         c = self.cfg
         q_net = np.asarray(q_net, dtype=np.float64)
         q = np.clip(q_net if prev is None else np.asarray(prev, dtype=np.float64), self.lo, self.hi)
-        lo, hi = self.lo, self.hi
-        if prev is not None and reach is not None:
-            lo, hi = np.maximum(lo, prev - reach), np.minimum(hi, prev + reach)
-        n = len(q)
+        lo, hi, eye = self.lo, self.hi, self._eye
         limb_h = np.asarray(limb_h, dtype=np.float64).reshape(-1, 3)
         for _ in range(c.stream_steps if prev is not None else 5 * c.stream_steps):
             vec, Jl = self.limb_and_jacobian(q)
-            rows = [np.sqrt(c.limb) * Jl, np.sqrt(c.stream_prior) * np.eye(n)]
+            rows = [np.sqrt(c.limb) * Jl, np.sqrt(c.stream_prior) * eye]
             rhs = [np.sqrt(c.limb) * (limb_h - vec).reshape(-1), np.sqrt(c.stream_prior) * (q_net - q)]
             if prev is not None and c.stream_previous > 0:
-                rows.append(np.sqrt(c.stream_previous) * np.eye(n))
+                rows.append(np.sqrt(c.stream_previous) * eye)
                 rhs.append(np.sqrt(c.stream_previous) * (prev - q))
             A, b = np.concatenate(rows), np.concatenate(rhs)
-            H0, g0 = A.T @ A + 1e-6 * np.eye(n), A.T @ b
+            H0, g0 = A.T @ A + 1e-6 * eye, A.T @ b
             H, g = H0, g0
             dq = np.linalg.solve(H, g)
             if self.collision is not None:

@@ -177,7 +177,6 @@ class GANRetargeter(Retargeter):
                         if refine is not None else None)
         self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
         self._frame_refiner = self.refiner.frame_refiner() if self.stream_refine else None
-        self.last_refine: dict | None = None
         self.reset()
 
     # -- core --------------------------------------------------------------------------
@@ -285,8 +284,7 @@ class GANRetargeter(Retargeter):
         if n_new or self._target is None:
             q = self._latest_angles()
             if self.stream_refine:
-                reach = None  # a velocity box inside the solve tracked worse (respond: 37.6 vs 22.6 cm left hand)
-                q = self._frame_refiner(q, self._frame_refiner.human_limb(f), self._out, reach)
+                q = self._frame_refiner(q, self._frame_refiner.human_limb(f), self._out)
                 self._prev = q.copy()
             self._target = q
         # every call moves the output towards the latest target, at most vmax x the input's frame time
@@ -324,9 +322,10 @@ class GANRetargeter(Retargeter):
                 wsum[s:s + W] += tri
         quats = rot.normalize(out / wsum[:, None, None])[:T]
         q = self._angles(quats)
+        info: dict[str, Any] = {"gan_checkpoint": str(self.checkpoint)}
         if self.refiner is not None:
             x_h, mask = self.setup.clip_windows([feat])
-            q, self.last_refine = self.refiner.refine_clip(q, x_h, mask)
+            q, info["gan_refine_losses"] = self.refiner.refine_clip(q, x_h, mask)
         if src is not motion:
             # back to the clip's own frames (linear in joint space)
             q = np.stack([np.interp(motion.times, src.times, q[:, i]) for i in range(q.shape[1])], 1)
@@ -334,7 +333,7 @@ class GANRetargeter(Retargeter):
             q = limit_velocity(q, motion.times, self.vmax)
         dt = (time.perf_counter() - t0) / max(motion.n_frames, 1)
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=np.full(motion.n_frames, dt),
-                               info={"gan_checkpoint": str(self.checkpoint), "beyond_limits_before_clamp": int(self._beyond)})
+                               info={**info, "beyond_limits_before_clamp": int(self._beyond)})
 
 
 def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext) -> GANRetargeter:

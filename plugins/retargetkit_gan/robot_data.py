@@ -213,11 +213,13 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
                 raise ConfigError(f"human clip folder {human_dir} not found", cfg.get("_path"), "human_dir")
 
         def locate(name: str) -> Path:
-            for d in human_dirs:
-                if (d / name).is_file():
-                    return d / name
-            raise ConfigError(f"robot-source clip {name} is in none of {', '.join(map(str, human_dirs))}",
-                              cfg.get("_path"), "human_dir")
+            from retargetkit.splits import find_clip
+
+            found = find_clip(name, human_dirs)
+            if found is None:
+                raise ConfigError(f"robot-source clip {name} is in none of {', '.join(map(str, human_dirs))}",
+                                  cfg.get("_path"), "human_dir")
+            return found
         retargeter = None
         frames, seconds = 0, 0.0
         for name in tqdm(names, desc="IK clips", disable=not progress):

@@ -249,6 +249,7 @@ class Trainer:
         adds every training clip mirrored left/right, ``time_scale`` adds it
         played at each listed speed factor."""
         from retargetkit.adapter import SkeletonAdapter
+        from retargetkit.splits import find_clip
 
         from .data import human_features, read_human_clip
         from .human import build_upper_body
@@ -263,19 +264,17 @@ class Trainer:
                 raise ConfigError(f"human clip folder {d} not found", where, "human.dir")
 
         def locate(name: str) -> Path:
-            for d in dirs:
-                if (d / name).is_file():
-                    return d / name
-            raise ConfigError(f"clip {name} of the split is in none of {', '.join(map(str, dirs))}", where, "human.dir")
+            found = find_clip(name, dirs)
+            if found is None:
+                raise ConfigError(f"clip {name} of the split is in none of {', '.join(map(str, dirs))}", where, "human.dir")
+            return found
 
         train_names = split["human_train"]
         if hc.get("max_clips"):
             train_names = validation_subset(train_names, int(hc["max_clips"]))
         val_names = split.get("validation") or validation_subset(split["eval"], int(self.cfg["validate"]["clips"]))
         extra = []  # (path, profile): always trained on
-        for i, e in enumerate(hc.get("extra") or []):
-            if not isinstance(e, Mapping) or "path" not in e:
-                raise ConfigError("expected {path: FILE.bvh, profile: NAME}", where, f"human.extra[{i}]")
+        for i, e in enumerate(hc.get("extra") or []):  # shape checked by load_config
             ep = resolve_config_path(str(e["path"]), self.base)
             if not ep.is_file():
                 raise ConfigError(f"{ep} not found", where, f"human.extra[{i}].path")
