@@ -75,10 +75,10 @@ def cycle_error_mm(gan: Any, motion: "Motion", trajectory: Any = None) -> float:
     feats = clip_features(gan, motion)
     if trajectory is None:
         return window_cycle_errors_mm(gan.setup, [feats])[0]
-    return trajectory_cycle_error_mm(gan, feats, motion, trajectory)
+    return trajectory_cycle_error_mm(gan, feats, trajectory)
 
 
-def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, motion: "Motion", trajectory: Any) -> float:
+def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, trajectory: Any) -> float:
     """Mean h -> r -> h joint error (mm) where r is the joint trajectory the robot executes.
 
     The trajectory is resampled to the model's frame rate (linear in joint space), cut

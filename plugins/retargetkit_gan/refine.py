@@ -58,7 +58,7 @@ class RefineConfig:
     collision: float = 2000.0
     smooth: float = 0.05
     prior: float = 0.0
-    margin: float = 0.01     # m kept between capsules
+    margin: float = 0.01     # m kept between the robot's geoms
     stream_steps: int = 2    # streaming: Gauss-Newton steps on the newest frame
     stream_prior: float = 0.02
     stream_previous: float = 0.01

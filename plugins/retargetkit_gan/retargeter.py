@@ -14,8 +14,8 @@ Pipeline entry (all keys optional)::
       velocity_scale: 0.95   # joint speeds at most this fraction of the bundle's velocity limits
                              # (offline: zero-phase limiter; streaming: per model sample); 0 disables
       refine: true           # refinement at inference (retargetkit_gan.refine): a few gradient steps
-                             # on the network's angles (cycle, limb-relative end effectors, capsule
-                             # self-collision, smoothness); false: the pure network; or a mapping
+                             # on the network's angles (cycle, limb-relative end effectors, MuJoCo
+                             # self-collision distances, smoothness); false: the pure network; or a mapping
                              # of RefineConfig keys (steps, lr, cycle, limb, collision, ...)
       stream_refine: true    # the streaming step refines the newest frame too (limb, collision)
 
@@ -172,7 +172,6 @@ class GANRetargeter(Retargeter):
         self._net = StreamNet(self.setup, self.window) if stream == "fast" else None
         self._frame_angles = FrameAngles(self.jmap, self.setup.kin["r"].E)
         self._frame_feat: FrameFeatures | None = None
-        self.refine_cfg = refine
         self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None)
                         if refine is not None else None)
         self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
