@@ -24,7 +24,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     from .plugins import plugin_infos
 
     infos = plugin_infos()
-    dist_of = {i.name: (i.distribution, i.version) for i in infos}
+    dist_of = {i.name: (i.distribution, i.version) for i in infos if i.loaded}
     by_kind: dict[str, list[dict[str, str]]] = {}
     for kind in registry.KINDS:
         for name, reg in sorted(registry.all_registered(kind).items()):

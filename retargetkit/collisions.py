@@ -9,6 +9,10 @@ its T-pose (neighbours that overlap by design), minus the pairs whose bounding
 spheres never come near each other over random joint configurations (a
 fixed-seed sample of the joint ranges: such pairs cannot collide in practice
 and only cost solver time).
+
+:class:`CollisionGuard` checks joint vectors against those pairs with
+MuJoCo's exact signed distances; the IK back ends use it as a last guard and
+the safety filter on every command.
 """
 
 from __future__ import annotations
@@ -103,6 +107,80 @@ def _ever_near(model, bundle, qadr, pairs, samples: int, near: float, seed: int)
         if hit.all():
             break
     return [p for p, h in zip(pairs, hit) if h]
+
+
+class CollisionGuard:
+    """Smallest signed distance between the kept-apart body pairs, and steps shortened to respect it.
+
+    :meth:`backtrack` shortens a step ``q_prev -> q`` (halving it up to
+    ``halvings`` times, else no step at all) until no pair is nearer than
+    ``margin``, or than it already was at ``q_prev`` when that was nearer. A
+    shortened step stays inside the joint ranges and any velocity box, since
+    both are convex and contain both ends.
+    """
+
+    def __init__(self, model: mujoco.MjModel, bundle: RobotBundle, body_pairs: list[tuple[str, str]],
+                 qadr: np.ndarray, halvings: int = 5):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.qadr = np.asarray(qadr, dtype=int)
+        pairs = [(a, b) for ga, gb in geom_pairs(model, body_pairs) for a in ga for b in gb
+                 if _compatible(model, a, b)]
+        self.g1 = np.array([a for a, _ in pairs], dtype=int)
+        self.g2 = np.array([b for _, b in pairs], dtype=int)
+        self.reach = model.geom_rbound[self.g1] + model.geom_rbound[self.g2]
+        self.halvings = halvings
+        self._fromto = np.zeros(6)
+        self.backtracks = 0
+        self._last: tuple[np.ndarray, float, float] | None = None  # (q, min distance, cap) of the last accepted step
+
+    @classmethod
+    def for_robot(cls, bundle: RobotBundle, margin: float = 0.0, halvings: int = 5) -> "CollisionGuard":
+        """A guard on its own MuJoCo model of ``bundle``, for the IK's pairs at clearance ``margin``."""
+        model = mujoco.MjModel.from_xml_path(str(bundle.model_path))
+        qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in bundle.joint_names], dtype=int)
+        return cls(model, bundle, collision_body_pairs(model, bundle, qadr, clearance=margin), qadr, halvings)
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.g1)
+
+    def min_distance(self, q: np.ndarray, cap: float = 0.0) -> float:
+        """Smallest signed distance (m) over the pairs at ``q``, capped at ``cap`` (pairs farther count as ``cap``)."""
+        d = self.data
+        d.qpos[self.qadr] = q
+        mujoco.mj_kinematics(self.model, d)
+        near = np.linalg.norm(d.geom_xpos[self.g1] - d.geom_xpos[self.g2], axis=1) <= self.reach + max(cap, 0.0)
+        best = cap
+        for a, b in zip(self.g1[near], self.g2[near]):
+            best = min(best, mujoco.mj_geomDistance(self.model, d, int(a), int(b), max(cap, 0.0), self._fromto))
+        return best
+
+    def backtrack(self, q_prev: np.ndarray, q: np.ndarray, tol: float = 0.0, margin: float = 0.0) -> np.ndarray:
+        """``q``, or the longest halved step from ``q_prev`` towards it that keeps the pairs ``margin`` apart."""
+        if len(self.g1) == 0:
+            return q
+        last = self._last
+        if last is not None and last[2] == margin and np.array_equal(last[0], q_prev):
+            d_prev = last[1]
+        else:
+            d_prev = self.min_distance(q_prev, margin)
+        floor = min(d_prev, margin) - tol
+        d = self.min_distance(q, margin)
+        if d < floor:
+            self.backtracks += 1
+            step = q - q_prev
+            alpha = 1.0
+            q, d = np.array(q_prev, dtype=np.float64), d_prev
+            for _ in range(self.halvings):
+                alpha *= 0.5
+                cand = q_prev + alpha * step
+                dc = self.min_distance(cand, margin)
+                if dc >= floor:
+                    q, d = cand, dc
+                    break
+        self._last = (np.array(q, dtype=np.float64), d, margin)
+        return q
 
 
 def geom_pairs(model: mujoco.MjModel, body_pairs: list[tuple[str, str]]) -> list[tuple[list[int], list[int]]]:

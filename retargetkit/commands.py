@@ -47,7 +47,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-TELEOP_KEYS = ("rate", "record", "duration", "loop")
+TELEOP_KEYS = ("rate", "record", "duration", "loop", "max_failures")
 
 
 def cmd_teleop(args: argparse.Namespace) -> int:
@@ -60,15 +60,26 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     from .pipeline import build_pipeline, load_pipeline
     from .recording import RecordingWriter
     from .safety import SafetyConfig, SafetyFilter
-    from .teleop import ReplayAsLive, TeleopLoop
+    from .teleop import ReplayAsLive, TeleopLoop, wait_for_source
 
     spec = load_pipeline(args.pipeline, args.set or [])
     path = str(spec.path) if spec.path else None
     tc = Checker(spec.raw.get("teleop") or {}, path, "teleop")
     tc.only(TELEOP_KEYS)
     rate = args.rate or tc.number("rate", 25.0, minimum=1.0, maximum=1000.0)
+    max_failures = tc.get("max_failures", 10, types=int)
+    if max_failures < 1:
+        raise tc.error(f"expected a positive integer, got {max_failures}", "teleop.max_failures")
     safety_cfg = SafetyConfig.from_mapping(spec.raw.get("safety"), path)
-    built = build_pipeline(spec, mode="live")
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    try:
+        built = build_pipeline(spec, mode="live", wait=lambda src: wait_for_source(src, say))
+    except KeyboardInterrupt:
+        say("teleop: stopped before the source delivered a skeleton")
+        return 0
     source = built.source
     if not hasattr(source, "latest"):
         source = ReplayAsLive(source, loop=bool(tc.get("loop", False, types=bool)))
@@ -78,7 +89,8 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     # the header (skeleton) is written with the first input frame
     recorder = None if args.no_record else RecordingWriter(record, None, built.robot.name, built.robot.joint_names)
     safety = {n: SafetyFilter(built.robot, safety_cfg) for n in built.retargeters}
-    loop = TeleopLoop(source, built.robot, built.retargeters, built.sinks, safety, rate=rate, recorder=recorder)
+    loop = TeleopLoop(source, built.robot, built.retargeters, built.sinks, safety, rate=rate, recorder=recorder,
+                      max_failures=max_failures)
     duration = args.duration if args.duration is not None else tc.get("duration", None)
     last_print = [time.monotonic()]
 
@@ -117,9 +129,16 @@ def cmd_teleop(args: argparse.Namespace) -> int:
             print(f"  safety[{n}]: " + ", ".join(f"{k} {v}" for k, v in sorted(st.items())))
         if "source" in summary:
             print("  source: " + ", ".join(f"{k} {v}" for k, v in summary["source"].items()))
+        for n, fc in summary["retargeter_failures"].items():
+            if fc["failures"]:
+                print(f"  retargeter[{n}]: {fc['failures']} failed steps"
+                      + (" (held)" if fc["held"] else "") + ": " + "; ".join(fc["first"].values()))
         if recorder is not None:
             print(f"  recorded to {record}")
-    return 0
+    failed = [str(loop.held_error(n)) for n in summary["held_retargeters"]] + summary["sink_errors"]
+    for line in failed:
+        print(f"error: {line}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def cmd_eval(args: argparse.Namespace) -> int:

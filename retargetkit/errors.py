@@ -51,6 +51,14 @@ class UnknownNameError(RetargetkitError, KeyError):
         return self.args[0]
 
 
+class SourceNotReady(RetargetkitError):
+    """A live source has not delivered its skeleton within the time asked for (yet)."""
+
+
+class PluginConflictError(RetargetkitError):
+    """Two plugins register the same name, or one tries to take a built-in's name."""
+
+
 class ProfileError(RetargetkitError):
     """A skeleton does not fit a human profile, or lacks a role that is needed."""
 

@@ -26,11 +26,12 @@ import yaml
 from . import registry
 from .config import Checker, load_yaml
 from .context import BuildContext
-from .errors import ConfigError, RetargetkitError, UnknownNameError
+from .errors import ConfigError, PluginConflictError, RetargetkitError, UnknownNameError
 from .metrics import evaluate
 from .motion import Motion
 from .retargeter import Retargeter
 from .robot import RobotBundle, get_robot
+from .skeleton import Skeleton
 from .sink import RetargetResult, RobotSink
 from .source import MotionSource
 from .targets import TargetBuilder
@@ -114,6 +115,18 @@ class PipelineSpec:
     raw: dict[str, Any] = field(default_factory=dict)
 
 
+def _check_name(kind: str, name: Any, path: str | None, key: str) -> None:
+    """A one-line error at ``key`` unless exactly one plugin provides ``name``."""
+    try:
+        registry.lookup(kind, name)
+    except PluginConflictError as e:
+        raise ConfigError(str(e), path, key) from None
+    except (UnknownNameError, TypeError):
+        available = sorted(registry.all_registered(kind))
+        hint = "; pip install retargetkit-robot-<name>" if kind == "robot" else ""
+        raise ConfigError(f"unknown {kind} {name!r} (installed: {', '.join(available) or 'none'}{hint})", path, key) from None
+
+
 def _stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
     if isinstance(item, str):
         item = {"type": item}
@@ -123,8 +136,7 @@ def _stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
     if "type" not in item:
         raise ConfigError(f"missing 'type' (installed {kind}s: {', '.join(available) or 'none'})", path, f"{key}.type")
     t = item["type"]
-    if t not in available:
-        raise ConfigError(f"unknown {kind} {t!r} (installed: {', '.join(available) or 'none'})", path, f"{key}.type")
+    _check_name(kind, t, path, f"{key}.type")
     name = item.get("name", t)
     if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
         raise ConfigError("name must be a plain folder-safe string", path, f"{key}.name")
@@ -141,10 +153,7 @@ def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> Pipeline
     c.mapping()
     c.only(TOP_KEYS)
     robot = c.get("robot", types=str)
-    available = sorted(registry.all_registered("robot"))
-    if robot not in available:
-        raise ConfigError(f"unknown robot {robot!r} (installed: {', '.join(available) or 'none'}; "
-                          "pip install retargetkit-robot-<name>)", p, "robot")
+    _check_name("robot", robot, p, "robot")
     source = _stage("source", c.get("source"), "source", p)
     rts = c.get("retargeters", types=list)
     if not rts:
@@ -184,18 +193,23 @@ def _build(kind: str, stage: StageSpec, context: BuildContext) -> Any:
     return registry.build(kind, stage.type, stage.config, context)
 
 
-def build_pipeline(spec: PipelineSpec, mode: str = "offline") -> BuiltPipeline:
-    """Construct source, retargeters and sinks (validating each plugin's config)."""
+def build_pipeline(spec: PipelineSpec, mode: str = "offline",
+                   wait: Callable[[MotionSource], Skeleton] | None = None) -> BuiltPipeline:
+    """Construct source, retargeters and sinks (validating each plugin's config).
+
+    The retargeters are built for the source's skeleton, so a live source is
+    waited for first: through ``wait`` (teleop's status lines) when given.
+    """
     robot = get_robot(spec.robot)
     ctx = BuildContext(robot=robot, config_path=spec.path, mode=mode)
     source = _build("source", spec.source, ctx)
-    ctx.human = source.skeleton
     retargeters = {}
     try:
+        ctx.human = wait(source) if wait is not None else source.skeleton
         for r in spec.retargeters:
             retargeters[r.name] = _build("retargeter", r, ctx)
         sinks = [_build("sink", s, ctx) for s in spec.sinks]
-    except Exception:
+    except BaseException:  # Ctrl-C while waiting for the device included
         source.close()
         raise
     return BuiltPipeline(spec, robot, source, retargeters, sinks, ctx)

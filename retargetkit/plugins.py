@@ -21,6 +21,7 @@ from . import hookspecs
 from .errors import RetargetkitError
 
 ENTRY_POINT_GROUP = "retargetkit"
+BUILTIN_DISTRIBUTION = "retargetkit"  # its entry points keep their names against any other distribution
 
 
 @dataclass
@@ -57,13 +58,22 @@ def get_plugin_manager() -> pluggy.PluginManager:
     pm.add_hookspecs(hookspecs)
     allowed = _allowed()
     strict = os.environ.get("RETARGETKIT_STRICT_PLUGINS") == "1"
-    seen: set[str] = set()
-    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+    seen: dict[str, tuple[str, str]] = {}  # entry-point name -> (distribution, module)
+    def order(ep) -> tuple[str, bool, str]:  # by name; for a name taken twice, the built-in first
+        d = ep.dist.name if ep.dist is not None else "?"
+        return ep.name, d != BUILTIN_DISTRIBUTION, d
+
+    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=order):
         dist = ep.dist.name if ep.dist is not None else "?"
         version = ep.dist.version if ep.dist is not None else "?"
         if ep.name in seen:
+            if seen[ep.name] != (dist, ep.value):  # the same plugin seen twice on the path is not a duplicate
+                first_dist, first_module = seen[ep.name]
+                _infos.append(PluginInfo(ep.name, dist, version, ep.value, error=(
+                    f"duplicate entry-point name {ep.name!r}: already taken by {first_dist} ({first_module}); "
+                    "not loaded")))
             continue
-        seen.add(ep.name)
+        seen[ep.name] = (dist, ep.value)
         info = PluginInfo(ep.name, dist, version, ep.value)
         _infos.append(info)
         if allowed is not None and ep.name not in allowed and dist not in allowed:

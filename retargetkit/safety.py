@@ -3,9 +3,13 @@
 Per command it (1) rejects non-finite targets, (2) runs a watchdog on input
 freshness (hold the last safe command, then ramp slowly to the home pose),
 (3) clamps to the joint range minus a margin, (4) ramps from the robot's
-current pose to the first command at reduced speed, and (5) limits joint
-velocity and acceleration (with braking so targets are not overshot). Every
-intervention is counted and logged.
+current pose to the first command at reduced speed, (5) limits joint
+velocity and acceleration (with braking so targets are not overshot), and
+(6) keeps the robot out of self-collision: a command that would bring two of
+the robot's bodies nearer than ``collision_margin`` (MuJoCo's signed
+distances over the IK's body pairs, :class:`retargetkit.collisions.CollisionGuard`)
+is shortened towards the last safe command, or held there
+(``collision_blocked``). Every intervention is counted and logged.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from .robot import RobotBundle
 log = logging.getLogger("retargetkit.safety")
 
 SAFETY_KEYS = ("enabled", "margin", "velocity_scale", "acceleration_scale", "watchdog_s", "hold_s",
-               "home_speed", "startup_speed_scale", "startup_s")
+               "home_speed", "startup_speed_scale", "startup_s", "self_collision", "collision_margin")
 
 
 @dataclass
@@ -39,6 +43,8 @@ class SafetyConfig:
     home_speed: float = 0.3  # rad/s while ramping home
     startup_speed_scale: float = 0.25  # of the velocity limit until the first command is reached
     startup_s: float = 5.0  # the start-up ramp ends after this long at the latest
+    self_collision: bool = True  # keep the robot's bodies apart
+    collision_margin: float = 0.005  # m kept between bodies (or no nearer than the last safe command was)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, path: str | None = None, key: str = "safety") -> "SafetyConfig":
@@ -54,6 +60,8 @@ class SafetyConfig:
             home_speed=c.number("home_speed", 0.3, minimum=0.01),
             startup_speed_scale=c.number("startup_speed_scale", 0.25, minimum=0.01, maximum=1.0),
             startup_s=c.number("startup_s", 5.0, minimum=0.0),
+            self_collision=bool(c.get("self_collision", True, types=bool)),
+            collision_margin=c.number("collision_margin", 0.005, minimum=0.0, maximum=0.1),
         )
 
 
@@ -70,6 +78,11 @@ class SafetyFilter:
         self.vmax = robot.velocity_limits * c.velocity_scale
         self.amax = robot.acceleration_limits * c.acceleration_scale
         self.home = np.clip(robot.home, self.lo, self.hi)
+        self.collision = None
+        if c.enabled and c.self_collision:
+            from .collisions import CollisionGuard
+
+            self.collision = CollisionGuard.for_robot(robot, c.collision_margin)
         self.counts: Counter[str] = Counter()
         self.events: deque[tuple[float, str]] = deque(maxlen=1000)
         self.reset(q_current)
@@ -149,6 +162,11 @@ class SafetyFilter:
         if self.state == "startup":
             speed_limit = speed_limit * c.startup_speed_scale
         q_new, v_new, limited = self._limit(self.target, dt, speed_limit)
+        if self.collision is not None:
+            q_safe = self.collision.backtrack(self.q, q_new, margin=c.collision_margin)
+            if q_safe is not q_new:
+                self._event(t, "collision_blocked")
+                q_new, v_new = q_safe, (q_safe - self.q) / dt
         if limited and self.state == "tracking":
             self._event(t, "velocity_limited")
         elif self.state == "startup":

@@ -28,11 +28,22 @@ class MotionSource(ABC):
 
     #: True for sources that deliver frames in real time.
     live: bool = False
+    #: Live sources: seconds to wait for the device's skeleton before giving up (None: no limit).
+    timeout: float | None = None
 
     @property
     @abstractmethod
     def skeleton(self) -> Skeleton:
         """The skeleton (with profile roles) of the motion delivered."""
+
+    def wait_for_skeleton(self, timeout: float | None = None) -> Skeleton:
+        """The skeleton; a live source waits up to ``timeout`` s (None: no limit) for the
+        device and raises :class:`~retargetkit.errors.SourceNotReady` when it passes."""
+        return self.skeleton
+
+    def describe(self) -> str:
+        """Where the motion comes from, for status lines ("mocopi on 127.0.0.1:12351")."""
+        return type(self).__name__
 
     def read(self) -> Motion:
         """The whole motion (offline sources)."""

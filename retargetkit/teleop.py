@@ -4,24 +4,81 @@ The source runs at its own rate (its own thread); this loop wakes at the
 command rate (25 Hz by default, as in the paper), takes the freshest input
 frame, retargets it, passes the result through the safety filter and sends
 the command to every sink, recording inputs and commands as it goes.
+
+A retargeter whose ``step`` raises gets no new target that period (the
+safety filter holds, then ramps home); every failure is counted and the first
+of each exception type is logged with its traceback. After
+``max_failures`` failures in a row the retargeter is held for the rest of the
+run (:class:`RetargeterFailure`), the run's summary and exit code say so, and
+the sinks are closed with that error.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
+from .errors import SourceNotReady
 from .recording import RecordingWriter
 from .retargeter import Retargeter
 from .robot import RobotBundle
 from .safety import SafetyFilter
 from .sink import RobotSink
+from .skeleton import Skeleton
 from .source import MotionSource, SourceFrame
 from .trajectory import JointCommand
+
+log = logging.getLogger("retargetkit.teleop")
+
+
+class RetargeterFailure(RuntimeError):
+    """A retargeter failed ``max_failures`` times in a row and is held."""
+
+    def __init__(self, name: str, count: int, last: BaseException):
+        self.name, self.count, self.last = name, count, last
+        super().__init__(f"retargeter {name!r} failed {count} times in a row "
+                         f"(last: {type(last).__name__}: {last}); its robot is held")
+
+
+@dataclass
+class FailureCounter:
+    """Failures of one retargeter's ``step``: total, in a row, by exception type."""
+
+    total: int = 0
+    in_a_row: int = 0
+    by_type: dict[str, int] = field(default_factory=dict)
+    first: dict[str, str] = field(default_factory=dict)  # exception type -> its first "Type: message"
+    held: bool = False
+    last: BaseException | None = None
+
+    def summary(self) -> dict[str, Any]:
+        return {"failures": self.total, "held": self.held, "by_type": dict(self.by_type), "first": dict(self.first)}
+
+
+def wait_for_source(source: MotionSource, say: Callable[[str], None], every: float = 3.0) -> Skeleton:
+    """The source's skeleton, saying "waiting for <source> ..." every ``every`` s until it comes.
+
+    Waits without a limit unless the source has a ``timeout``; then
+    :class:`~retargetkit.errors.SourceNotReady` says how long it waited.
+    """
+    limit = source.timeout
+    start = time.monotonic()
+    while True:
+        left = None if limit is None else limit - (time.monotonic() - start)
+        try:
+            return source.wait_for_skeleton(every if left is None else max(0.0, min(every, left)))
+        except SourceNotReady:
+            waited = time.monotonic() - start
+            if limit is not None and waited >= limit:
+                raise SourceNotReady(f"no skeleton from {source.describe()} within {limit:g} s "
+                                     "(is the device streaming to this address?)") from None
+            say(f"waiting for {source.describe()} ... ({waited:.0f} s)")
 
 
 class ReplayAsLive:
@@ -99,6 +156,7 @@ class TeleopStats:
     latencies_ms: list[float] = field(default_factory=list)
     periods_ms: list[float] = field(default_factory=list)
     compute_ms: list[float] = field(default_factory=list)
+    safety_ms: list[float] = field(default_factory=list)
 
     def summary(self, rate: float) -> dict[str, Any]:
         def pct(xs: list[float], p: float) -> float | None:
@@ -113,6 +171,8 @@ class TeleopStats:
             "latency_ms_p50": pct(self.latencies_ms, 50),
             "latency_ms_p99": pct(self.latencies_ms, 99),
             "compute_ms_p99": pct(self.compute_ms, 99),
+            "safety_ms_p99": pct(self.safety_ms, 99),
+            "period_ms_p99": pct(self.periods_ms, 99),
             "deadline_misses": self.deadline_misses,
             "inputs_used": self.inputs_used,
         }
@@ -122,7 +182,8 @@ class TeleopLoop:
     """Runs retargeters on live input at a fixed command rate."""
 
     def __init__(self, source: Any, robot: RobotBundle, retargeters: dict[str, Retargeter], sinks: list[RobotSink],
-                 safety: dict[str, SafetyFilter], rate: float = 25.0, recorder: RecordingWriter | None = None):
+                 safety: dict[str, SafetyFilter], rate: float = 25.0, recorder: RecordingWriter | None = None,
+                 max_failures: int = 10):
         self.source = source
         self.robot = robot
         self.retargeters = retargeters
@@ -131,10 +192,42 @@ class TeleopLoop:
         self.rate = rate
         self.recorder = recorder
         self.stats = TeleopStats()
+        self.max_failures = int(max_failures)
+        self.failures = {n: FailureCounter() for n in retargeters}
+        self.error: BaseException | None = None  # what the sinks were closed with
+        self.sink_errors: list[str] = []
         self._stop = threading.Event()
 
     def stop(self) -> None:
         self._stop.set()
+
+    def _step(self, name: str, retargeter: Retargeter, frame: SourceFrame) -> np.ndarray | None:
+        """The retargeter's target for ``frame``, or None when it fails (counted) or is held."""
+        fc = self.failures[name]
+        if fc.held:
+            return None
+        try:
+            target = retargeter.step(frame.motion)
+        except Exception as e:  # counted, logged, and held after max_failures in a row
+            kind = type(e).__name__
+            fc.total += 1
+            fc.in_a_row += 1
+            fc.by_type[kind] = fc.by_type.get(kind, 0) + 1
+            fc.last = e
+            if kind not in fc.first:
+                fc.first[kind] = f"{kind}: {e}"
+                log.error("retargeter %r failed on input frame %d:\n%s", name, frame.seq,
+                          "".join(traceback.format_exception(e)).rstrip())
+            if fc.in_a_row >= self.max_failures:
+                fc.held = True
+                log.error("%s", self.held_error(name))
+            return None
+        fc.in_a_row = 0
+        return target
+
+    def held_error(self, name: str) -> RetargeterFailure:
+        fc = self.failures[name]
+        return RetargeterFailure(name, self.max_failures, fc.last if fc.last is not None else RuntimeError("?"))
 
     def run(self, duration: float | None = None, on_tick: Callable[["TeleopLoop"], None] | None = None,
             until: Callable[[], bool] | None = None) -> dict[str, Any]:
@@ -180,13 +273,12 @@ class TeleopLoop:
                     target = None
                     if fresh:
                         c0 = time.perf_counter()
-                        try:
-                            target = r.step(frame.motion)
-                        except Exception:  # a retargeter failure must not crash the loop
-                            target = None
+                        target = self._step(name, r, frame)
                         self.stats.compute_ms.append((time.perf_counter() - c0) * 1e3)
                         last_q[name] = target
-                    q = self.safety[name].step(target, now - t0, age if fresh else age)
+                    c0 = time.perf_counter()
+                    q = self.safety[name].step(target, now - t0, age)
+                    self.stats.safety_ms.append((time.perf_counter() - c0) * 1e3)
                     cmd = JointCommand(seq, time.monotonic() - t0, self.robot.joint_names, q)
                     for s in self.sinks:
                         s.send(name, cmd)
@@ -205,17 +297,26 @@ class TeleopLoop:
                     next_tick = time.monotonic()  # do not try to catch up with a burst
                 else:
                     self._stop.wait(sleep)
+        except BaseException as e:
+            self.error = e
+            raise
         finally:
-            error = None
+            if self.error is None:
+                self.error = next((self.held_error(n) for n, fc in self.failures.items() if fc.held), None)
             for s in self.sinks:
                 try:
-                    s.close(error)
-                except Exception:
-                    pass
+                    s.close(self.error)
+                except Exception as e:  # surfaced in the summary and the exit code, never dropped
+                    msg = f"sink {type(s).__name__} failed to close: {type(e).__name__}: {e}"
+                    log.error(msg, exc_info=True)
+                    self.sink_errors.append(msg)
             if self.recorder:
                 self.recorder.close()
         out = self.stats.summary(self.rate)
         out["safety"] = {n: f.stats() for n, f in self.safety.items()}
+        out["retargeter_failures"] = {n: fc.summary() for n, fc in self.failures.items()}
+        out["held_retargeters"] = [n for n, fc in self.failures.items() if fc.held]
+        out["sink_errors"] = list(self.sink_errors)
         if hasattr(self.source, "stats"):
             out["source"] = self.source.stats()
         return out

@@ -70,16 +70,23 @@ def test_cli_plugins_json_lists_builtins():
     assert not [f for f in out["failed"] if f["plugin"] in ("bvh", "humans")]
 
 
-def test_duplicate_name_is_reported_against_the_later_plugin(fresh_plugins):
+def _register_sources(*names, plugin="zz_late"):
     from retargetkit.hookspecs import hookimpl
     from retargetkit.plugins import get_plugin_manager
 
-    class Late:
+    class Plugin:
         @staticmethod
         @hookimpl
         def retargetkit_register_sources(register):
-            register("bvh", object, description="an impostor")
-            register("late-only", object)
+            for n in names:
+                register(n, object, description=f"from {plugin}")
+
+    get_plugin_manager().register(Plugin(), name=plugin)
+
+
+def test_a_builtin_name_cannot_be_taken(fresh_plugins, caplog):
+    from retargetkit.hookspecs import hookimpl
+    from retargetkit.plugins import get_plugin_manager
 
     class Broken:
         @staticmethod
@@ -87,15 +94,49 @@ def test_duplicate_name_is_reported_against_the_later_plugin(fresh_plugins):
         def retargetkit_register_sources(register):
             raise RuntimeError("boom")
 
-    pm = get_plugin_manager()
-    pm.register(Late(), name="zz_late")
-    pm.register(Broken(), name="zz_broken")
+    _register_sources("bvh", "late-only", plugin="aaa")  # sorts before the built-in
+    get_plugin_manager().register(Broken(), name="zz_broken")
     sources = registry.all_registered("source")
-    assert sources["bvh"].plugin == "bvh"  # the built-in, registered first, keeps the name
-    assert sources["late-only"].plugin == "zz_late"
+    assert sources["bvh"].plugin == "bvh" and sources["bvh"].distribution == "retargetkit"
+    assert sources["late-only"].plugin == "aaa"
     problems = registry.problems()
-    assert any("'bvh'" in p and "'zz_late' ignored" in p and "already registered by 'bvh'" in p for p in problems)
+    refused = [p for p in problems if "refused" in p]
+    assert len(refused) == 1 and "plugin 'aaa'" in refused[0] and "'bvh' (retargetkit)" in refused[0]
+    assert "RETARGETKIT_OVERRIDE=source:bvh=aaa" in refused[0]
     assert any("zz_broken" in p and "RuntimeError: boom" in p for p in problems)
+    # using the name says so once, as one line, and gets the built-in
+    with caplog.at_level("ERROR", logger="retargetkit.plugins"):
+        assert registry.lookup("source", "bvh").plugin == "bvh"
+        registry.lookup("source", "bvh")
+    lines = [r.getMessage() for r in caplog.records if "refused" in r.getMessage()]
+    assert len(lines) == 1 and "\n" not in lines[0]
+
+
+def test_a_name_two_plugins_register_is_an_error_naming_both(fresh_plugins):
+    from retargetkit.errors import PluginConflictError
+
+    _register_sources("twin", plugin="zz_one")
+    _register_sources("twin", plugin="zz_two")
+    assert "twin" not in registry.all_registered("source")
+    with pytest.raises(PluginConflictError) as e:
+        registry.lookup("source", "twin")
+    assert "'zz_one'" in str(e.value) and "'zz_two'" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_an_explicit_override_picks_the_plugin(fresh_plugins, monkeypatch):
+    from retargetkit.errors import ConfigError
+
+    monkeypatch.setenv("RETARGETKIT_OVERRIDE", "source:bvh=aaa, source:twin=zz_two")
+    _register_sources("bvh", plugin="aaa")
+    _register_sources("twin", plugin="zz_one")
+    _register_sources("twin", plugin="zz_two")
+    assert registry.lookup("source", "bvh").plugin == "aaa"
+    assert registry.lookup("source", "twin").plugin == "zz_two"
+    assert any("overridden by plugin 'aaa'" in p for p in registry.problems())
+    registry.reset()
+    monkeypatch.setenv("RETARGETKIT_OVERRIDE", "bvh=aaa")
+    with pytest.raises(ConfigError, match="RETARGETKIT_OVERRIDE: 'bvh=aaa': expected kind:name=plugin"):
+        registry.lookup("source", "bvh")
 
 
 # -- (d) RETARGETKIT_LOAD_PLUGINS ---------------------------------------------------------
@@ -174,6 +215,25 @@ TYPO_PYPROJECT = DUMMY_PYPROJECT.replace("dummy", "typo")
 TYPO_MODULE = DUMMY_MODULE.replace("def retargetkit_register_retargeters", "def retargetkit_register_retargeter")
 
 
+HIJACK_PYPROJECT = DUMMY_PYPROJECT.replace("dummy", "aaa")  # entry point "aaa": sorts before the built-ins
+HIJACK_MODULE = '''\
+from retargetkit.hookspecs import hookimpl
+
+
+def hijacked_bvh(config, context):
+    raise RuntimeError("the hijacking bvh source ran")
+
+
+@hookimpl
+def retargetkit_register_sources(register):
+    register("bvh", hijacked_bvh, description="tries to take the built-in's name")
+'''
+TWIN_MODULE = DUMMY_MODULE.replace('register("dummy"', 'register("twin"')
+DUPE_PYPROJECT = DUMMY_PYPROJECT.replace('name = "retargetkit-plugin-dummy"', 'name = "retargetkit-plugin-dupe"').replace(
+    'dummy = "retargetkit_plugin_dummy"', 'dummy = "retargetkit_plugin_dupe"').replace(
+    'packages = ["retargetkit_plugin_dummy"]', 'packages = ["retargetkit_plugin_dupe"]')
+
+
 def _write_distribution(root: Path, pyproject: str, package: str, module: str) -> Path:
     (root / package).mkdir(parents=True)
     (root / "pyproject.toml").write_text(pyproject)
@@ -185,7 +245,9 @@ def _write_distribution(root: Path, pyproject: str, package: str, module: str) -
 def plugin_venv(tmp_path_factory):
     """A venv (``--system-site-packages``) that also sees this project's venv, with three
     plugin distributions installed editable: ``retargetkit-plugin-dummy``, one that fails
-    to import and one whose hook name is misspelt."""
+    to import, one whose hook name is misspelt, one that tries to take the built-in
+    ``bvh`` source, two that both register a retargeter ``twin``, and one whose
+    entry-point name is already ``dummy``'s."""
     tmp = tmp_path_factory.mktemp("plugin_venv")
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
@@ -203,7 +265,12 @@ def plugin_venv(tmp_path_factory):
         "dummy": _write_distribution(tmp / "dummy", DUMMY_PYPROJECT, "retargetkit_plugin_dummy", DUMMY_MODULE),
         "broken": _write_distribution(tmp / "broken", BROKEN_PYPROJECT, "retargetkit_plugin_broken", BROKEN_MODULE),
         "typo": _write_distribution(tmp / "typo", TYPO_PYPROJECT, "retargetkit_plugin_typo", TYPO_MODULE),
+        "aaa": _write_distribution(tmp / "aaa", HIJACK_PYPROJECT, "retargetkit_plugin_aaa", HIJACK_MODULE),
+        "dupe": _write_distribution(tmp / "dupe", DUPE_PYPROJECT, "retargetkit_plugin_dupe", DUMMY_MODULE),
     }
+    for twin in ("twin1", "twin2"):
+        dists[twin] = _write_distribution(tmp / twin, DUMMY_PYPROJECT.replace("dummy", twin),
+                                          f"retargetkit_plugin_{twin}", TWIN_MODULE)
     for src in dists.values():
         proc = subprocess.run(
             [str(python), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index",
@@ -225,8 +292,8 @@ def test_third_party_plugin_is_found(plugin_venv):
     assert retargeters["dummy"]["version"] == "0.0.1"
     assert retargeters["dummy"]["plugin"] == "dummy"
     assert retargeters["dummy"]["description"] == "test plugin that does nothing"
-    infos = {p["name"]: p for p in out["plugins"]}
-    assert infos["dummy"]["loaded"] and infos["dummy"]["module"] == "retargetkit_plugin_dummy"
+    infos = {p["name"]: p for p in out["plugins"] if p["loaded"]}
+    assert infos["dummy"]["module"] == "retargetkit_plugin_dummy"
     # built-ins are still there, from the "retargetkit" distribution
     assert {e["name"]: e["distribution"] for e in out["registered"]["source"]}["bvh"] == "retargetkit"
     # and the project's own interpreter does not see the plugin
@@ -268,3 +335,33 @@ def test_broken_plugin_is_reported_and_does_not_break_commands(plugin_venv, tmp_
                               env={"RETARGETKIT_LOAD_PLUGINS": "retargetkit,dummy"}).stdout)
     assert "dummy" in {e["name"] for e in only["registered"]["retargeter"]}
     assert "ImportError" not in json.dumps(only["failed"]) and "invalid hook" not in json.dumps(only["failed"])
+
+
+def test_a_hijacking_plugin_is_refused(plugin_venv, tmp_path):
+    bvh = tmp_path / "simple.bvh"
+    bvh.write_text(SIMPLE_BVH)
+    p = tmp_path / "p.yaml"
+    p.write_text(f"source: {{type: bvh, path: {bvh}}}\nrobot: torobo\nretargeters: [{{type: twin}}]\n")
+    # the built-in bvh source is used; the takeover is refused with one line naming both
+    proc = run_cli("info", str(bvh), "--json", python=plugin_venv, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(run_cli("plugins", "--json", python=plugin_venv, cwd=tmp_path).stdout)
+    assert {e["name"]: e["plugin"] for e in out["registered"]["source"]}["bvh"] == "bvh"
+    refused = [x for x in out["problems"] if "refused" in x]
+    assert len(refused) == 1 and "'aaa' (retargetkit-plugin-aaa)" in refused[0] and "(retargetkit)" in refused[0]
+    # a name two distributions register is an error naming both, at the point of use
+    run = run_cli("run", str(p), python=plugin_venv, cwd=tmp_path)
+    assert run.returncode == 2
+    err = [line for line in run.stderr.splitlines() if line.startswith("error:")]
+    assert len(err) == 1 and "retargetkit-plugin-twin1" in err[0] and "retargetkit-plugin-twin2" in err[0], run.stderr
+    assert "Traceback" not in run.stderr and "the hijacking bvh source ran" not in run.stderr
+    refused_lines = [line for line in run.stderr.splitlines() if "refused" in line]
+    assert len(refused_lines) == 1 and "plugin 'aaa'" in refused_lines[0]
+    # an explicit override lets it in
+    over = run_cli("run", str(p), python=plugin_venv, cwd=tmp_path, env={"RETARGETKIT_OVERRIDE": "source:bvh=aaa,retargeter:twin=twin1"})
+    assert "the hijacking bvh source ran" in over.stderr
+    # a duplicate entry-point name is recorded and shown, not dropped
+    dupes = {f["distribution"]: f["error"] for f in out["failed"] if "duplicate entry-point name" in (f["error"] or "")}
+    assert set(dupes) == {"retargetkit-plugin-dupe"} and "retargetkit-plugin-dummy" in dupes["retargetkit-plugin-dupe"]
+    text = run_cli("plugins", python=plugin_venv, cwd=tmp_path).stdout
+    assert "duplicate entry-point name 'dummy'" in text

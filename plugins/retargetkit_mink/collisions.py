@@ -1,7 +1,8 @@
-"""mink's self-collision limit and the per-frame collision guard of both IK back ends.
+"""mink's self-collision limit and the linearised collision rows of both IK back ends.
 
 Both back ends avoid the same body pairs, chosen by the core's
-:mod:`retargetkit.collisions` (re-exported here).
+:mod:`retargetkit.collisions`, whose :class:`CollisionGuard` is their last
+guard against penetration (re-exported here).
 """
 
 from __future__ import annotations
@@ -9,7 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from retargetkit.collisions import _compatible, collidable_geoms, collision_body_pairs, geom_pairs  # noqa: F401
+from retargetkit.collisions import (  # noqa: F401
+    CollisionGuard, _compatible, collidable_geoms, collision_body_pairs, geom_pairs)
 from retargetkit.robot import RobotBundle
 
 
@@ -83,63 +85,3 @@ class CollisionRows:
         if c.G is None:
             return None, None
         return c.G[:, self.dofadr], c.h
-
-
-class CollisionGuard:
-    """Last guard against penetration the linearised constraint missed (box corners turning into contact).
-
-    :meth:`backtrack` shortens a frame's step ``q_prev -> q`` (halving it up to
-    ``halvings`` times) until no pair penetrates deeper than it did at
-    ``q_prev``; a shortened step stays inside the joint ranges and the
-    velocity box, since both are convex and contain both ends.
-    """
-
-    def __init__(self, model: mujoco.MjModel, bundle: RobotBundle, body_pairs: list[tuple[str, str]],
-                 halvings: int = 5):
-        from .model import joint_addresses
-
-        self.model = model
-        self.data = mujoco.MjData(model)
-        self.qadr, _ = joint_addresses(model, bundle)
-        pairs = [(a, b) for ga, gb in geom_pairs(model, body_pairs) for a in ga for b in gb
-                 if _compatible(model, a, b)]
-        self.g1 = np.array([a for a, _ in pairs], dtype=int)
-        self.g2 = np.array([b for _, b in pairs], dtype=int)
-        self.reach = model.geom_rbound[self.g1] + model.geom_rbound[self.g2]
-        self.halvings = halvings
-        self._fromto = np.zeros(6)
-        self.backtracks = 0
-        self._last: tuple[np.ndarray, float] | None = None  # (q, min distance) of the last accepted step
-
-    def min_distance(self, q: np.ndarray) -> float:
-        """Smallest signed distance over the pairs (0.0 when none is in contact range)."""
-        d = self.data
-        d.qpos[self.qadr] = q
-        mujoco.mj_kinematics(self.model, d)
-        near = np.linalg.norm(d.geom_xpos[self.g1] - d.geom_xpos[self.g2], axis=1) <= self.reach
-        best = 0.0
-        for a, b in zip(self.g1[near], self.g2[near]):
-            best = min(best, mujoco.mj_geomDistance(self.model, d, int(a), int(b), 0.0, self._fromto))
-        return best
-
-    def backtrack(self, q_prev: np.ndarray, q: np.ndarray, tol: float = 0.0) -> np.ndarray:
-        if len(self.g1) == 0:
-            return q
-        last = self._last
-        d_prev = last[1] if last is not None and np.array_equal(last[0], q_prev) else self.min_distance(q_prev)
-        floor = min(d_prev, 0.0) - tol
-        d = self.min_distance(q)
-        if d < floor:
-            self.backtracks += 1
-            step = q - q_prev
-            alpha = 1.0
-            q, d = q_prev.copy(), d_prev
-            for _ in range(self.halvings):
-                alpha *= 0.5
-                cand = q_prev + alpha * step
-                dc = self.min_distance(cand)
-                if dc >= floor:
-                    q, d = cand, dc
-                    break
-        self._last = (q.copy(), d)
-        return q

@@ -87,7 +87,7 @@ class MinkRetargeter(IKRetargeter):
                 self.collision_limit = collision_limit(self.model, self.collision_pairs, cfg.collision_margin,
                                                        cfg.collision_distance)
                 self.limits.append(self.collision_limit)
-                self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs)
+                self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs, self.qadr)
         self.tasks = [t for t in (self.position_task, self.torso_task, self.posture_task) if t is not None]
         self.tasks += list(self.hand_tasks.values())
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]

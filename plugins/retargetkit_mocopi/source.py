@@ -27,7 +27,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 from retargetkit.config import Checker, join_key
 from retargetkit.context import BuildContext
-from retargetkit.errors import ProfileError, RetargetkitError
+from retargetkit.errors import ProfileError, RetargetkitError, SourceNotReady
 from retargetkit.profiles import HumanProfile, get_profile
 from retargetkit.skeleton import Skeleton
 from retargetkit.source import MotionSource, SourceFrame
@@ -139,7 +139,7 @@ class MocopiSource(MotionSource):
         port: UDP port (12351 is mocopi's default; 0 picks a free one, see :attr:`address`).
         allow: sender addresses or networks accepted; ``None`` = the bind
             address, which must then be a loopback address.
-        timeout: seconds :attr:`skeleton` waits for the first definition.
+        timeout: seconds :attr:`skeleton` waits for the first definition (None: no limit).
         profile: human profile whose roles the skeleton gets.
         fps: nominal rate written into each frame's :class:`Motion`.
         queue: frames kept for :meth:`frames` (oldest dropped when full).
@@ -148,7 +148,7 @@ class MocopiSource(MotionSource):
     live = True
 
     def __init__(self, bind: str = "127.0.0.1", port: int = DEFAULT_PORT, allow: Sequence[str] | None = None,
-                 timeout: float = 5.0, profile: HumanProfile | str = PROFILE, fps: float = 50.0, queue: int = 256):
+                 timeout: float | None = None, profile: HumanProfile | str = PROFILE, fps: float = 50.0, queue: int = 256):
         ip = _parse_ipv4(bind, "bind")
         if allow is None:
             if not ip.is_loopback:
@@ -159,7 +159,7 @@ class MocopiSource(MotionSource):
         if not self._allow:
             raise ValueError("allow: list at least one sender address")
         self._profile = profile if isinstance(profile, HumanProfile) else get_profile(profile)
-        self.timeout = float(timeout)
+        self.timeout = None if timeout is None else float(timeout)
         self.fps = float(fps)
         self._allowed_cache: dict[str, bool] = {}
         self._order = FrameOrder()
@@ -195,8 +195,12 @@ class MocopiSource(MotionSource):
         """The current skeleton; waits up to ``timeout`` s for the first definition."""
         return self.wait_for_skeleton(self.timeout)
 
+    def describe(self) -> str:
+        host, port = self.address
+        return f"mocopi on {host}:{port}"
+
     def wait_for_skeleton(self, timeout: float | None = None) -> Skeleton:
-        timeout = self.timeout if timeout is None else timeout
+        """The skeleton once a definition arrived; waits up to ``timeout`` s (None: no limit)."""
         with self._cond:
             self._cond.wait_for(lambda: self._layout is not None or self._closed, timeout)
             layout = self._layout
@@ -204,7 +208,7 @@ class MocopiSource(MotionSource):
             host, port = self.address
             if self._closed:
                 raise RetargetkitError(f"mocopi source on {host}:{port} is closed (no skeleton definition was received)")
-            raise RetargetkitError(f"no mocopi skeleton definition received on {host}:{port} within {timeout:g} s")
+            raise SourceNotReady(f"no mocopi skeleton definition received on {host}:{port} within {timeout:g} s")
         return layout.skeleton
 
     @property
@@ -377,7 +381,8 @@ class MocopiSource(MotionSource):
 
 
 def build_mocopi_source(config: Mapping[str, Any], context: BuildContext) -> MocopiSource:
-    """``{type: mocopi, bind: 127.0.0.1, port: 12351, allow: [127.0.0.1], timeout: 5}``."""
+    """``{type: mocopi, bind: 127.0.0.1, port: 12351, allow: [127.0.0.1], timeout: 60}``
+    (``timeout``: seconds to wait for the device; default no limit)."""
     c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
     c.only(("type", "bind", "port", "allow", "timeout", "profile", "fps", "queue"))
     bind = c.get("bind", "127.0.0.1", types=str)
@@ -402,7 +407,8 @@ def build_mocopi_source(config: Mapping[str, Any], context: BuildContext) -> Moc
             _parse_network(a)
         except ValueError as e:
             raise c.error(str(e), join_key(join_key(c.key, "allow"), i)) from None
-    timeout = c.number("timeout", 5.0, minimum=0.0)
+    timeout = c.get("timeout", None)
+    timeout = None if timeout is None else c.number("timeout", minimum=0.0)
     fps = c.number("fps", 50.0, minimum=1.0)
     queue = c.get("queue", 256, types=int)
     if queue < 1:

@@ -103,7 +103,7 @@ class PlacoRetargeter(IKRetargeter):
             self.collisions = CollisionRows(model, robot, cfg)
         self.collision_pairs = [] if self.collisions is None else self.collisions.pairs
         if self.collision_pairs:
-            self.collision_guard = CollisionGuard(model, robot, self.collision_pairs)
+            self.collision_guard = CollisionGuard(model, robot, self.collision_pairs, self.collisions.qadr)
         self.collision_constraint = None
         if self.collision_pairs:
             self._no_rows = (np.zeros((1, nq)), np.ones(1))
