@@ -37,6 +37,7 @@ def main() -> int:
     ap.add_argument("--speed", type=float, default=4.0, help="rate multiplier (input 50x, commands 25x)")
     ap.add_argument("--retargeter", default="mink")
     ap.add_argument("--sample", type=float, default=30.0, help="seconds between samples")
+    ap.add_argument("--no-collision", action="store_true", help="safety filter without its self-collision check")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -45,7 +46,7 @@ def main() -> int:
     from retargetkit.context import BuildContext
     from retargetkit.profiles import with_profile
     from retargetkit.robot import get_robot
-    from retargetkit.safety import SafetyFilter
+    from retargetkit.safety import SafetyConfig, SafetyFilter
     from retargetkit.teleop import TeleopLoop
     from retargetkit_mocopi.sender import MocopiReplay, MocopiSender, stream
     from retargetkit_mocopi.source import MocopiSource
@@ -63,7 +64,7 @@ def main() -> int:
     human = source.wait_for_skeleton(5.0)
     retargeter = registry.build("retargeter", args.retargeter, {"type": args.retargeter},
                                 BuildContext(robot=robot, human=human, mode="live"))
-    loop = TeleopLoop(source, robot, {args.retargeter: retargeter}, [], {args.retargeter: SafetyFilter(robot)},
+    loop = TeleopLoop(source, robot, {args.retargeter: retargeter}, [], {args.retargeter: SafetyFilter(robot, SafetyConfig(self_collision=not args.no_collision))},
                       rate=cmd_rate)
     samples: list[dict] = []
     t0 = time.monotonic()
@@ -77,7 +78,7 @@ def main() -> int:
             samples.append({"t_s": round(now - t0, 1), "rss_mb": round(rss_mb(), 1), "commands": st.commands,
                             "deadline_misses": st.deadline_misses, "source_lost": source.stats().get("lost", 0)})
             # keep the loop's own sample lists bounded, as a long-running service would
-            for xs in (st.latencies_ms, st.periods_ms, st.compute_ms):
+            for xs in (st.latencies_ms, st.periods_ms, st.compute_ms, st.safety_ms):
                 del xs[:-10000]
             if not args.json:
                 s = samples[-1]
@@ -109,6 +110,8 @@ def main() -> int:
         "rss_mb_start": samples[0]["rss_mb"] if samples else None, "rss_mb_end": samples[-1]["rss_mb"] if samples else None,
         "rss_slope_mb_per_min_second_half": slope,
         "deadline_misses": summary["deadline_misses"],
+        "compute_ms_p99": summary["compute_ms_p99"], "safety_ms_p99": summary["safety_ms_p99"],
+        "self_collision_check": not args.no_collision,
         "misses_per_min_first_half": miss_rate(first), "misses_per_min_second_half": miss_rate(second),
         "source": summary.get("source"), "safety": summary.get("safety"), "samples": samples,
     }

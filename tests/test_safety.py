@@ -34,12 +34,37 @@ def check_limits(robot, f, qs):
 
 def test_random_targets_stay_within_limits(robot):
     rng = np.random.default_rng(0)
-    f = SafetyFilter(robot)
+    f = SafetyFilter(robot, SafetyConfig(self_collision=False))
     lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
     targets = [rng.uniform(lo - 1, hi + 1) for _ in range(300)]
     qs = run(f, targets)
     check_limits(robot, f, qs)
     assert f.stats()["position_clamped"] > 0 and f.stats()["velocity_limited"] > 0
+
+
+def test_random_targets_with_the_collision_check(robot):
+    """Never in self-collision; within the ranges and velocity limits. A collision stop may brake
+    harder than the acceleration limit, on the blocked ticks only."""
+    from retargetkit.metrics import self_collisions
+    from retargetkit.trajectory import JointTrajectory
+
+    rng = np.random.default_rng(0)
+    f = SafetyFilter(robot)
+    lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
+    targets = [rng.uniform(lo - 1, hi + 1) for _ in range(300)]
+    qs, blocked = [], []
+    for i, q in enumerate(targets):
+        before = f.counts.get("collision_blocked", 0)
+        qs.append(f.step(q, i * DT))
+        blocked.append(f.counts.get("collision_blocked", 0) > before)
+    qs = np.array(qs)
+    assert sum(blocked) > 0
+    assert self_collisions(robot, JointTrajectory(robot.joint_names, np.arange(len(qs)) * DT, qs))["self_collision_frames"] == 0
+    assert np.all(qs >= f.lo - 1e-9) and np.all(qs <= f.hi + 1e-9)
+    assert np.all(np.abs(np.diff(qs, axis=0)) / DT <= robot.velocity_limits + 1e-6)
+    a = np.abs(np.diff(qs, n=2, axis=0)) / DT ** 2
+    over = (a > robot.acceleration_limits * 2 + 1e-6).any(axis=1)  # tick i+1 of each second difference
+    assert all(blocked[i + 1] or blocked[i + 2] for i in np.flatnonzero(over))
 
 
 def test_nan_is_rejected_and_last_command_held(robot):

@@ -11,8 +11,10 @@ import time
 import numpy as np
 import pytest
 
+from retargetkit.metrics import self_collisions
 from retargetkit.recording import read_recording
 from retargetkit.robot import get_robot
+from retargetkit.trajectory import JointTrajectory
 
 
 def free_udp_port() -> int:
@@ -61,3 +63,6 @@ sinks: []
     assert motion.n_frames == summary["source"]["accepted"]
     # the robot moved while the operator did
     assert np.ptp(q, axis=0).max() > 0.2
+    # and never into itself: the safety filter's self-collision check, measured by MuJoCo's own collision detection
+    traj = JointTrajectory(robot.joint_names, np.arange(len(q)) / 25.0, q)
+    assert self_collisions(robot, traj)["self_collision_frames"] == 0, summary["safety"]
