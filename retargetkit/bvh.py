@@ -7,6 +7,7 @@ problem raises :class:`~retargetkit.errors.BVHError` naming the file and line.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from dataclasses import dataclass
@@ -19,6 +20,8 @@ from . import rotations as rot
 from .errors import BVHError
 from .motion import Motion
 from .skeleton import Skeleton
+
+log = logging.getLogger("retargetkit.bvh")
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -270,8 +273,10 @@ def parse_bvh(text: str, path: str | os.PathLike = "<string>") -> Motion:
     if len(rows) < n_frames:
         last = rows[-1][0] if rows else line
         raise lines.error(f"Frames: declares {n_frames} frames but the file has {len(rows)} (truncated?)", last)
-    if len(rows) > n_frames:
-        raise lines.error(f"Frames: declares {n_frames} frames but there are more lines of data", rows[n_frames][0])
+    if len(rows) > n_frames:  # as assimp and other readers do: the declared count wins
+        log.warning("%s:%d: Frames: declares %d frames but the file has %d lines of data; the %d extra are ignored",
+                    path, rows[n_frames][0], n_frames, len(rows), len(rows) - n_frames)
+        rows = rows[:n_frames]
     data = _parse_data(rows, n_channels, lines)
     return _build_motion(joints, end_sites, channels, data, fps, path)
 

@@ -87,45 +87,90 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 
 # -- BVH inspection ---------------------------------------------------------------
-def _read_with_profile(path: str, profile: str | None):
+def _describe_bvh(path: str, profile: str | None) -> dict:
+    """What ``info`` reports: the profile (asked for, installed, or matched), roles, units, height and axes."""
     from .bvh import read_bvh
     from .errors import ProfileError
-    from .profiles import detect_profile, get_profile
+    from .profiles import AUTO_PREFIX, detect_profile, is_profile_path, profile_motion
+    from .rigs import detect_axes_and_units, match_rig
+    from .skeleton import UNIT_SCALE
 
     motion = read_bvh(path)
-    prof = get_profile(profile) if profile else detect_profile(motion.skeleton)
-    if prof is not None:
-        try:
-            motion = motion.with_skeleton(prof.apply(motion.skeleton))
-        except ProfileError:
-            pass
-    return motion, prof
+    sk = motion.skeleton
+    match = None
+    try:
+        profiled = profile_motion(motion, profile)
+    except ProfileError as e:
+        if profile is not None:  # a profile asked for must fit
+            raise ProfileError(f"{path}: {e}") from None
+        profiled = None
+    if profiled is None or (profiled.skeleton.profile or "").startswith(AUTO_PREFIX):
+        match = match_rig(sk)
+    out: dict = {"file": path, "profile": None, "profile_from": None, "joints": list(sk.names), "n_joints": sk.n_joints,
+                 "frames": motion.n_frames, "fps": round(motion.fps, 6), "duration_s": round(motion.duration, 6),
+                 "roles": {}, "end_effectors": {}}
+    if profiled is not None:
+        ps = profiled.skeleton
+        out["profile"] = ps.profile
+        out["profile_from"] = ("file" if profile and is_profile_path(profile) else
+                               "matched" if ps.profile.startswith(AUTO_PREFIX) else
+                               "named" if profile else "installed" if detect_profile(sk) else "matched")
+        out["roles"], out["end_effectors"] = dict(ps.roles), dict(ps.end_effectors)
+        roles = dict(ps.roles)
+        units, up, forward = ps.units, ps.up or "Y", ps.forward or "Z"
+    else:
+        roles = dict(match.roles)
+    step = max(1, motion.n_frames // 100)
+    axes = detect_axes_and_units(sk, roles, motion.positions()[::step] if motion.n_frames else None)
+    if profiled is None:
+        units, up, forward = axes.units, axes.up, axes.forward
+    out["units"], out["up"], out["forward"] = units, up, forward
+    out["height_m"] = round(axes.height_units * UNIT_SCALE[units], 3)
+    if match is not None:
+        out["match"] = {"family": match.family, "confidence": match.confidence, "missing": match.missing,
+                        "by_tree": match.by_tree, "notes": match.notes + axes.notes,
+                        **({} if profiled is not None else {"roles": match.roles})}
+    return out
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    motion, prof = _read_with_profile(args.file, args.profile)
-    sk = motion.skeleton
-    info = {
-        "file": args.file,
-        "profile": prof.name if prof else None,
-        "joints": list(sk.names),
-        "n_joints": sk.n_joints,
-        "frames": motion.n_frames,
-        "fps": round(motion.fps, 6),
-        "duration_s": round(motion.duration, 6),
-        "units": sk.units,
-        "roles": dict(sk.roles) if prof else {},
-        "end_effectors": dict(sk.end_effectors) if prof else {},
-    }
+    info = _describe_bvh(args.file, args.profile)
     if args.json:
         _print_json(info)
         return 0
     print(f"{args.file}")
-    print(f"  profile:  {info['profile'] or 'unknown (no installed profile matches)'}")
-    print(f"  joints:   {sk.n_joints}  ({', '.join(sk.names)})")
-    print(f"  frames:   {motion.n_frames} at {motion.fps:.3f} fps = {motion.duration:.2f} s")
-    if prof:
-        print(f"  end effectors: " + ", ".join(f"{k}={v}" for k, v in sk.end_effectors.items()))
+    match = info.get("match")
+    if info["profile"]:
+        how = {"matched": f"matched by names and tree, confidence {match['confidence']:.2f}" if match else "matched",
+               "installed": "installed", "named": "named", "file": "from file"}[info["profile_from"]]
+        print(f"  profile:  {info['profile']} ({how})")
+    else:
+        print(f"  profile:  none (could not find {', '.join(match['missing'])}; "
+              f"'retargetkit profile init {args.file}' drafts one)")
+    print(f"  joints:   {info['n_joints']}  ({', '.join(info['joints'])})")
+    print(f"  frames:   {info['frames']} at {info['fps']:.3f} fps = {info['duration_s']:.2f} s")
+    print(f"  units:    {info['units']}, up {info['up']}, forward {info['forward']}, height {info['height_m']:.2f} m")
+    if info["end_effectors"]:
+        print("  end effectors: " + ", ".join(f"{k}={v}" for k, v in info["end_effectors"].items()))
+    return 0
+
+
+def cmd_profile_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .bvh import read_bvh
+    from .rigs import draft_profile_yaml
+
+    motion = read_bvh(args.file)
+    text, summary = draft_profile_yaml(motion, Path(args.file).stem if args.name is None else args.name, args.file)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text, encoding="utf-8")
+        print(f"wrote {args.out}: {summary}")
+        print(f"use it with 'profile: {args.out}' in a pipeline source or --profile {args.out}")
+    else:
+        sys.stdout.write(text)
+        print(f"# {summary}", file=sys.stderr)
     return 0
 
 
@@ -209,6 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=int, default=0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_fk)
+
+    p = sub.add_parser("profile", help="human skeleton profiles")
+    psub = p.add_subparsers(dest="profile_command", metavar="PROFILE_COMMAND")
+    pp = psub.add_parser("init", help="draft a profile YAML for a BVH file's rig (roles matched by names and tree)")
+    pp.add_argument("file", help="a BVH file of the rig")
+    pp.add_argument("--out", metavar="P.yaml", help="write the draft here (default: print it)")
+    pp.add_argument("--name", help="profile name (default: the file's stem)")
+    pp.set_defaults(func=cmd_profile_init)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     p = sub.add_parser("robot", help="robot bundle tools")
     rsub = p.add_subparsers(dest="robot_command", metavar="ROBOT_COMMAND")

@@ -290,10 +290,10 @@ def summarise(rows: list[dict[str, Any]], n_joints: int) -> dict[str, Any]:
 # -- runner -------------------------------------------------------------------------------
 def _read_clip(spec: EvalSpec, name: str) -> Motion:
     from .bvh import read_bvh
-    from .profiles import with_profile
+    from .profiles import profile_motion
 
     m = read_bvh(str(spec.clip_path(name)))
-    return m.with_skeleton(with_profile(m.skeleton, spec.profile))
+    return profile_motion(m, spec.profile)
 
 
 def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None) -> dict[str, Any]:

@@ -37,9 +37,8 @@ from typing import Mapping
 
 from .config import Checker, load_yaml
 from .errors import ConfigError, ProfileError
-from .skeleton import BODY_ROLES, END_EFFECTOR_ROLES, Skeleton
+from .skeleton import AXES, BODY_ROLES, END_EFFECTOR_ROLES, UNIT_SCALE, Skeleton
 
-AXES = ("X", "Y", "Z", "-X", "-Y", "-Z")
 FOREARM_TWIST = ("forearm", "hand")
 
 
@@ -73,7 +72,8 @@ class HumanProfile:
         missing = sorted({j for j in needed if j not in names})
         if missing:
             raise ProfileError(f"skeleton does not fit profile {self.name!r}: missing joints {', '.join(missing)}")
-        return skeleton.with_roles(self.roles, self.end_effectors, self.spine_chain, self.name)
+        return skeleton.with_roles(self.roles, self.end_effectors, self.spine_chain, self.name, self.units,
+                                   self.up, self.forward)
 
 
 def load_profile(path: str | os.PathLike) -> HumanProfile:
@@ -116,7 +116,7 @@ def load_profile(path: str | os.PathLike) -> HumanProfile:
         tpose[joint] = tuple(float(x) / norm for x in q)
     return HumanProfile(
         name=c.get("name", types=str), joints=tuple(joints), roles=roles, end_effectors=ee,
-        spine_chain=tuple(spine), units=c.choice("units", ("cm", "m", "mm"), "cm"),
+        spine_chain=tuple(spine), units=c.choice("units", tuple(UNIT_SCALE), "cm"),
         up=c.choice("up", AXES, "Y"), forward=c.choice("forward", AXES, "Z"),
         description=c.get("description", "", types=str), tpose=tpose,
         forearm_twist=c.choice("forearm_twist", FOREARM_TWIST, "forearm"),
@@ -134,9 +134,19 @@ def available_profiles() -> dict[str, HumanProfile]:
     return out
 
 
+def is_profile_path(name: str) -> bool:
+    """Whether ``profile:`` names a YAML file rather than an installed profile."""
+    return name.endswith((".yaml", ".yml")) or "/" in name or os.sep in name
+
+
 def get_profile(name: str) -> HumanProfile:
+    """An installed profile by name, or a profile YAML file by path."""
     from . import registry
 
+    if is_profile_path(name):
+        if not Path(name).is_file():
+            raise ProfileError(f"{name}: no such profile file")
+        return load_profile(name)
     reg = registry.lookup("human_profile", name)
     return reg.target if isinstance(reg.target, HumanProfile) else load_profile(reg.target)
 
@@ -151,22 +161,63 @@ def detect_profile(skeleton: Skeleton, profiles: Mapping[str, HumanProfile] | No
     return best
 
 
-def with_profile(skeleton: Skeleton, profile: str | None = None) -> Skeleton:
-    """Attach roles from ``profile`` (a name, or auto-detected when None)."""
-    if profile is None:
-        prof = detect_profile(skeleton)
-        if prof is None:
-            names = ", ".join(sorted(available_profiles())) or "none installed"
-            raise ProfileError(
-                f"no human profile matches this skeleton's joints (profiles: {names}); "
-                "name one with 'profile:' or install a profile plugin"
-            )
-    else:
+AUTO_PREFIX = "auto:"
+
+
+def auto_profile(skeleton: Skeleton, positions=None) -> HumanProfile:
+    """A profile drafted by the rig matcher (:mod:`retargetkit.rigs`), named ``auto:<rig family>``.
+
+    ``positions`` (``(T, J, 3)``, the motion's) make the up axis that of the
+    animation; without them the rest pose decides. Raises
+    :class:`ProfileError` naming the roles it could not find.
+    """
+    from .rigs import detect_axes_and_units, match_rig
+
+    m = match_rig(skeleton)
+    if m.missing:
+        names = ", ".join(sorted(available_profiles())) or "none installed"
+        raise ProfileError(
+            f"no human profile matches this skeleton's joints (profiles: {names}) and the rig matcher could not "
+            f"find {', '.join(m.missing)}; draft a profile with 'retargetkit profile init FILE.bvh' and name it "
+            "with 'profile:'")
+    a = detect_axes_and_units(skeleton, m.roles, positions)
+    return HumanProfile(
+        name=AUTO_PREFIX + m.family, joints=tuple(skeleton.names), roles=dict(m.roles),
+        end_effectors=dict(m.end_effectors), spine_chain=m.spine_chain, units=a.units, up=a.up, forward=a.forward,
+        description=f"matched by names and tree (confidence {m.confidence:.2f}); units and axes detected",
+    )
+
+
+def resolve_profile(skeleton: Skeleton, profile: str | None = None, positions=None) -> HumanProfile:
+    """The profile for ``skeleton``: ``profile`` (an installed name or a YAML path) when given, else the
+    installed profile whose joints all appear, else one drafted by the rig matcher (also for ``auto`` and the
+    ``auto:<family>`` names that such profiles get)."""
+    if profile == "auto" or (profile or "").startswith(AUTO_PREFIX):
+        profile = None
+    if profile is not None:
         try:
-            prof = get_profile(profile)
+            return get_profile(profile)
         except KeyError as e:
             raise ProfileError(str(e)) from None
-    return prof.apply(skeleton)
+    prof = detect_profile(skeleton)
+    return prof if prof is not None else auto_profile(skeleton, positions)
 
 
-__all__ = ["HumanProfile", "load_profile", "detect_profile", "available_profiles", "get_profile", "with_profile", "ConfigError"]
+def with_profile(skeleton: Skeleton, profile: str | None = None) -> Skeleton:
+    """Attach roles from ``profile`` (a name or YAML path; detected when None, axes from the rest pose)."""
+    return resolve_profile(skeleton, profile).apply(skeleton)
+
+
+def profile_motion(motion, profile: str | None = None):
+    """``motion`` with the roles, units and axes of its profile (see :func:`resolve_profile`); a detected
+    rig's up axis comes from the animation itself."""
+    positions = None
+    auto = profile is None or profile == "auto" or profile.startswith(AUTO_PREFIX)
+    if auto and motion.n_frames and detect_profile(motion.skeleton) is None:
+        positions = motion.positions()[::max(1, motion.n_frames // 100)]
+    prof = resolve_profile(motion.skeleton, profile, positions)
+    return motion.with_skeleton(prof.apply(motion.skeleton))
+
+
+__all__ = ["HumanProfile", "load_profile", "detect_profile", "available_profiles", "get_profile", "with_profile",
+           "profile_motion", "resolve_profile", "auto_profile", "is_profile_path", "ConfigError"]

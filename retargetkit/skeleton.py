@@ -35,7 +35,9 @@ BODY_ROLES = (
 #: End-effector roles (a joint each); feet are optional.
 END_EFFECTOR_ROLES = ("head", "left_hand", "right_hand", "left_foot", "right_foot")
 
-UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+#: metres per unit. ``in``: inches; ``cmu``: the CMU ASF length unit (1/0.45 inch), kept by BVH conversions of CMU
+UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "cmu": 0.0254 / 0.45}
+AXES = ("X", "Y", "Z", "-X", "-Y", "-Z")
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,9 @@ class Skeleton:
     #: Optional offsets of End Sites, keyed by the joint they end.
     end_sites: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
     profile: str | None = None
+    #: World up axis and the performer's facing at rest (None: not known; consumers assume Y and Z).
+    up: str | None = None
+    forward: str | None = None
 
     def __post_init__(self) -> None:
         names = tuple(self.names)
@@ -88,6 +93,9 @@ class Skeleton:
         for joint in self.spine_chain:
             if joint not in names:
                 raise ValueError(f"spine_chain names unknown joint {joint!r}")
+        for axis in (self.up, self.forward):
+            if axis is not None and axis not in AXES:
+                raise ValueError(f"axes must be one of {', '.join(AXES)}, got {axis!r}")
 
     # -- queries -----------------------------------------------------------
     @property
@@ -147,16 +155,20 @@ class Skeleton:
         end_effectors: Mapping[str, str],
         spine_chain: Sequence[str] = (),
         profile: str | None = None,
+        units: str | None = None,
+        up: str | None = None,
+        forward: str | None = None,
     ) -> "Skeleton":
+        """This skeleton with roles (and, where given, the units and axes of the profile that named them)."""
         return Skeleton(
-            self.names, self.parents, self.offsets, self.units, dict(roles), dict(end_effectors),
-            tuple(spine_chain), self.end_sites, profile,
+            self.names, self.parents, self.offsets, units or self.units, dict(roles), dict(end_effectors),
+            tuple(spine_chain), self.end_sites, profile, up or self.up, forward or self.forward,
         )
 
     def with_offsets(self, offsets: np.ndarray, units: str | None = None) -> "Skeleton":
         return Skeleton(
             self.names, self.parents, offsets, units or self.units, self.roles, self.end_effectors,
-            self.spine_chain, self.end_sites, self.profile,
+            self.spine_chain, self.end_sites, self.profile, self.up, self.forward,
         )
 
     def __eq__(self, other: object) -> bool:

@@ -104,7 +104,10 @@ def _frame_basis(lateral: np.ndarray, up: np.ndarray) -> np.ndarray:
 
 
 def _profile_axes(human) -> tuple[str, str]:
-    """Up and forward axes declared by the human skeleton's profile (Y, Z when unknown)."""
+    """Up and forward axes of the human skeleton (set by its profile), else of its installed
+    profile by name, else the BVH convention (Y, Z)."""
+    if human.up is not None and human.forward is not None:
+        return human.up, human.forward
     try:
         from .profiles import get_profile
 

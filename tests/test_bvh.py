@@ -372,7 +372,6 @@ BAD_FILES = {
     "bad_frames_value": (_lines((17, "Frames: two")), 17, "integer"),
     "negative_frames": (_lines((17, "Frames: -1")), 17, "negative"),
     "frames_more_than_data": (_lines((17, "Frames: 3")), 20, "declares 3 frames"),
-    "frames_fewer_than_data": (_lines((17, "Frames: 1")), 20, "declares 1 frames"),
     "duplicate_joint": (_lines((6, "\tJOINT Hips")), 6, "duplicate joint name 'Hips'"),
     "bad_channels_count": (_lines((9, "\t\tCHANNELS 4 Zrotation Xrotation Yrotation")), 9, "declares 4"),
     "non_integer_channels_count": (_lines((9, "\t\tCHANNELS three Zrotation Xrotation Yrotation")), 9, "integer"),
@@ -527,3 +526,21 @@ def test_cli_info_unknown_skeleton(tmp_path):
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["profile"] is None and out["frames"] == 2
+
+
+def test_extra_data_rows_are_ignored_with_a_warning(tmp_path, caplog):
+    """More data rows than ``Frames:`` (assimp's Boxing_Toes has one): the declared count wins."""
+    path = tmp_path / "extra.bvh"
+    path.write_text(_lines((17, "Frames: 1")), encoding="utf-8", newline="")
+    with caplog.at_level("WARNING", logger="retargetkit.bvh"):
+        motion = read_bvh(path)
+    assert motion.n_frames == 1
+    msgs = [r.getMessage() for r in caplog.records]
+    assert len(msgs) == 1 and f"{path}:20: Frames: declares 1 frames but the file has 2 lines" in msgs[0]
+    assert "1 extra are ignored" in msgs[0]
+
+
+def test_extra_rows_that_do_not_parse_are_not_read(tmp_path):
+    path = tmp_path / "extra_garbage.bvh"
+    path.write_text(_lines((17, "Frames: 1")) + "not numbers at all\n", encoding="utf-8", newline="")
+    assert read_bvh(path).n_frames == 1
