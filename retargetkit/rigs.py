@@ -215,11 +215,22 @@ def match_rig(skeleton: Skeleton) -> RigMatch:
             if fingers:
                 end = sk.parents[min(fingers, key=lambda j: (depth[j], j))]
                 by_tree.append(prefix + end_part)
+        if end is None and not leg:
+            # else down the tree from this side's shoulder or upper arm: the hand is where the chain
+            # branches (fingers) or ends
+            anchor = first(lambda j: info[j][0] == side and info[j][1] in ("shoulder", "upper_arm"))
+            if anchor is not None:
+                j = anchor
+                while len(children[j]) == 1:
+                    j = children[j][0]
+                if len(sk.chain(anchor, j)) >= 3:
+                    end = j
+                    by_tree.append(prefix + end_part)
         if end is None:
             return
         path = sk.chain(0, end)
-        # the limb starts below the last joint shared with the other parts of the body (unsided or root)
-        start = max(k for k, j in enumerate(path) if info[j][0] is None or j == pelvis)
+        # the limb starts at the first joint of this side on the way from the root
+        start = next((k for k, j in enumerate(path) if info[j][0] == side), len(path) - 1) - 1
         limb = [j for j in path[start + 1:] if info[j][1] not in ("twist", "leg_root")]
         roles[prefix + end_part] = names[end]
         rest = limb[:-1]
