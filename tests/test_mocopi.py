@@ -746,6 +746,22 @@ def test_replay_command_streams_a_bvh(tmp_path):
         src.close()
 
 
+def test_replay_layouts_current_and_old():
+    """The current app's frames: float32 ``time`` seconds and a 6-byte ``tmcd`` (1605 bytes for 27 bones);
+    the old layout: ``time`` 0 and no ``tmcd`` (1591 bytes, as the captured sample)."""
+    m = synthetic_motion(n=4)
+    cur, old = MocopiReplay(m, rate=50.0), MocopiReplay(m, rate=50.0, layout="old")
+    frames = [P.decode(cur.frame_datagram(i, i + 1, T0)) for i in range(3)]
+    assert [len(cur.frame_datagram(i, i + 1, T0)) for i in range(3)] == [1605] * 3
+    assert [round(f.time_as_float32(), 6) for f in frames] == [0.02, 0.04, 0.06]
+    assert all(dict(f.extra).keys() == {"tmcd"} and len(dict(f.extra)["tmcd"]) == 6 for f in frames)
+    assert dict(frames[1].extra)["tmcd"] == bytes([0, 0, 0, 2, 50, 0])  # 00:00:00 frame 2 at 50 Hz
+    raw_old = old.frame_datagram(0, 1, T0)
+    assert len(raw_old) == 1591 and P.decode(raw_old).time == 0 and P.decode(raw_old).extra == ()
+    with pytest.raises(RetargetkitError, match="--layout"):
+        MocopiReplay(m, layout="new")
+
+
 def test_replay_command_refuses_a_non_mocopi_bvh(tmp_path, capsys):
     from retargetkit.cli import main
 

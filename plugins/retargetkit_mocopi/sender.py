@@ -6,6 +6,14 @@ sends a skeleton definition first and then every ~2 s, and frames at
 and ``uttm`` set to the wall-clock time of sending, paced by a monotonic
 clock.
 
+``--layout current`` (the default) sends what the current mocopi app sends:
+``time`` as float32 seconds since the stream started (0.02, 0.04, ... at
+50 Hz) and a 6-byte ``tmcd`` timecode chunk after ``uttm`` (1605-byte
+frames for 27 bones); its layout is not documented, receivers skip it by
+length, and this sender writes hours, minutes, seconds and frames as uint8
+and the frame rate as uint16. ``--layout old`` sends the earlier layout:
+``time`` 0 and no ``tmcd`` (1591-byte frames, as in the captured sample).
+
 The mocopi protocol has no authentication or encryption: whoever receives
 the datagrams can read the poses, and a receiver cannot tell this sender
 from any other one on the network. The sender therefore sends only to the
@@ -18,6 +26,7 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import socket
+import struct
 import sys
 import threading
 import time
@@ -32,6 +41,15 @@ from .protocol import DEFAULT_PORT, FrameMessage, Header, SenderInfo, encode_btr
 
 DEFINITION_INTERVAL = 2.0
 MAX_RATE = 1000.0
+LAYOUTS = ("current", "old")
+
+
+def timecode(seconds: float, rate: float) -> bytes:
+    """The 6-byte ``tmcd`` value this sender writes: hh, mm, ss, ff (uint8) and the rate (uint16)."""
+    fps = max(1, int(round(rate)))
+    frames = int(round(seconds * rate))
+    ff, total = frames % fps, frames // fps
+    return struct.pack("<BBBBH", (total // 3600) % 256, (total // 60) % 60, total % 60, ff % 256, min(fps, 0xFFFF))
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -53,7 +71,11 @@ def parse_address(text: str) -> tuple[str, int]:
 class MocopiReplay:
     """The datagrams of a mocopi-layout motion resampled to ``rate``."""
 
-    def __init__(self, motion: Motion, rate: float = 50.0, sender: SenderInfo | None = None, what: str = "motion"):
+    def __init__(self, motion: Motion, rate: float = 50.0, sender: SenderInfo | None = None, what: str = "motion",
+                 layout: str = "current"):
+        if layout not in LAYOUTS:
+            raise RetargetkitError(f"--layout: expected one of {', '.join(LAYOUTS)}, got {layout!r}")
+        self.layout = layout
         if not 0 < rate <= MAX_RATE:
             raise RetargetkitError(f"--rate: expected 0 < rate <= {MAX_RATE:g} frames/s, got {rate:g}")
         check_mocopi_skeleton(motion.skeleton, what)
@@ -75,16 +97,26 @@ class MocopiReplay:
     def definition_datagram(self) -> bytes:
         return self._definition_bytes
 
+    def _time_and_extra(self, index: int) -> tuple[int, tuple[tuple[str, bytes], ...]]:
+        """The ``time`` leaf (raw uint32) and extra leaves of the ``index``-th frame sent, per the layout."""
+        if self.layout == "old":
+            return 0, ()
+        seconds = (index + 1) / self.rate
+        return struct.unpack("<I", struct.pack("<f", seconds))[0], (("tmcd", timecode(seconds, self.rate)),)
+
     def frame_message(self, index: int, fnum: int, uttm: float | None) -> FrameMessage:
-        return FrameMessage(fnum, self.bone_ids, self.transforms[index % self.n_frames], 0, uttm, self.header, self.sender)
+        time_leaf, extra = self._time_and_extra(index)
+        return FrameMessage(fnum, self.bone_ids, self.transforms[index % self.n_frames], time_leaf, uttm, self.header,
+                            self.sender, extra)
 
     def frame_datagram(self, index: int, fnum: int, uttm: float | None = None) -> bytes:
-        """Frame ``index`` (modulo the clip length) with counter ``fnum``."""
+        """The ``index``-th frame sent (the clip's frame ``index`` modulo its length) with counter ``fnum``."""
         k = index % self.n_frames
         btrs = self._btrs[k]
         if btrs is None:
             btrs = self._btrs[k] = encode_btrs(self.bone_ids, self.transforms[k])
-        return encode_frame_parts(fnum & 0xFFFFFFFF, btrs, 0, uttm, self.header, self.sender)
+        time_leaf, extra = self._time_and_extra(index)
+        return encode_frame_parts(fnum & 0xFFFFFFFF, btrs, time_leaf, uttm, self.header, self.sender, extra)
 
 
 class MocopiSender:
@@ -183,7 +215,7 @@ def cmd_mocopi_replay(args: argparse.Namespace) -> int:
         raise RetargetkitError(f"--duration: expected seconds > 0, got {args.duration:g}")
     motion = read_bvh(args.file)
     with MocopiSender(host, port) as sender:
-        replay = MocopiReplay(motion, args.rate, sender.sender_info(), what=args.file)
+        replay = MocopiReplay(motion, args.rate, sender.sender_info(), what=args.file, layout=args.layout)
         length = replay.n_frames / replay.rate
         if not args.quiet:
             plan = "looping" if args.loop else f"{length:.1f} s"
@@ -218,5 +250,7 @@ def add_commands(subparsers: "argparse._SubParsersAction") -> None:
     p.add_argument("--rate", type=float, default=50.0, help="frames per second sent (default 50, mocopi's rate)")
     p.add_argument("--loop", action="store_true", help="repeat the clip until --duration or Ctrl-C")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--layout", choices=LAYOUTS, default="current",
+                   help="frame layout: current app (float32 time, tmcd chunk; default) or old (time 0, no tmcd)")
     p.add_argument("--quiet", action="store_true", help="no messages on stderr")
     p.set_defaults(func=cmd_mocopi_replay)
