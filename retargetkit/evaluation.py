@@ -193,6 +193,11 @@ def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None 
             if not x.is_dir():
                 raise hc.error(f"human clip folder {x} not found", "human.dir")
     profile = hc.get("profile", None, types=str)
+    if profile is not None:
+        from .profiles import is_profile_path
+
+        if is_profile_path(profile):  # a profile YAML next to the evaluation file
+            profile = str(_resolve(profile, base))
     subsets: dict[str, list[str]] = {}
     if human_dir is None and "subsets" in hc.mapping():
         if "subset" in hc.mapping():
