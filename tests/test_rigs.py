@@ -51,12 +51,6 @@ FAMILIES = {
                       "left_hand": "mixamorig:LeftHand", "left_upper_leg": "mixamorig:LeftUpLeg",
                       "left_lower_leg": "mixamorig:LeftLeg", "left_foot": "mixamorig:LeftFoot"},
                      lambda n: n.replace("Left", "Right")),
-    "mixamo7": _sided({"pelvis": "mixamorig7:Hips", "spine": "mixamorig7:Spine", "chest": "mixamorig7:Spine1",
-                       "neck": "mixamorig7:Neck", "head": "mixamorig7:Head",
-                       "left_shoulder": "mixamorig7:LeftShoulder", "left_upper_arm": "mixamorig7:LeftArm",
-                       "left_forearm": "mixamorig7:LeftForeArm", "left_hand": "mixamorig7:LeftHand",
-                       "left_upper_leg": "mixamorig7:LeftUpLeg", "left_lower_leg": "mixamorig7:LeftLeg",
-                       "left_foot": "mixamorig7:LeftFoot"}, lambda n: n.replace("Left", "Right")),
     "lafan1": _sided({"pelvis": "Hips", "spine": "Spine", "chest": "Spine2", "neck": "Neck", "head": "Head",
                       "left_shoulder": "LeftShoulder", "left_upper_arm": "LeftArm", "left_forearm": "LeftForeArm",
                       "left_hand": "LeftHand", "left_upper_leg": "LeftUpLeg", "left_lower_leg": "LeftLeg",
@@ -98,6 +92,7 @@ FAMILIES = {
                      "left_hand": "lHand", "left_upper_leg": "lThigh", "left_lower_leg": "lShin",
                      "left_foot": "lFoot"}, lambda n: "r" + n[1:]),
 }
+FAMILIES["mixamo7"] = {k: v.replace("mixamorig:", "mixamorig7:") for k, v in FAMILIES["mixamo"].items()}
 # (up axis, a rotation taking the Y-up / +Z-forward body to it)
 AXES = {"Y": np.eye(3), "Z": np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),  # +Y -> +Z, +Z -> -Y
         "-Y": np.diag([1, -1, -1]), "-Z": np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])}
