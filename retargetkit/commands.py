@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .errors import RetargetkitError
+
 
 def _summary_line(result) -> str:
     m = result.metrics
@@ -168,8 +170,77 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .batch import all_rows, export_npz, find_clips, run_batch, summary_table
+    from .config import load_yaml
+    from .pipeline import apply_overrides, parse_pipeline
+
+    if args.workers < 1:
+        raise RetargetkitError(f"--workers: expected a positive integer, got {args.workers}")
+    data = apply_overrides(load_yaml(args.pipeline), args.set or [])
+    parse_pipeline({**data, "source": {**(data.get("source") or {}), "path": "<clip>"}} if isinstance(data, dict)
+                   else data, args.pipeline)  # fail fast on a bad pipeline
+    clips = find_clips(args.inputs)
+    out = Path(args.out)
+    show = not args.quiet and (sys.stderr.isatty() or args.progress)
+    bar = tqdm(total=len(clips), unit="clip", disable=not show, dynamic_ncols=True, desc="batch")
+    frames = [0]
+    t0 = [None]
+
+    def progress(row: dict, i: int, n: int) -> None:
+        import time
+
+        if t0[0] is None:
+            t0[0] = time.perf_counter() - row["seconds"]
+        frames[0] += row["frames"]
+        dt = max(time.perf_counter() - t0[0], 1e-9)
+        bar.update(1)
+        bar.set_postfix_str(f"{i / dt:.2f} clips/s, {frames[0] / dt:.0f} frames/s, failed "
+                            f"{sum(1 for r in result_rows if r['status'] != 'ok') + (row['status'] != 'ok')}")
+        result_rows.append(row)
+
+    result_rows: list[dict] = []
+    ray = False if args.ray is None else (args.ray or None)
+    result = run_batch(data, args.pipeline, clips, out, workers=args.workers, ray_address=ray, progress=progress)
+    bar.update(result.skipped)
+    bar.close()
+    done_frames = sum(r["frames"] for r in result.done)
+    print(f"batch: {len(result.done)} clips retargeted ({done_frames} frames) in {result.seconds:.1f} s"
+          f" = {len(result.done) / max(result.seconds, 1e-9):.2f} clips/s, {done_frames / max(result.seconds, 1e-9):.0f}"
+          f" frames/s on {args.workers} {'Ray actor' if ray is not False else 'worker process'}{'s' if args.workers > 1 else ''}; "
+          f"{result.skipped} already done; {len(result.failed)} failed")
+    table = summary_table(all_rows(out))
+    for name, s in table.items():
+        ee = " ".join(f"{k}={v:.1f}" for k, v in s["ee_error_cm"].items())
+        print(f"  {name:<8} {s['clips']} clips, {s['frames']} frames  ee error cm (mean) {ee}  limit violations "
+              f"{s['joint_limit_violations']}  velocity violations {s['velocity_limit_violations']}  "
+              f"self-collision frames {s['self_collision_frames']}")
+    if args.export == "npz":
+        for p in export_npz(out, all_rows(out)):
+            print(f"  exported {p}")
+    print(f"manifest: {out / 'manifest.jsonl'}")
+    for r in result.failed:
+        print(f"failed: {r['path']}: {r['error']}", file=sys.stderr)
+    return 1 if result.failed else 0
+
+
 def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     """Add the pipeline commands to the CLI."""
+    p = sub.add_parser("batch", help="retarget a folder of clips: resumable, in parallel (processes or Ray), "
+                                     "with a manifest and an NPZ export (docs/batch.md)")
+    p.add_argument("pipeline", help="pipeline YAML; its source.path is replaced per clip, its sinks by a files sink")
+    p.add_argument("--inputs", required=True, metavar="DIR_OR_GLOB", help="a folder (searched recursively) or a glob")
+    p.add_argument("--out", required=True, metavar="DIR", help="DIR/<clip stem>/<retargeter>/, DIR/manifest.jsonl")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (or Ray actors), one thread each")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run on Ray: a local one without ADDRESS, else the cluster at ADDRESS (pip install 'retargetkit[ray]')")
+    p.add_argument("--export", choices=["npz"], help="also write DIR/export/<retargeter>.npz (layout: docs/batch.md)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the pipeline")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--progress", action="store_true", help="progress bar even when not on a terminal")
+    p.set_defaults(func=cmd_batch)
     p = sub.add_parser("teleop", help="run a pipeline live: source -> retargeters -> safety -> sinks at the command rate")
     p.add_argument("pipeline")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the pipeline")

@@ -1,0 +1,147 @@
+"""``retargetkit batch``: a folder of clips, resumable after kill -9, failures isolated, Ray local, NPZ export."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retargetkit.bvh import read_bvh, write_bvh
+from retargetkit.robot import get_robot
+
+from conftest import run_cli
+
+DEMO = Path(__file__).resolve().parents[1] / "examples" / "data" / "demo.bvh"
+
+
+def make_clips(folder: Path, n: int, frames: int = 50, corrupt: bool = False) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    m = read_bvh(DEMO)
+    out = []
+    for i in range(n):
+        a = (i * 37) % (m.n_frames - frames)
+        write_bvh(m.slice(a, a + frames), folder / f"clip{i:02d}.bvh")
+        out.append(folder / f"clip{i:02d}.bvh")
+    if corrupt:
+        (folder / "corrupt.bvh").write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    return out
+
+
+@pytest.fixture
+def pipeline(tmp_path) -> Path:
+    p = tmp_path / "batch.yaml"
+    p.write_text("source: {type: bvh, path: any.bvh}\nrobot: torobo\nretargeters: [{type: mink}]\n"
+                 "sinks: [{type: mujoco}]\n")  # the sinks are replaced by the batch's files sink
+    return p
+
+
+def manifest(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+
+
+def assert_complete(out: Path) -> None:
+    """Every clip folder that counts as done is whole; nothing else is in DIR but the bookkeeping."""
+    for d in out.iterdir():
+        if d.name in ("manifest.jsonl", ".partial", "export"):
+            continue
+        row = json.loads((d / "batch.json").read_text())
+        q = np.loadtxt(d / "mink" / "joints.csv", delimiter=",", skiprows=1, ndmin=2)
+        assert row["status"] == "ok" and len(q) == row["frames"] and (d / "mink" / "metrics.json").is_file()
+
+
+def test_a_corrupt_clip_is_recorded_and_the_rest_finish(tmp_path, pipeline):
+    make_clips(tmp_path / "clips", 4, corrupt=True)
+    out = tmp_path / "out"
+    r = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(out), "--workers", "2")
+    assert r.returncode == 1, r.stderr
+    rows = {row["clip"]: row for row in manifest(out)}
+    assert len(rows) == 5 and all(rows[f"clip{i:02d}"]["status"] == "ok" for i in range(4))
+    bad = rows["corrupt"]
+    assert bad["status"] == "failed" and "corrupt.bvh:4: OFFSET of 'Hips' needs 3 numbers" in bad["error"]
+    assert "\n" not in bad["error"]
+    assert f"failed: {tmp_path / 'clips' / 'corrupt.bvh'}: " in r.stderr and "Traceback" not in r.stderr
+    assert "4 clips retargeted" not in r.stdout and "5 clips retargeted" in r.stdout
+    assert rows["clip00"]["frames"] == 50 and rows["clip00"]["metrics"]["mink"]["joint_limit_violations"] == 0
+    assert_complete(out)
+    # a rerun skips the finished clips and tries the failed one again
+    r2 = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(out))
+    assert r2.returncode == 1 and "4 already done" in r2.stdout and "1 clips retargeted" in r2.stdout
+    assert len(manifest(out)) == 6
+    # another pipeline (its hash) redoes them all
+    r3 = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips" / "clip0*.bvh"), "--out", str(out),
+                 "--set", "retargeters[0].iterations=2")
+    assert r3.returncode == 0, r3.stderr
+    assert "4 clips retargeted" in r3.stdout and "0 already done" in r3.stdout
+
+
+def test_kill_9_mid_batch_then_rerun_does_only_the_missing_clips(tmp_path, pipeline):
+    clips = make_clips(tmp_path / "clips", 12, frames=120)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "retargetkit.cli", "batch", str(pipeline), "--inputs", str(tmp_path / "clips"),
+           "--out", str(out), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if (out / "manifest.jsonl").is_file() and len((out / "manifest.jsonl").read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the batch and its worker, mid-clip
+    proc.wait()
+    done_before = {row["clip"] for row in manifest(out)}
+    assert 3 <= len(done_before) < len(clips)
+    assert_complete(out)
+    folders = {d.name for d in out.iterdir() if d.name not in ("manifest.jsonl", ".partial")}
+    assert folders >= done_before  # (one more may have been moved in before its manifest line)
+    r = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(out), "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    rows = manifest(out)
+    assert sorted(row["clip"] for row in rows) == sorted(c.stem for c in clips)  # each clip exactly once
+    redone = len(clips) - len(folders)
+    assert f"{redone} clips retargeted" in r.stdout and f"{len(folders)} already done" in r.stdout
+    assert not (out / ".partial").exists()
+    assert_complete(out)
+
+
+def test_ray_local_matches_the_process_pool_and_exports(tmp_path, pipeline):
+    pytest.importorskip("ray")
+    make_clips(tmp_path / "clips", 3)
+    a, b = tmp_path / "pool", tmp_path / "ray"
+    r1 = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(a), "--workers", "2",
+                 "--export", "npz")
+    r2 = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(b), "--workers", "2",
+                 "--ray", timeout=300)
+    assert r1.returncode == 0 and r2.returncode == 0, r1.stderr + r2.stderr
+    assert "2 Ray actors" in r2.stdout
+    for i in range(3):
+        qa = np.loadtxt(a / f"clip{i:02d}" / "mink" / "joints.csv", delimiter=",", skiprows=1)
+        qb = np.loadtxt(b / f"clip{i:02d}" / "mink" / "joints.csv", delimiter=",", skiprows=1)
+        assert np.array_equal(qa, qb)
+    # the NPZ export: one array of frames, clip offsets, joint names, rates, metadata
+    d = np.load(a / "export" / "mink.npz")
+    assert list(d["joint_names"]) == list(get_robot("torobo").joint_names)
+    assert list(d["clips"]) == ["clip00", "clip01", "clip02"] and list(d["offsets"]) == [0, 50, 100, 150]
+    assert d["q"].shape == (150, 20) and np.allclose(d["fps"], 50.0)
+    q1 = np.loadtxt(a / "clip01" / "mink" / "joints.csv", delimiter=",", skiprows=1)[:, 1:]
+    assert np.allclose(d["q"][50:100], q1, atol=1e-6)
+    meta = json.loads(str(d["metadata_json"]))
+    assert meta[0]["clip"] == "clip00" and meta[0]["frames"] == 50
+
+
+def test_bad_arguments_are_one_line(tmp_path, pipeline):
+    r = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "none"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and r.stderr.startswith("error: --inputs: no BVH files")
+    make_clips(tmp_path / "a", 1)
+    make_clips(tmp_path / "b", 1)
+    r = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "*" / "*.bvh"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "two clips named 'clip00'" in r.stderr and len(r.stderr.splitlines()) == 1
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("source: {type: bvh}\nrobot: torobo\nretargeters: [{type: nope}]\n")
+    r = run_cli("batch", str(bad), "--inputs", str(tmp_path / "a"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "retargeters[0].type: unknown retargeter 'nope'" in r.stderr
