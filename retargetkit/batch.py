@@ -320,6 +320,9 @@ def summary_table(rows: list[dict]) -> dict[str, dict]:
             **{k: int(sum(m.get(k) or 0 for _, m in items)) for k in
                ("joint_limit_violations", "velocity_limit_violations", "self_collision_frames")},
         }
+        timed = [(f, m["compute_fps"]) for f, m in items if m.get("compute_fps")]
+        if timed:  # frames over the retargeter's own compute time (one worker's view)
+            out[name]["compute_fps"] = float(sum(f for f, _ in timed) / sum(f / v for f, v in timed))
     return out
 
 

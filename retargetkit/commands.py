@@ -216,7 +216,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         ee = " ".join(f"{k}={v:.1f}" for k, v in s["ee_error_cm"].items())
         print(f"  {name:<8} {s['clips']} clips, {s['frames']} frames  ee error cm (mean) {ee}  limit violations "
               f"{s['joint_limit_violations']}  velocity violations {s['velocity_limit_violations']}  "
-              f"self-collision frames {s['self_collision_frames']}")
+              f"self-collision frames {s['self_collision_frames']}"
+              + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else ""))
     if args.export == "npz":
         for p in export_npz(out, all_rows(out)):
             print(f"  exported {p}")

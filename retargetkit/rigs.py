@@ -241,8 +241,6 @@ def match_rig(skeleton: Skeleton) -> RigMatch:
                 chosen[part] = named[-1] if part != "shoulder" else named[0]
                 rest = rest[:rest.index(chosen[part])]
             elif rest:
-                if part == "shoulder" and len(rest) == 0:
-                    continue
                 chosen[part] = rest[-1]
                 rest = rest[:-1]
                 by_tree.append(prefix + part)
