@@ -12,6 +12,14 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for children that are sent Ctrl-C: a shell that started the tests in the background
+    leaves SIGINT ignored, and Python then installs no KeyboardInterrupt handler."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 HUMAN = SHARED / "data" / "human"
 

@@ -25,6 +25,8 @@ from retargetkit.source import MotionSource
 from retargetkit.teleop import ReplayAsLive, RetargeterFailure, TeleopLoop
 from retargetkit.trajectory import JointTrajectory
 
+from conftest import default_sigint
+
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "examples" / "data" / "demo.bvh"
 # both hands deep in the torso (found by a seeded search over the arm joints; MuJoCo reports contacts)
@@ -193,7 +195,7 @@ def test_cli_exits_non_zero_with_a_clear_message(tmp_path, monkeypatch, capsys):
 def _teleop(config: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "retargetkit.cli", "teleop", str(config), *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=default_sigint)
 
 
 def _mocopi_pipeline(tmp_path: Path, port: int, extra: str = "") -> Path:

@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import default_sigint
+
 ROOT = Path(__file__).resolve().parents[1]
 QUICKSTART = ROOT / "examples" / "quickstart.yaml"
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
@@ -313,7 +315,8 @@ class LiveCompare:
     def __init__(self, *extra: str):
         self.proc = subprocess.Popen([sys.executable, "-m", "retargetkit.cli", "compare", str(QUICKSTART), *short(),
                                       "--no-open", "--port-check", "--duration", "120", "--quiet", *extra],
-                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     preexec_fn=default_sigint)
         self.lines: queue.Queue = queue.Queue()
         self.out: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
