@@ -130,15 +130,10 @@ def _limb_length(a: Skeleton, b: Skeleton) -> tuple[float, float]:
 
 
 def _profile(skeleton: Skeleton):
-    """The registered profile the skeleton names, or None."""
-    if not skeleton.profile:
-        return None
-    try:
-        from .profiles import get_profile
+    """The profile that named the skeleton's roles (installed, from a YAML path or drafted), or None."""
+    from .profiles import profile_of
 
-        return get_profile(skeleton.profile)
-    except (KeyError, ProfileError):
-        return None
+    return profile_of(skeleton)
 
 
 def forearm_twist_joint(skeleton: Skeleton) -> str:

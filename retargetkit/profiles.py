@@ -72,8 +72,26 @@ class HumanProfile:
         missing = sorted({j for j in needed if j not in names})
         if missing:
             raise ProfileError(f"skeleton does not fit profile {self.name!r}: missing joints {', '.join(missing)}")
+        _applied[self.name] = self  # so that later stages find a path or drafted profile by the skeleton's name
         return skeleton.with_roles(self.roles, self.end_effectors, self.spine_chain, self.name, self.units,
                                    self.up, self.forward)
+
+
+#: profiles applied in this process by name (YAML paths and drafted ones are not installed)
+_applied: dict[str, HumanProfile] = {}
+
+
+def profile_of(skeleton: Skeleton) -> HumanProfile | None:
+    """The profile that named ``skeleton``'s roles: installed, or applied in this process from a YAML path or
+    drafted by the rig matcher; None when it has none or it is unknown."""
+    if not skeleton.profile:
+        return None
+    if skeleton.profile in _applied:
+        return _applied[skeleton.profile]
+    try:
+        return get_profile(skeleton.profile)
+    except (KeyError, ProfileError):
+        return None
 
 
 def load_profile(path: str | os.PathLike) -> HumanProfile:
@@ -220,4 +238,4 @@ def profile_motion(motion, profile: str | None = None):
 
 
 __all__ = ["HumanProfile", "load_profile", "detect_profile", "available_profiles", "get_profile", "with_profile",
-           "profile_motion", "resolve_profile", "auto_profile", "is_profile_path", "ConfigError"]
+           "profile_motion", "resolve_profile", "auto_profile", "is_profile_path", "profile_of", "ConfigError"]

@@ -316,3 +316,21 @@ def test_mink_runs_on_an_external_rig(shared_dir, tmp_path):
     assert r.returncode == 0, r.stderr
     metrics = json.loads((tmp_path / "out" / "mink" / "metrics.json").read_text())
     assert metrics["frames"] >= 100 and metrics["joint_limit_violations"] == 0
+
+
+def test_a_profile_from_a_path_reaches_the_adapter(tmp_path, shared_dir):
+    """The skeleton adapter (GAN input) finds a path profile's ``tpose`` and ``forearm_twist`` by the skeleton's name."""
+    from retargetkit.adapter import forearm_twist_joint, tpose_rotations
+    clips = sorted((shared_dir / "data" / "human" / "bandai2").glob("*.bvh"))
+    if not clips:
+        pytest.skip("no bandai2 clips in the shared data")
+    src = Path(__file__).resolve().parents[1] / "plugins" / "retargetkit_humans" / "profiles" / "bandai.yaml"
+    text = src.read_text().replace("name: bandai", "name: my_bandai")
+    assert "forearm_twist" not in text
+    (tmp_path / "my_bandai.yaml").write_text(text + "forearm_twist: hand\n")
+    motion = profile_motion(read_bvh(clips[0]), str(tmp_path / "my_bandai.yaml"))
+    sk = motion.skeleton
+    assert sk.profile == "my_bandai"
+    installed = profile_motion(read_bvh(clips[0]), "bandai").skeleton
+    assert np.allclose(tpose_rotations(sk), tpose_rotations(installed)) and not np.allclose(tpose_rotations(sk)[:, 0], 1)
+    assert forearm_twist_joint(sk) == "hand" and forearm_twist_joint(installed) == "forearm"
