@@ -207,9 +207,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     bar.update(result.skipped)
     bar.close()
     done_frames = sum(r["frames"] for r in result.done)
+    workers = "Ray actor" if ray is not False else "worker process"
+    if args.workers > 1:
+        workers += "es" if workers.endswith("s") else "s"
     print(f"batch: {len(result.done)} clips retargeted ({done_frames} frames) in {result.seconds:.1f} s"
           f" = {len(result.done) / max(result.seconds, 1e-9):.2f} clips/s, {done_frames / max(result.seconds, 1e-9):.0f}"
-          f" frames/s on {args.workers} {'Ray actor' if ray is not False else 'worker process'}{'s' if args.workers > 1 else ''}; "
+          f" frames/s on {args.workers} {workers}; "
           f"{result.skipped} already done; {len(result.failed)} failed")
     table = summary_table(all_rows(out))
     for name, s in table.items():
