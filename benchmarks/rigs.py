@@ -52,7 +52,7 @@ def main() -> int:
     from retargetkit.context import BuildContext
     from retargetkit.errors import RetargetkitError
     from retargetkit.profiles import profile_motion
-    from retargetkit.rigs import detect_axes_and_units, match_rig
+    from retargetkit.rigs import detect_axes_and_units, match_rig, sample_positions
     from retargetkit.robot import get_robot
     from retargetkit.splits import spread
 
@@ -76,7 +76,7 @@ def main() -> int:
             continue
         motion = profile_motion(raw)
         sk = motion.skeleton
-        axes = detect_axes_and_units(raw.skeleton, m.roles, raw.positions()[::max(1, raw.n_frames // 100)])
+        axes = detect_axes_and_units(raw.skeleton, m.roles, sample_positions(raw))
         r = evaluate(robot, motion, mink)
         rows.append({"file": rel, "profile": sk.profile, "confidence": m.confidence, "units": sk.units, "up": sk.up,
                      "forward": sk.forward, "height_m": axes.height_m, **r})

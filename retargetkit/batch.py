@@ -117,7 +117,9 @@ class ClipRunner:
             for r in self.spec.retargeters:
                 ctx.key = r.key
                 built[r.name] = registry.build("retargeter", r.type, r.config, ctx)
-            self._retargeters = {key: built} if len(self._retargeters) > 16 else {**self._retargeters, key: built}
+            if len(self._retargeters) >= 16:  # many performers: keep the memory bounded
+                self._retargeters.clear()
+            self._retargeters[key] = built
         return self._retargeters[key]
 
     def run(self, clip: str) -> dict:

@@ -92,7 +92,7 @@ def _describe_bvh(path: str, profile: str | None) -> dict:
     from .bvh import read_bvh
     from .errors import ProfileError
     from .profiles import AUTO_PREFIX, detect_profile, is_profile_path, profile_motion
-    from .rigs import detect_axes_and_units, match_rig
+    from .rigs import detect_axes_and_units, match_rig, sample_positions
     from .skeleton import UNIT_SCALE
 
     motion = read_bvh(path)
@@ -120,8 +120,7 @@ def _describe_bvh(path: str, profile: str | None) -> dict:
         units, up, forward = ps.units, ps.up or "Y", ps.forward or "Z"
     else:
         roles = dict(match.roles)
-    step = max(1, motion.n_frames // 100)
-    axes = detect_axes_and_units(sk, roles, motion.positions()[::step] if motion.n_frames else None)
+    axes = detect_axes_and_units(sk, roles, sample_positions(motion))
     if profiled is None:
         units, up, forward = axes.units, axes.up, axes.forward
     out["units"], out["up"], out["forward"] = units, up, forward

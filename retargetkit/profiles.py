@@ -229,11 +229,13 @@ def with_profile(skeleton: Skeleton, profile: str | None = None) -> Skeleton:
 def profile_motion(motion, profile: str | None = None):
     """``motion`` with the roles, units and axes of its profile (see :func:`resolve_profile`); a detected
     rig's up axis comes from the animation itself."""
-    positions = None
-    auto = profile is None or profile == "auto" or profile.startswith(AUTO_PREFIX)
-    if auto and motion.n_frames and detect_profile(motion.skeleton) is None:
-        positions = motion.positions()[::max(1, motion.n_frames // 100)]
-    prof = resolve_profile(motion.skeleton, profile, positions)
+    if profile == "auto" or (profile or "").startswith(AUTO_PREFIX):
+        profile = None
+    prof = detect_profile(motion.skeleton) if profile is None else resolve_profile(motion.skeleton, profile)
+    if prof is None:
+        from .rigs import sample_positions
+
+        prof = auto_profile(motion.skeleton, sample_positions(motion))
     return motion.with_skeleton(prof.apply(motion.skeleton))
 
 

@@ -116,6 +116,12 @@ def split_name(name: str) -> tuple[str | None, str]:
     return side, part
 
 
+def sample_positions(motion, n: int = 100) -> np.ndarray | None:
+    """About ``n`` frames' world positions ``(T, J, 3)`` spread over ``motion`` (None when it has no frames),
+    enough for :func:`detect_axes_and_units`."""
+    return motion.positions()[::max(1, motion.n_frames // n)] if motion.n_frames else None
+
+
 def rest_positions(skeleton: Skeleton) -> np.ndarray:
     """``(J, 3)`` joint positions of the rest pose (offsets summed down the tree), in the file's units."""
     pos = np.zeros((skeleton.n_joints, 3))
@@ -404,8 +410,7 @@ def draft_profile_yaml(motion, name: str, source: str = "") -> tuple[str, str]:
 
     sk = motion.skeleton
     m = match_rig(sk)
-    step = max(1, motion.n_frames // 100)
-    a = detect_axes_and_units(sk, m.roles, motion.positions()[::step] if motion.n_frames else None)
+    a = detect_axes_and_units(sk, m.roles, sample_positions(motion))
 
     def flow(items) -> str:
         return yaml.safe_dump(list(items), default_flow_style=True, width=100000).strip()
@@ -438,5 +443,5 @@ def draft_profile_yaml(motion, name: str, source: str = "") -> tuple[str, str]:
     return "\n".join(lines) + "\n", summary
 
 
-__all__ = ["draft_profile_yaml", "RigMatch", "match_rig", "split_name", "rest_positions", "detect_axes_and_units", "AxesAndUnits",
+__all__ = ["draft_profile_yaml", "sample_positions", "RigMatch", "match_rig", "split_name", "rest_positions", "detect_axes_and_units", "AxesAndUnits",
            "units_for_height", "REQUIRED"]
