@@ -5,7 +5,9 @@ Errors name the file and the dotted key path (``retargeters[1].weights.head``).
 
 from __future__ import annotations
 
+import copy
 import os
+import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -14,8 +16,25 @@ import yaml
 from .errors import ConfigError
 
 
+class SafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that also reads YAML 1.2 floats without a dot (``5e-5``, ``1E3``) as
+    numbers; PyYAML's YAML 1.1 rules make them strings, a classic trap for learning rates."""
+
+
+SafeLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text with :class:`SafeLoader` (safe: plain data only)."""
+    return yaml.load(text, Loader=SafeLoader)  # noqa: S506 -- SafeLoader subclass
+
+
 def load_yaml(path: str | os.PathLike, error_cls: type[ConfigError] = ConfigError) -> Any:
-    """``yaml.safe_load`` a file; any problem is a one-line ``error_cls``."""
+    """Safely load a YAML file (:func:`parse_yaml`); any problem is a one-line ``error_cls``."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -26,7 +45,7 @@ def load_yaml(path: str | os.PathLike, error_cls: type[ConfigError] = ConfigErro
     except (OSError, UnicodeDecodeError) as e:
         raise error_cls(f"cannot read: {e}", str(p)) from None
     try:
-        return yaml.safe_load(text)
+        return parse_yaml(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"{p}:{mark.line + 1}" if mark is not None else str(p)
@@ -101,6 +120,16 @@ class Checker:
             raise self.error(f"expected a number in [{minimum}, {maximum}], got {v!r}", join_key(self.key, key))
         return float(v)
 
+    def integer(self, key: str, default: Any = ..., minimum: int | None = None) -> int:
+        if self._absent_or_null(key, default):
+            return default
+        v = self.get(key)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.error(f"expected an integer, got {v!r}", join_key(self.key, key))
+        if minimum is not None and v < minimum:
+            raise self.error(f"expected an integer >= {minimum}, got {v!r}", join_key(self.key, key))
+        return v
+
     def vector(self, key: str, n: int, default: Any = ...) -> list[float]:
         if self._absent_or_null(key, default):
             return default
@@ -116,3 +145,56 @@ class Checker:
         if v not in choices:
             raise self.error(f"expected one of {', '.join(map(str, choices))}, got {v!r}", join_key(self.key, key))
         return v
+
+
+def _parse_key(key: str) -> list[str | int]:
+    parts: list[str | int] = []
+    for piece in key.replace("[", ".").replace("]", "").split("."):
+        if piece == "":
+            continue
+        parts.append(int(piece) if piece.isdigit() else piece)
+    return parts
+
+
+def apply_overrides(data: Any, overrides: Sequence[str]) -> Any:
+    """Apply ``dotted.key=value`` overrides (value parsed as YAML) to a copy of ``data``."""
+    data = copy.deepcopy(data) if data is not None else {}
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected dotted.key=value")
+        key, raw = item.split("=", 1)
+        try:
+            value = parse_yaml(raw)
+        except yaml.YAMLError:
+            value = raw
+        parts = _parse_key(key)
+        if not parts:
+            raise ConfigError(f"--set {item!r}: empty key")
+        node = data
+        for i, part in enumerate(parts[:-1]):
+            nxt = parts[i + 1]
+            if isinstance(part, int):
+                if not isinstance(node, list) or part >= len(node):
+                    raise ConfigError(f"--set {item!r}: no list item {part} at {'.'.join(map(str, parts[:i])) or 'top'}")
+                node = node[part]
+            else:
+                if not isinstance(node, dict):
+                    raise ConfigError(f"--set {item!r}: {'.'.join(map(str, parts[:i]))} is not a mapping")
+                if part not in node or node[part] is None:
+                    node[part] = [] if isinstance(nxt, int) else {}
+                node = node[part]
+        last = parts[-1]
+        if isinstance(last, int):
+            if not isinstance(node, list):
+                raise ConfigError(f"--set {item!r}: not a list")
+            if last < len(node):
+                node[last] = value
+            elif last == len(node):
+                node.append(value)
+            else:
+                raise ConfigError(f"--set {item!r}: list index {last} out of range")
+        else:
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: not a mapping")
+            node[last] = value
+    return data

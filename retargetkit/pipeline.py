@@ -14,17 +14,15 @@ configs validated) before any work starts, so a bad pipeline fails fast.
 
 from __future__ import annotations
 
-import copy
 import inspect
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-import yaml
 
 from . import registry
-from .config import Checker, load_yaml
+from .config import Checker, apply_overrides, load_yaml
 from .context import BuildContext
 from .errors import ConfigError, PluginConflictError, RetargetkitError, UnknownNameError
 from .metrics import evaluate
@@ -37,59 +35,6 @@ from .source import MotionSource
 from .targets import TargetBuilder
 
 TOP_KEYS = ("source", "robot", "retargeters", "sinks", "safety", "teleop", "name", "description")
-
-
-def _parse_key(key: str) -> list[str | int]:
-    parts: list[str | int] = []
-    for piece in key.replace("[", ".").replace("]", "").split("."):
-        if piece == "":
-            continue
-        parts.append(int(piece) if piece.isdigit() else piece)
-    return parts
-
-
-def apply_overrides(data: Any, overrides: Sequence[str]) -> Any:
-    """Apply ``dotted.key=value`` overrides (value parsed as YAML) to a copy of ``data``."""
-    data = copy.deepcopy(data) if data is not None else {}
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"--set {item!r}: expected dotted.key=value")
-        key, raw = item.split("=", 1)
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            value = raw
-        parts = _parse_key(key)
-        if not parts:
-            raise ConfigError(f"--set {item!r}: empty key")
-        node = data
-        for i, part in enumerate(parts[:-1]):
-            nxt = parts[i + 1]
-            if isinstance(part, int):
-                if not isinstance(node, list) or part >= len(node):
-                    raise ConfigError(f"--set {item!r}: no list item {part} at {'.'.join(map(str, parts[:i])) or 'top'}")
-                node = node[part]
-            else:
-                if not isinstance(node, dict):
-                    raise ConfigError(f"--set {item!r}: {'.'.join(map(str, parts[:i]))} is not a mapping")
-                if part not in node or node[part] is None:
-                    node[part] = [] if isinstance(nxt, int) else {}
-                node = node[part]
-        last = parts[-1]
-        if isinstance(last, int):
-            if not isinstance(node, list):
-                raise ConfigError(f"--set {item!r}: not a list")
-            if last < len(node):
-                node[last] = value
-            elif last == len(node):
-                node.append(value)
-            else:
-                raise ConfigError(f"--set {item!r}: list index {last} out of range")
-        else:
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {item!r}: not a mapping")
-            node[last] = value
-    return data
 
 
 @dataclass

@@ -482,7 +482,13 @@ def test_learning_rate_schedule(trained):
 @pytest.mark.parametrize("item, message", [("train.ema=abc", "train.ema: expected a number"),
                                            ("train.ema=1.5", "train.ema: expected a number in"),
                                            ("train.lr_decay_start=fast", "train.lr_decay_start: expected a number"),
-                                           ("train.lr_final=-1", "train.lr_final: expected a number in")])
+                                           ("train.lr_final=-1", "train.lr_final: expected a number in"),
+                                           ("train.lr=abc", "train.lr: expected a number"),
+                                           ("train.steps=1.5", "train.steps: expected an integer"),
+                                           ("train.batch=0", "train.batch: expected an integer >= 1"),
+                                           ("train.betas=[0.9]", "train.betas: expected a list of 2"),
+                                           ("train.betas=[0.9, 1.0]", "train.betas: expected two numbers in"),
+                                           ("train.reverse_p=2", "train.reverse_p: expected a number in")])
 def test_training_schedule_keys_checked(item, message):
     from retargetkit.errors import ConfigError
     from retargetkit_gan.train import load_config
@@ -490,3 +496,4 @@ def test_training_schedule_keys_checked(item, message):
     cfg = Path(__file__).parents[1] / "examples" / "gan" / "train.yaml"
     with pytest.raises(ConfigError, match=message):
         load_config(cfg, [item])
+    assert load_config(cfg, ["train.lr=5e-5"])["train"]["lr"] == 5e-5  # a YAML 1.2 float, not a string

@@ -40,6 +40,18 @@ def test_overrides_dotted_and_indexed():
         apply_overrides(data, ["nonsense"])
 
 
+def test_yaml_floats_without_a_dot_are_numbers(tmp_path):
+    """PyYAML's YAML 1.1 rules read ``5e-5`` as a string; ours read it as YAML 1.2 does."""
+    from retargetkit.config import load_yaml, parse_yaml
+
+    assert parse_yaml("lr: 5e-5\nb: 1E3\nc: -2e+2\nd: 1.5e-3\ne: '5e-5'\nf: 1e\n") == {
+        "lr": 5e-5, "b": 1000.0, "c": -200.0, "d": 1.5e-3, "e": "5e-5", "f": "1e"}
+    assert apply_overrides({}, ["train.lr=5e-5"]) == {"train": {"lr": 5e-5}}
+    p = tmp_path / "c.yaml"
+    p.write_text("lr: 2e-4\n")
+    assert load_yaml(p) == {"lr": 2e-4}
+
+
 def test_schema_errors_name_key_and_choices(tmp_path):
     p = write_pipeline(tmp_path, "source: {type: bvh, path: x.bvh}\nrobot: torobo\nretargeters: [{type: minc}]\n")
     with pytest.raises(ConfigError) as e:

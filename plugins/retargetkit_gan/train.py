@@ -41,7 +41,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
-from retargetkit.config import Checker, load_yaml
+from retargetkit.config import Checker, apply_overrides, load_yaml
 from retargetkit.errors import CheckpointError, ConfigError
 
 from . import checkpoint as ckpt
@@ -82,27 +82,12 @@ def _merge(base: dict, over: Mapping) -> dict:
     return out
 
 
-def _apply_override(cfg: dict, item: str) -> None:
-    import yaml
-
-    if "=" not in item:
-        raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
-    key, value = item.split("=", 1)
-    parts = key.split(".")
-    d = cfg
-    for p in parts[:-1]:
-        d = d.setdefault(p, {})
-    d[parts[-1]] = yaml.safe_load(value)
-
-
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     data = load_yaml(path) or {}
     c = Checker(data, str(path))
     c.mapping()
     c.only(tuple(DEFAULTS))
-    cfg = _merge(DEFAULTS, data)
-    for item in overrides:
-        _apply_override(cfg, item)
+    cfg = apply_overrides(_merge(DEFAULTS, data), overrides)
     for section in ("human", "train", "validate", "checkpoint", "log"):
         if not isinstance(cfg[section], Mapping):
             raise ConfigError(f"expected a mapping, got {type(cfg[section]).__name__}", str(path), section)
@@ -134,6 +119,16 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
         ec.get("path", types=str)
         ec.get("profile", None, types=str)
     tc = Checker(cfg["train"], str(path), "train")
+    for key, low in (("steps", 1), ("batch", 1), ("seed", 0), ("history", 0)):
+        tc.integer(key, minimum=low)
+    tc.integer("threads", None, minimum=0)
+    tc.number("lr", minimum=1e-12)
+    betas = tc.vector("betas", 2)
+    if not all(0.0 <= b < 1.0 for b in betas):
+        raise tc.error(f"expected two numbers in [0, 1), got {betas!r}", "train.betas")
+    tc.number("reverse_p", minimum=0.0, maximum=1.0)
+    tc.number("max_minutes", None, minimum=0.0)
+    tc.get("device", types=str)
     tc.number("ema", 0.0, minimum=0.0, maximum=0.999999)
     tc.number("lr_decay_start", None, minimum=0.0, maximum=1.0)
     tc.number("lr_final", 0.1, minimum=0.0, maximum=1.0)
