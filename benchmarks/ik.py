@@ -12,12 +12,17 @@ next to the repository (the benchmark prints a skip message and exits 0
 when that folder is absent). The robot is the installed ``torobo`` bundle.
 
 * per-frame: ``JointTrajectory.compute_s`` of :meth:`retarget` (the IK
-  iterations of one frame, plus its share of the batched target building);
+  iterations of one frame, plus its share of the batched target building and,
+  with ``offline_velocity: nearest``, of the velocity-feasible post-pass);
   the first frame after ``reset`` (converged from home, up to
   ``first_frame_iterations``) is reported on its own as ``first_ms``;
 * cpu: the same per-frame figures in thread CPU time (``time.thread_time``),
   which time slices lost to other processes on a busy machine do not inflate;
-* offline fps: frames / wall time of the whole ``retarget`` call.
+* offline fps: frames / wall time of the whole ``retarget`` call;
+* live: wall time of each :meth:`step` call after ``reset`` (the teleop path:
+  targets from one frame, causal velocity limit), p50 / p99;
+* ee error: each end effector against the retargeter's own targets (hands
+  relative to the robot's shoulders), mean cm.
 """
 
 from __future__ import annotations
@@ -78,7 +83,9 @@ def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
     from retargetkit import registry
     from retargetkit.context import BuildContext
 
-    steady, steady_cpu, first, walls, frames, per_clip = [], [], [], 0.0, 0, []
+    from retargetkit.metrics import end_effector_errors_cm
+
+    steady, steady_cpu, first, walls, frames, per_clip, live = [], [], [], 0.0, 0, [], []
     for rel, motion in motions:
         ctx = BuildContext(robot=robot, human=motion.skeleton, fps=motion.fps, key=name)
         rt = registry.build("retargeter", name, {"type": name, **config}, ctx)
@@ -98,10 +105,12 @@ def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
         first.append(c[0])
         walls += wall
         frames += motion.n_frames
-        targets = rt.builder.build(motion)
-        pos = robot.kinematics.trajectory(traj.q, [robot.end_effectors[r] for r in EE])
-        err = {r: float(np.linalg.norm(pos[:, k] - targets.position(robot.end_effectors[r]), axis=-1).mean() * 100)
-               for k, r in enumerate(EE)}
+        err = {r: v["mean"] for r, v in end_effector_errors_cm(robot, traj, rt.targets(motion), EE).items()}
+        rt.reset()
+        for t in range(motion.n_frames):
+            t1 = time.perf_counter()
+            rt.step(motion.slice(t, t + 1))
+            live.append(time.perf_counter() - t1)
         vel = np.abs(np.diff(traj.q, axis=0)) * motion.fps / robot.velocity_limits
         per_clip.append({
             "clip": rel, "frames": motion.n_frames, "fps": motion.fps,
@@ -118,7 +127,8 @@ def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
         "frame_ms_p50": float(np.percentile(s, 50) * 1e3), "frame_ms_p99": float(np.percentile(s, 99) * 1e3),
         "cpu_ms_p50": float(np.percentile(sc, 50) * 1e3), "cpu_ms_p99": float(np.percentile(sc, 99) * 1e3),
         "frame_ms_max": float(s.max() * 1e3), "first_ms_max": float(max(first) * 1e3),
-        "offline_fps": frames / walls, "clips": per_clip,
+        "offline_fps": frames / walls, "live_ms_p50": float(np.percentile(live, 50) * 1e3),
+        "live_ms_p99": float(np.percentile(live, 99) * 1e3), "clips": per_clip,
     }
 
 
@@ -170,11 +180,11 @@ def main(argv=None) -> int:
     print(f"IK retargeters on {robot.name} ({robot.n_joints} joints), 1 thread, {meta['cpu']}, "
           f"load average {meta['load_average'][0]:.2f}")
     print(f"{'retargeter':10s} {'frames':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} {'cpu p50':>8s} {'cpu p99':>8s} "
-          f"{'first ms':>9s} {'offline fps':>12s}")
+          f"{'first ms':>9s} {'offline fps':>12s} {'live p50':>9s} {'live p99':>9s}")
     for r in results:
         print(f"{r['retargeter']:10s} {r['frames']:7d} {r['frame_ms_p50']:8.2f} {r['frame_ms_p99']:8.2f} "
               f"{r['frame_ms_max']:8.2f} {r['cpu_ms_p50']:8.2f} {r['cpu_ms_p99']:8.2f} {r['first_ms_max']:9.1f} "
-              f"{r['offline_fps']:12.0f}")
+              f"{r['offline_fps']:12.0f} {r['live_ms_p50']:9.2f} {r['live_ms_p99']:9.2f}")
     print()
     print(f"{'retargeter':10s} {'clip':44s} {'frames':>6s} {'p50':>6s} {'p99':>6s} {'fps':>6s}  ee error cm (head/L/R)  vmax ratio")
     for r in results:

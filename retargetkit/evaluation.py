@@ -11,6 +11,8 @@ An evaluation file names a robot, a set of human BVH clips and retargeters::
       # subsets: [test, unseen]       # or several lists, each summarised on its own (side by side)
       clips: 20                       # that many, spread evenly over the sorted names
       # names: [a.bvh, b.bvh]         # or an explicit list (instead of split)
+      # heading: per_frame            # the yaw removed from the human reference (default per_frame;
+                                      # low_pass keeps a hip twist in it, see TargetBuilder)
     retargeters: [{type: gan, checkpoint: runs/gan/torobo_bandai2/best.safetensors}, {type: mink}, {type: placo}]
 
 ``dir`` may be a list of folders, searched in order for each clip (e.g. both
@@ -67,10 +69,11 @@ from .errors import ConfigError, RetargetkitError
 from .limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 from .motion import Motion
 from .pipeline import StageSpec, _stage, apply_overrides
+from .retargeter import Retargeter
 from .splits import clip_content, find_clip, spread
 
 TOP_KEYS = ("robot", "human", "retargeters", "name", "description")
-HUMAN_KEYS = ("dir", "profile", "split", "subset", "subsets", "clips", "names")
+HUMAN_KEYS = ("dir", "profile", "split", "subset", "subsets", "clips", "names", "heading")
 
 
 @runtime_checkable
@@ -99,6 +102,8 @@ class EvalSpec:
     subsets: dict[str, list[str]] = field(default_factory=dict)
     #: every folder searched for a clip (``human_dir`` first)
     human_dirs: list[Path] = field(default_factory=list)
+    #: the heading removed from the human reference (``human.heading``, see TargetBuilder)
+    heading: str = "per_frame"
 
     def clip_path(self, name: str) -> Path:
         return find_clip(name, self.human_dirs or [self.human_dir]) or self.human_dir / name
@@ -192,6 +197,9 @@ def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None 
         for x in hdirs:
             if not x.is_dir():
                 raise hc.error(f"human clip folder {x} not found", "human.dir")
+    from .targets import HEADINGS
+
+    heading = hc.choice("heading", HEADINGS, "per_frame")
     profile = hc.get("profile", None, types=str)
     if profile is not None:
         from .profiles import is_profile_path
@@ -221,7 +229,8 @@ def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None 
             raise ConfigError(f"two retargeters named {s.name!r}; give one a 'name:'", p, f"{s.key}.name")
         seen.add(s.name)
     name = c.get("name", Path(p).stem if p else "eval", types=str)
-    return EvalSpec(Path(p) if p else None, robot, hdirs[0], profile, clips, stages, name, dict(data), subsets, hdirs)
+    return EvalSpec(Path(p) if p else None, robot, hdirs[0], profile, clips, stages, name, dict(data), subsets, hdirs,
+                    heading)
 
 
 def load_eval(path: str | Path, overrides: Sequence[str] = (), human_dir: str | None = None,
@@ -243,19 +252,23 @@ def cycle_error(retargeter: Any, motion: Motion, trajectory: Any = None) -> floa
 
 def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np.ndarray) -> dict[str, Any]:
     """Every metric of one retargeter on one clip (see the module docstring)."""
-    from .metrics import end_effector_errors_cm, jerk, limit_violations, self_collisions
+    from .metrics import (end_effector_errors_cm, hand_orientation_errors_deg, jerk, limit_violations, self_collisions,
+                          velocity_feasible_share)
 
     t0 = time.perf_counter()
     traj = retargeter.retarget(motion)
     wall = time.perf_counter() - t0
     r_pos = robot_positions_m(robot, traj)
     ee = limb_relative_errors_cm(human_pos, human_limbs(motion.skeleton), r_pos, robot_limbs(robot))
-    tgt = end_effector_errors_cm(robot, traj, targets, EE_ROLES)
+    own = retargeter.targets(motion) if isinstance(retargeter, Retargeter) else None
+    tgt = end_effector_errors_cm(robot, traj, own if own is not None else targets, EE_ROLES)
     lim = limit_violations(robot, traj)
     row: dict[str, Any] = {
         "frames": traj.n_frames,
         "ee_error_cm": ee,
         "ee_target_error_cm": {k: v["rms"] for k, v in tgt.items()},
+        "hand_orientation_error_deg": {k: v["mean"] for k, v in hand_orientation_errors_deg(robot, traj, targets).items()},
+        "velocity_feasible_share": velocity_feasible_share(robot, traj),
         "cycle_error_mm": cycle_error(retargeter, motion, traj),
         "joint_limit_violations": lim["joint_limit_violations"],
         "velocity_limit_violations": lim["velocity_limit_violations"],
@@ -274,9 +287,12 @@ def summarise(rows: list[dict[str, Any]], n_joints: int) -> dict[str, Any]:
     """One retargeter's summary over its clip rows."""
     frames = np.array([r["frames"] for r in rows], float)
     out: dict[str, Any] = {"clips": len(rows), "frames": int(frames.sum())}
-    for key in ("ee_error_cm", "ee_target_error_cm"):
-        roles = rows[0][key] if rows else {}
-        out[key] = {k: float(np.mean([r[key][k] for r in rows])) for k in roles}
+    for key in ("ee_error_cm", "ee_target_error_cm", "hand_orientation_error_deg"):
+        roles = rows[0].get(key, {}) if rows else {}
+        out[key] = {k: float(np.mean([r[key][k] for r in rows if k in r.get(key, {})])) for k in roles}
+    if rows and all("velocity_feasible_share" in r for r in rows):
+        out["velocity_feasible_share"] = float(np.sum([r["velocity_feasible_share"] * r["frames"] for r in rows])
+                                               / max(frames.sum(), 1))
     cyc = [r["cycle_error_mm"] for r in rows]
     out["cycle_error_mm"] = (float(np.sum(np.array(cyc) * frames) / frames.sum())
                              if rows and all(v is not None for v in cyc) else None)
@@ -319,7 +335,7 @@ def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None
             for s in spec.retargeters:
                 ctx.key = s.key
                 built[s.name] = registry.build("retargeter", s.type, s.config, ctx)
-            builder = TargetBuilder(robot, skeleton)
+            builder = TargetBuilder(robot, skeleton, heading=spec.heading)
         targets = builder.build(motion)
         human_pos = builder.human_world(motion)
         for s in spec.retargeters:
@@ -389,22 +405,28 @@ def format_table(result: Mapping[str, Any]) -> str:
     for title, _, sums in blocks:
         frames = next(iter(sums.values()))["frames"] if sums else 0
         lines += [f"{title} ({frames} frames) from {', '.join(h.get('dirs') or [h['dir']])} onto {result['robot']}",
-                  f"{'':<12} {'ee error vs human (cm)':^22}  {'ee vs IK targets (cm)':^22}  {'cycle':>6}  {'limit':>6}"
-                  f"  {'vel.':>6}  {'self-':>6}  {'jerk':>8}  {'ms per':>6}",
+                  f"{'':<12} {'ee error vs human (cm)':^22}  {'ee vs IK targets (cm)':^22}  {'hand deg':^11}"
+                  f"  {'cycle':>6}  {'limit':>6}  {'vel.':>6}  {'vel.':>5}  {'self-':>6}  {'jerk':>8}  {'ms per':>6}",
                   f"{'retargeter':<12} {'head':>6} {'L hand':>7} {'R hand':>7}  {'head':>6} {'L hand':>7} {'R hand':>7}"
-                  f"  {'mm':>6}  {'viol.':>6}  {'viol.':>6}  {'coll.':>6}  {'rad/s^3':>8}  {'frame':>6}"]
+                  f"  {'L':>5} {'R':>5}  {'mm':>6}  {'viol.':>6}  {'viol.':>6}  {'feas.':>5}  {'coll.':>6}"
+                  f"  {'rad/s^3':>8}  {'frame':>6}"]
         for name, s in sums.items():
-            ee, tg = s["ee_error_cm"], s["ee_target_error_cm"]
+            ee, tg, ori = s["ee_error_cm"], s["ee_target_error_cm"], s.get("hand_orientation_error_deg", {})
+            feas = s.get("velocity_feasible_share")
             lines.append(
                 f"{name:<12} {_f(ee.get('head')):>6} {_f(ee.get('left_hand')):>7} {_f(ee.get('right_hand')):>7}"
                 f"  {_f(tg.get('head')):>6} {_f(tg.get('left_hand')):>7} {_f(tg.get('right_hand')):>7}"
+                f"  {_f(ori.get('left_hand'), '{:.0f}'):>5} {_f(ori.get('right_hand'), '{:.0f}'):>5}"
                 f"  {_f(s['cycle_error_mm']):>6}  {s['joint_limit_violations']:>6}  {s['velocity_limit_violations']:>6}"
+                f"  {_f(None if feas is None else 100 * feas, '{:.0f}%'):>5}"
                 f"  {s['self_collision_frames']:>6}  {s['jerk_rms']:>8.0f}"
                 f"  {s['ms_per_frame']:>6.2f}")
         lines.append("")
     lines.append("ee error: limb-relative (each end effector from its limb base, limb-length scaled, one rotation);"
-                 " ee vs IK targets: head/palm frames vs the scaled-human targets; cycle: human -> robot -> human"
-                 " (retargeters that can reconstruct); violations in joint-frames; self-coll. in frames")
+                 " ee vs IK targets: head/palm frames vs each retargeter's own targets (else the scaled-human ones);"
+                 " hand deg: hand orientation vs the human hand's (mean); cycle: human -> robot -> human"
+                 " (retargeters that can reconstruct); violations in joint-frames; vel. feas.: frames with no joint"
+                 " at its velocity limit; self-coll. in frames")
     return "\n".join(lines)
 
 

@@ -21,18 +21,59 @@ EE_ROLES = ("head", "left_hand", "right_hand")
 
 def end_effector_errors_cm(robot: RobotBundle, traj: JointTrajectory, targets: Targets,
                            roles: tuple[str, ...] = EE_ROLES) -> dict[str, dict[str, float]]:
-    """Per role: mean / rms / p95 / max distance (cm) between robot frame and target."""
+    """Per role: mean / rms / p95 / max distance (cm) between robot frame and target; a frame with an
+    arm base in ``targets`` (shoulder-relative arm tasks) is compared relative to the robot's own base."""
     kin = robot.kinematics
     frames = [robot.end_effectors[r] for r in roles if r in robot.end_effectors and robot.end_effectors[r] in targets.frames]
     roles = tuple(r for r in roles if r in robot.end_effectors and robot.end_effectors[r] in targets.frames)
+    bases = sorted({targets.arm_bases[f] for f in frames if f in targets.arm_bases})
     q = robot.trajectory_q(traj)
-    pos = kin.trajectory(q, frames)
+    pos = kin.trajectory(q, frames + bases)
     out: dict[str, dict[str, float]] = {}
     for k, role in enumerate(roles):
-        d = np.linalg.norm(pos[:, k] - targets.position(frames[k]), axis=-1) * 100.0
+        base = targets.arm_bases.get(frames[k])
+        got = pos[:, k] if base is None else pos[:, k] - pos[:, len(frames) + bases.index(base)]
+        d = np.linalg.norm(got - targets.relative(frames[k]), axis=-1) * 100.0
         out[role] = {"mean": float(d.mean()), "rms": float(np.sqrt((d ** 2).mean())),
                      "p95": float(np.percentile(d, 95)), "max": float(d.max())}
     return out
+
+
+def hand_orientation_errors_deg(robot: RobotBundle, traj: JointTrajectory, targets: Targets,
+                                roles: tuple[str, ...] = ("left_hand", "right_hand")) -> dict[str, dict[str, float]]:
+    """Per hand role with an orientation target: mean / rms / p95 / max angle (degrees) between
+    the robot hand body's rotation and the target (the human hand's, from its T-pose)."""
+    frames = {r: robot.end_effectors.get(r) for r in roles}
+    frames = {r: f for r, f in frames.items() if f in targets.hand_rotations}
+    if not frames:
+        return {}
+    kin = robot.kinematics
+    q = robot.trajectory_q(traj)
+    bodies = {r: kin.body_id(robot.frames[f].body) for r, f in frames.items()}
+    got = {r: np.empty((len(q), 3, 3)) for r in frames}
+    for t in range(len(q)):
+        kin.set_q(q[t])
+        for r, b in bodies.items():
+            got[r][t] = kin.data.xmat[b].reshape(3, 3)
+    out: dict[str, dict[str, float]] = {}
+    for r, f in frames.items():
+        rel = np.einsum("tji,tjk->tik", got[r], targets.hand_rotations[f])
+        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        d = np.degrees(np.arccos(cos))
+        out[r] = {"mean": float(d.mean()), "rms": float(np.sqrt((d ** 2).mean())),
+                  "p95": float(np.percentile(d, 95)), "max": float(d.max())}
+    return out
+
+
+def velocity_feasible_share(robot: RobotBundle, traj: JointTrajectory, at: float = 0.99) -> float:
+    """Share of frame steps in which no joint moves at ``at`` x its velocity limit or faster:
+    where it is below 1 the robot could not follow the human at its limits."""
+    if traj.n_frames < 2:
+        return 1.0
+    q = robot.trajectory_q(traj)
+    dt = np.maximum(np.diff(traj.times), 1e-9)[:, None]
+    saturated = (np.abs(np.diff(q, axis=0)) / dt >= at * robot.velocity_limits).any(axis=1)
+    return float(1.0 - saturated.mean())
 
 
 def limit_violations(robot: RobotBundle, traj: JointTrajectory, tol: float = 1e-6) -> dict[str, Any]:
@@ -101,9 +142,13 @@ def evaluate(robot: RobotBundle, traj: JointTrajectory, targets: Targets | None)
     out: dict[str, Any] = {"frames": traj.n_frames, "fps": traj.fps}
     if targets is not None:
         out["ee_error_cm"] = end_effector_errors_cm(robot, traj, targets)
+        orient = hand_orientation_errors_deg(robot, traj, targets)
+        if orient:
+            out["hand_orientation_error_deg"] = orient
         out["scaling"] = {"method": "per-limb bone-length ratio, root-relative, heading removed",
-                          "scales": targets.scales}
+                          "heading": targets.info.get("heading"), "scales": targets.scales}
     out.update(limit_violations(robot, traj))
+    out["velocity_feasible_share"] = velocity_feasible_share(robot, traj)
     out.update(jerk(traj))
     out.update(self_collisions(robot, traj))
     out.update(compute_speed(traj))

@@ -179,7 +179,7 @@ def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[Retarg
 
     motion = built.source.read()
     human = motion.skeleton
-    targets = TargetBuilder(built.robot, human).build(motion)
+    default_targets = None
     results: list[RetargetResult] = []
     error: BaseException | None = None
     opened: list[RobotSink] = []
@@ -193,6 +193,11 @@ def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[Retarg
             for name, retargeter in built.retargeters.items():
                 bar.set_postfix_str(name)
                 traj = _retarget(retargeter, motion, bar.update)
+                targets = retargeter.targets(motion)  # its own heading and scales, where it has targets
+                if targets is None:
+                    if default_targets is None:
+                        default_targets = TargetBuilder(built.robot, human).build(motion)
+                    targets = default_targets
                 metrics = evaluate(built.robot, traj, targets)
                 result = RetargetResult(name, traj, motion, built.robot, metrics, targets)
                 for sink in built.sinks:

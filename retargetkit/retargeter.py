@@ -56,3 +56,10 @@ class Retargeter(ABC):
             q[t] = self.step(motion.slice(t, t + 1))
             dt[t] = time.perf_counter() - t0
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=dt)
+
+    def targets(self, motion: Motion):
+        """The :class:`retargetkit.targets.Targets` this retargeter follows on ``motion`` (its own
+        heading and scale settings), which its target metrics and ``targets.csv`` are measured
+        against; None (the default) for a retargeter without targets of its own, which is then
+        measured against a default :class:`~retargetkit.targets.TargetBuilder`."""
+        return None

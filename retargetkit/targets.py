@@ -4,11 +4,15 @@ The human motion is turned into robot-world targets (metres, robot axes) by
 chaining per-limb scaled bone vectors from the robot's waist::
 
     chest    = waist    + L_spine * unit(h_chest - h_pelvis)
-    head     = chest    + L_neck  * unit(h_head  - h_chest)
+    head     = chest    + L_neck  * unit(h_head  - h_chest)       (head_target: chain)
+             = waist    + s_head * (h_head - h_pelvis)            (head_target: limb, default)
     shoulder = chest    + R_torso @ (robot shoulder offset from the chest)
     elbow    = shoulder + s_upper    * (h_elbow    - h_shoulder)
     wrist    = elbow    + s_forearm  * (h_wrist    - h_elbow)
-    hand     = wrist    + palm_length * unit(h_wrist - h_elbow)
+    hand     = wrist    + R_hand @ palm           (palm: the robot's wrist-to-palm vector in the
+                                                   hand body at its T-pose; R_hand: the human
+                                                   hand's rotation from its T-pose; without a
+                                                   usable T-pose: palm length * unit(h_wrist - h_elbow))
 
 The trunk takes its directions from the human and its lengths ``L`` from the
 robot (at its T-pose), and the shoulders sit where the robot's own shoulders
@@ -18,9 +22,22 @@ to the shoulders in different mocap skeletons, and copying that offset would
 put every arm target above or below the robot's shoulders. Arm segments are
 scaled by ``s`` = robot segment length over the human one (sum of bone
 lengths along the chain). Every scale can be overridden (for trunk and
-shoulders the override multiplies the robot length). The human's heading
-(pelvis yaw) is removed, because the robot's base does not turn, and the
-human's root translation is dropped (targets are root-relative).
+shoulders the override multiplies the robot length). The human's root
+translation is dropped (targets are root-relative) and its heading (pelvis
+yaw) is removed, because the robot's base does not turn (:class:`HeadingTracker`):
+by default every frame's (``per_frame``, as the limb-relative evaluation and the
+GAN do), or only its slow part (``low_pass``, a causal first-order filter with
+a 1 s time constant: turning round is removed while a hip twist stays in the
+targets for the robot's torso yaw to take).
+
+The arm targets are also given relative to the shoulder targets
+(:attr:`Targets.arm_bases`): an IK that tracks ``elbow - shoulder`` instead of
+the world point puts the hands where the human's are relative to the robot's
+*actual* shoulders, which a robot whose trunk cannot follow the human's
+(Torobo cannot lean sideways) otherwise misses by the trunk's error.
+Hand orientation targets (:attr:`Targets.hand_rotations`) come from the human
+hand bones relative to the profile's T-pose (``tpose``), where that T-pose is
+one (arms sideways, spine up).
 """
 
 from __future__ import annotations
@@ -47,6 +64,9 @@ SEGMENTS: dict[str, tuple[str, str, str, str]] = {
     "right_wrist": ("right_elbow", "right_forearm", "right_hand", "forearm"),
 }
 HANDS = {"left_hand": ("left_wrist", "left_forearm", "left_hand"), "right_hand": ("right_wrist", "right_forearm", "right_hand")}
+#: arm frame -> the shoulder frame its relative target is taken from
+ARM_BASES = {f"{side}_{part}": f"{side}_shoulder" for side in ("left", "right") for part in ("elbow", "wrist", "hand")}
+HEADINGS = ("low_pass", "per_frame", "first_frame", "keep")
 SCALE_KEYS = ("spine", "neck", "shoulder", "upper_arm", "forearm")
 #: Human roles the target builder reads.
 REQUIRED_ROLES = ("pelvis", "chest", "head", "left_upper_arm", "left_forearm", "left_hand",
@@ -69,6 +89,67 @@ def human_to_robot_axes(up: str = "Y", forward: str = "Z") -> np.ndarray:
     return np.stack([f, left, u])
 
 
+class HeadingTracker:
+    """Which yaw to remove from each human frame; stateful, so a stream gives what a clip gives.
+
+    ``per_frame``: the pelvis yaw of every frame; ``first_frame``: that of the first
+    frame since :meth:`reset`; ``keep``: none; ``low_pass``: the pelvis yaw through a
+    causal first-order low-pass filter with time constant ``tau`` seconds (turning
+    round is removed, a hip twist faster than ``tau`` is kept).
+    """
+
+    def __init__(self, mode: str = "per_frame", tau: float = 1.0):
+        if mode not in HEADINGS:
+            raise ConfigError(f"heading must be one of {', '.join(HEADINGS)}, got {mode!r}")
+        if not tau > 0:
+            raise ConfigError(f"heading time constant must be positive, got {tau!r}")
+        self.mode, self.tau = mode, float(tau)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last_raw: float | None = None  # last unwrapped pelvis yaw
+        self._state: float | None = None      # first-frame yaw or filter state
+
+    def __call__(self, yaw: np.ndarray, fps: float) -> np.ndarray:
+        """Yaw to remove ``(T,)`` for the next frames' pelvis yaw ``(T,)`` (radians, any wrap)."""
+        yaw = np.array(yaw, dtype=np.float64)
+        if len(yaw) == 0:
+            return yaw
+        bad = ~np.isfinite(yaw)
+        if bad.any():  # a frame without a heading keeps the last one (a NaN state would stick)
+            yaw[bad] = self._last_raw if self._last_raw is not None else 0.0
+        if self._last_raw is not None:  # continue the unwrapping across calls
+            yaw = np.unwrap(np.concatenate([[self._last_raw], yaw]))[1:]
+        else:
+            yaw = np.unwrap(yaw)
+        first = self._state is None
+        self._last_raw = float(yaw[-1])
+        if self.mode == "per_frame":
+            return yaw
+        if self.mode == "keep":
+            return np.zeros_like(yaw)
+        if first:
+            self._state = float(yaw[0])
+        if self.mode == "first_frame":
+            return np.full_like(yaw, self._state)
+        a = 1.0 - np.exp(-1.0 / (max(fps, 1e-6) * self.tau))
+        out = np.empty_like(yaw)
+        y = self._state
+        for t, v in enumerate(yaw):
+            y += a * (v - y)
+            out[t] = y
+        self._state = float(y)
+        return out
+
+
+def _yaw_matrices(yaw: np.ndarray) -> np.ndarray:
+    """``(T, 3, 3)`` rotations by ``-yaw`` about z (they remove the heading)."""
+    c, s = np.cos(-yaw), np.sin(-yaw)
+    rz = np.zeros((len(yaw), 3, 3))
+    rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
+    return rz
+
+
 @dataclass
 class Targets:
     """Robot-world targets for named robot frames over time.
@@ -78,6 +159,10 @@ class Targets:
         positions: ``(T, K, 3)`` metres.
         torso_rotation: ``(T, 3, 3)`` target world rotation of the ``torso`` frame's body, or None.
         scales: the segment scales used.
+        hand_rotations: hand frame -> ``(T, 3, 3)`` target world rotation of its body (empty
+            when the human profile has no usable T-pose; ``info["hand_rotations"]`` says why).
+        arm_bases: arm frame -> the shoulder frame its relative target is measured from.
+        yaw: ``(T,)`` the heading removed from each frame (radians).
     """
 
     frames: tuple[str, ...]
@@ -86,9 +171,17 @@ class Targets:
     scales: dict[str, float]
     fps: float
     info: dict = field(default_factory=dict)
+    hand_rotations: dict[str, np.ndarray] = field(default_factory=dict)
+    arm_bases: dict[str, str] = field(default_factory=dict)
+    yaw: np.ndarray | None = None
 
     def position(self, frame: str) -> np.ndarray:
         return self.positions[:, self.frames.index(frame)]
+
+    def relative(self, frame: str) -> np.ndarray:
+        """``(T, 3)`` target of ``frame`` relative to its arm base (the world target if it has none)."""
+        base = self.arm_bases.get(frame)
+        return self.position(frame) - (self.position(base) if base is not None else 0.0)
 
     def __len__(self) -> int:
         return self.positions.shape[0]
@@ -126,24 +219,32 @@ class TargetBuilder:
         human: the human skeleton with roles.
         scale: overrides per segment key (``spine``, ``neck``, ``shoulder``,
             ``upper_arm``, ``forearm``) or ``all`` (multiplies every scale).
-        heading: ``per_frame`` (remove the pelvis yaw of every frame),
-            ``first_frame`` (remove the first frame's only) or ``keep``.
+        heading: which pelvis yaw to remove (:class:`HeadingTracker`): ``per_frame``
+            (default), ``low_pass``, ``first_frame`` or ``keep``.
+        heading_tau: the ``low_pass`` time constant (s).
+        head_target: ``limb`` (default): the head at ``waist + s * (h_head - h_pelvis)``, the
+            whole pelvis-to-head vector at the robot's waist-to-head length, as the limb-relative
+            error measures it; ``chain``: the spine and neck directions at the robot's segment
+            lengths (a forward-bent neck then hardly moves the robot's head).
         up, forward: the human files' axes (default: those of the skeleton's
             profile, else Y up and Z forward).
     """
 
     def __init__(self, robot: RobotBundle, human, scale: Mapping[str, float] | None = None,
-                 heading: str = "per_frame", up: str | None = None, forward: str | None = None):
+                 heading: str = "per_frame", up: str | None = None, forward: str | None = None,
+                 heading_tau: float = 1.0, head_target: str = "limb"):
         missing = [r for r in REQUIRED_ROLES if not human.has_role(r)]
         if missing:
             raise ProfileError(
                 f"human skeleton (profile {human.profile or 'none'}) lacks roles needed for retargeting: {', '.join(missing)}"
             )
-        if heading not in ("per_frame", "first_frame", "keep"):
-            raise ConfigError(f"heading must be per_frame, first_frame or keep, got {heading!r}")
+        HeadingTracker(heading, heading_tau)  # validates both
         self.robot = robot
         self.human = human
-        self.heading = heading
+        self.heading, self.heading_tau = heading, float(heading_tau)
+        if head_target not in ("limb", "chain"):
+            raise ConfigError(f"head_target must be limb or chain, got {head_target!r}")
+        self.head_target = head_target
         if up is None or forward is None:
             prof_up, prof_forward = _profile_axes(human)
             up, forward = up or prof_up, forward or prof_forward
@@ -160,6 +261,11 @@ class TargetBuilder:
         torso_body = kin.body_id(robot.frames["torso"].body)
         self.torso_rest_rot = kin.data.xmat[torso_body].reshape(3, 3).copy()
         self.scales = self._scales(scale or {})
+        self.hands = HandRotations(self, robot, human)
+
+    def heading_tracker(self) -> HeadingTracker:
+        """A fresh :class:`HeadingTracker` with this builder's settings."""
+        return HeadingTracker(self.heading, self.heading_tau)
 
     def _human_length(self, a: str, b: str) -> float:
         return self.human.chain_length(self.human.role_index(a), self.human.role_index(b)) * self.to_m
@@ -187,11 +293,9 @@ class TargetBuilder:
         """Override of a trunk/shoulder segment relative to the robot's own length (1 by default)."""
         return self.scales[key] / max(self._default_scales[key], 1e-9)
 
-    def human_world(self, motion: Motion) -> np.ndarray:
-        """Human joint positions ``(T, J, 3)`` in robot axes and metres, heading removed."""
-        pos = motion.positions() @ self.axes.T * self.to_m
+    def pelvis_yaw(self, pos: np.ndarray) -> np.ndarray:
+        """``(T,)`` heading of the human (robot axes), from the hips (else the shoulders)."""
         hj = self.human
-        pelvis = pos[:, hj.role_index("pelvis")]
         if hj.has_role("left_upper_leg") and hj.has_role("right_upper_leg"):
             lateral = pos[:, hj.role_index("left_upper_leg")] - pos[:, hj.role_index("right_upper_leg")]
         else:
@@ -200,20 +304,27 @@ class TargetBuilder:
         good = np.isfinite(yaw)
         if good.any() and not good.all():  # a bad frame must not spoil every later one
             yaw = np.interp(np.arange(len(yaw)), np.flatnonzero(good), yaw[good])
-        yaw = np.unwrap(yaw)
-        if self.heading == "first_frame":
-            yaw = np.full_like(yaw, yaw[0])
-        elif self.heading == "keep":
-            yaw = np.zeros_like(yaw)
-        c, s = np.cos(-yaw), np.sin(-yaw)
-        rz = np.zeros((len(yaw), 3, 3))
-        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
-        rel = pos - pelvis[:, None, :]
-        return np.einsum("tij,tkj->tki", rz, rel)
+        return yaw
 
-    def build(self, motion: Motion) -> Targets:
-        """Targets for every frame of ``motion``."""
-        h = self.human_world(motion)
+    def human_world(self, motion: Motion, heading: HeadingTracker | None = None) -> np.ndarray:
+        """Human joint positions ``(T, J, 3)`` in robot axes and metres, heading removed.
+
+        ``heading``: the tracker to use (a stream passes its own); default a fresh one.
+        """
+        return self._human_world(motion.positions(), motion.fps, heading)[0]
+
+    def _human_world(self, bvh_pos: np.ndarray, fps: float,
+                     heading: HeadingTracker | None) -> tuple[np.ndarray, np.ndarray]:
+        """(positions as :meth:`human_world`, the yaw removed per frame) from BVH-axes positions."""
+        pos = bvh_pos @ self.axes.T * self.to_m
+        yaw = (heading or self.heading_tracker())(self.pelvis_yaw(pos), fps)
+        rel = pos - pos[:, self.human.role_index("pelvis")][:, None, :]
+        return np.einsum("tij,tkj->tki", _yaw_matrices(yaw), rel), yaw
+
+    def build(self, motion: Motion, heading: HeadingTracker | None = None) -> Targets:
+        """Targets for every frame of ``motion`` (``heading``: see :meth:`human_world`)."""
+        bvh_pos, quat = motion.world()  # one FK for positions and hand rotations
+        h, yaw = self._human_world(bvh_pos, motion.fps, heading)
         hj = self.human
         role = lambda r: h[:, hj.role_index(r)]
         T = motion.n_frames
@@ -225,7 +336,12 @@ class TargetBuilder:
             if frame not in self.rest:
                 continue
             rest_vec = self.rest[frame] - self.rest[parent]
-            if key in ("spine", "neck"):
+            if frame == "head" and self.head_target == "limb" and "waist" in self.rest:
+                # the whole pelvis-to-head vector at the robot's waist-to-head length (limb-relative)
+                s_head = float(np.linalg.norm(self.rest["head"] - self.rest["waist"])) / max(
+                    self._human_length("pelvis", "head"), 1e-6)
+                out[frame] = out["waist"] + s_head * (role("head") - role("pelvis"))
+            elif key in ("spine", "neck"):
                 d = role(hb) - role(ha)
                 d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
                 out[frame] = out[parent] + self._multiplier(key) * np.linalg.norm(rest_vec) * d
@@ -233,8 +349,12 @@ class TargetBuilder:
                 out[frame] = out[parent] + self._multiplier(key) * np.einsum("tij,j->ti", basis, rest_vec)
             else:
                 out[frame] = out[parent] + self.scales[key] * (role(hb) - role(ha))
+        hand_rot = self.hands.build(quat, yaw)
         for frame, (parent, ha, hb) in HANDS.items():
             if frame not in self.rest or parent not in out:
+                continue
+            if frame in hand_rot:  # the robot's palm offset, turned as the human hand turns
+                out[frame] = out[parent] + np.einsum("tij,j->ti", hand_rot[frame], self.hands.palm[frame])
                 continue
             palm = float(np.linalg.norm(self.rest[frame] - self.rest[parent]))
             d = role(hb) - role(ha)
@@ -244,7 +364,81 @@ class TargetBuilder:
         torso_rot = basis @ self.torso_rest_rot  # rest basis of the robot is the identity
         frames = tuple(f for f in self.frames if f in out)
         positions = np.stack([out[f] for f in frames], axis=1)
-        return Targets(frames, positions, torso_rot, dict(self.scales), motion.fps)
+        bases = {f: b for f, b in ARM_BASES.items() if f in frames and b in frames}
+        info = {"heading": self.heading, "hand_rotations": self.hands.status}
+        return Targets(frames, positions, torso_rot, dict(self.scales), motion.fps, info, hand_rot, bases, yaw)
 
 
-__all__ = ["TargetBuilder", "Targets", "human_to_robot_axes", "REQUIRED_ROLES", "SCALE_KEYS", "rot"]
+class HandRotations:
+    """Target world rotations of the robot's hand bodies from the human hand bones.
+
+    The human hand's rotation away from its T-pose (the profile's ``tpose``; joints
+    it does not list rest in it) turns the robot hand body from *its* T-pose
+    (``intermediate.tpose``), in robot axes with the heading removed. Only where
+    the human T-pose is one (spine up, both arms sideways within 25 degrees);
+    otherwise :attr:`status` says why and :meth:`build` gives nothing.
+    """
+
+    def __init__(self, builder: TargetBuilder, robot: RobotBundle, human, tol_deg: float = 25.0):
+        from .adapter import tpose_rotations
+
+        self.axes = builder.axes
+        self.human = human
+        self.rest: dict[str, np.ndarray] = {}
+        #: hand frame -> wrist-to-palm vector in the hand body's T-pose axes, rotated into the world
+        self.palm: dict[str, np.ndarray] = {}
+        tq = tpose_rotations(human)
+        self.status = self._tpose_problem(tq, tol_deg)
+        if self.status != "ok":
+            return
+        self.tpose_inv = {}
+        kin = robot.kinematics
+        kin.set_q(robot.q_from_mapping(robot.intermediate.tpose))
+        for frame, (parent, _, hand_role) in HANDS.items():
+            if frame not in robot.frames or not human.has_role(hand_role):
+                continue
+            b = kin.body_id(robot.frames[frame].body)
+            self.rest[frame] = kin.data.xmat[b].reshape(3, 3).copy()
+            if frame in builder.rest and parent in builder.rest:
+                # target = wrist + R_body(t) @ R_body_rest^T @ (palm - wrist at the T-pose)
+                self.palm[frame] = self.rest[frame].T @ (builder.rest[frame] - builder.rest[parent])
+            self.tpose_inv[frame] = rot.to_matrix(tq[human.role_index(hand_role)]).T
+
+    def _tpose_problem(self, tq: np.ndarray, tol_deg: float) -> str:
+        """"ok", or why the profile's T-pose cannot anchor hand orientations."""
+        from .fk import forward_kinematics
+
+        hj = self.human
+        local = tq.copy()
+        for j, p in enumerate(hj.parents):  # world T-pose rotations -> local ones
+            if p >= 0:
+                local[j] = rot.multiply(rot.conjugate(tq[p]), tq[j])
+        pos, _ = forward_kinematics(hj.parents, hj.offsets[None].copy(), local[None])
+        p = pos[0] @ self.axes.T
+        unit = lambda v: v / max(float(np.linalg.norm(v)), 1e-9)
+        checks = {"spine not upright": ("pelvis", "chest", np.array([0, 0, 1.0])),
+                  "left arm not sideways": ("left_upper_arm", "left_forearm", np.array([0, 1.0, 0])),
+                  "right arm not sideways": ("right_upper_arm", "right_forearm", np.array([0, -1.0, 0]))}
+        bad = [name for name, (a, b, want) in checks.items()
+               if float(unit(p[hj.role_index(b)] - p[hj.role_index(a)]) @ want) < np.cos(np.radians(tol_deg))]
+        if bad:
+            return (f"the T-pose of profile {hj.profile or '(none)'} is not one ({', '.join(bad)}); "
+                    "give the profile a 'tpose' table")
+        return "ok"
+
+    def build(self, quat: np.ndarray, yaw: np.ndarray) -> dict[str, np.ndarray]:
+        """Hand frame -> ``(T, 3, 3)`` target rotations from the motion's world rotations ``quat``
+        (``(T, J, 4)``, :meth:`Motion.world`) and the heading removed per frame ``yaw``."""
+        if not self.rest:
+            return {}
+        rz = _yaw_matrices(yaw)
+        A = self.axes
+        out = {}
+        for frame, rest in self.rest.items():
+            r = rot.to_matrix(quat[:, self.human.role_index(HANDS[frame][2])])
+            out[frame] = rz @ A @ r @ self.tpose_inv[frame] @ A.T @ rest
+        return out
+
+
+__all__ = ["TargetBuilder", "Targets", "HeadingTracker", "HandRotations", "human_to_robot_axes", "REQUIRED_ROLES",
+           "SCALE_KEYS", "ARM_BASES", "HEADINGS", "rot"]

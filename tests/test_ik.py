@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -61,14 +63,23 @@ def results(robot):
         for name in BACKENDS:
             rt = build(name, robot, motion.skeleton)
             traj = rt.retarget(motion)
-            targets = rt.builder.build(motion)
-            pos = robot.kinematics.trajectory(traj.q, [robot.end_effectors[r] for r in EE])
+            targets = rt.targets(motion)
+            pos = robot.kinematics.trajectory(traj.q, [robot.end_effectors[r] for r in EE]
+                                              + ["left_shoulder", "right_shoulder"])
             out[rel][name] = (traj, targets, pos, motion)
     return out
 
 
 def ee_errors(robot, targets, pos) -> dict[str, np.ndarray]:
-    return {r: np.linalg.norm(pos[:, k] - targets.position(robot.end_effectors[r]), axis=-1) for k, r in enumerate(EE)}
+    """Per role: distance to the target, arms relative to the shoulder (where the targets are)."""
+    out = {}
+    for k, r in enumerate(EE):
+        frame = robot.end_effectors[r]
+        got = pos[:, k]
+        if frame in targets.arm_bases:
+            got = got - pos[:, 3 + ("left", "right").index(r.split("_")[0])]
+        out[r] = np.linalg.norm(got - targets.relative(frame), axis=-1)
+    return out
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -99,10 +110,19 @@ def test_limits_finite_and_timed(robot, results, rel, name):
 
 @pytest.mark.parametrize("rel", ARM_CLIPS)
 @pytest.mark.parametrize("name", BACKENDS)
-def test_end_effector_error_below_5cm(robot, results, rel, name):
-    traj, targets, pos, _ = results[rel][name]
-    err = {r: float(e.mean() * 100) for r, e in ee_errors(robot, targets, pos).items()}
-    assert all(v < 5.0 for v in err.values()), err
+def test_follows_the_human_limb_relative(robot, results, rel, name):
+    """Hands where the human's are relative to the shoulders at the robot's proportions (the
+    limb-relative error): within 9 cm RMS on these arm clips (the old world-point defaults: 9-18 cm;
+    the Torobo torso's bulk keeps the hands off the chest where the human brings them close),
+    the head within 4 cm, and the head's own target tracked to 1 cm."""
+    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.targets import TargetBuilder
+
+    traj, targets, pos, motion = results[rel][name]
+    ref = TargetBuilder(robot, motion.skeleton).human_world(motion)
+    err = limb_relative_errors_cm(ref, human_limbs(motion.skeleton), robot_positions_m(robot, traj), robot_limbs(robot))
+    assert err["head"] < 4.0 and err["left_hand"] < 9.0 and err["right_hand"] < 9.0, err
+    assert ee_errors(robot, targets, pos)["head"].mean() < 0.01
 
 
 @pytest.mark.parametrize("rel", ARM_CLIPS + (CHAIR,))
@@ -178,12 +198,12 @@ def test_nonfinite_input_frames_are_held(robot, name):
     assert np.linalg.norm(hands[0] - hands[1], axis=-1).max() < 0.03  # back on track after the bad frames
 
 
-@pytest.mark.parametrize("heading", ["per_frame", "first_frame"])
+@pytest.mark.parametrize("heading", ["per_frame", "first_frame", "low_pass"])
 @pytest.mark.parametrize("name", BACKENDS)
 def test_step_matches_retarget_and_reset(robot, name, heading):
-    """Live stepping (targets from the last frame of each call) reproduces the offline result."""
+    """Live stepping (targets from the last frame of each call) reproduces the causal offline result."""
     motion = load_clip(ARM_CLIPS[2], 1.0)
-    rt = build(name, robot, motion.skeleton, {"type": name, "heading": heading})
+    rt = build(name, robot, motion.skeleton, {"type": name, "heading": heading, "offline_velocity": "causal"})
     offline = rt.retarget(motion).q
     rt.reset()
     live = np.stack([rt.step(motion.slice(max(0, t - 4), t + 1)) for t in range(motion.n_frames)])
@@ -213,12 +233,24 @@ def test_config_errors_name_the_key(robot, name, config, key):
 
 
 @pytest.mark.parametrize("name", BACKENDS)
-def test_hand_orientation_needs_a_tpose_rest(robot, name):
-    """Bandai's rest pose has every bone along local +X, so hand rotations cannot be calibrated from it."""
-    human = load_clip(ARM_CLIPS[0], 0.2).skeleton
+def test_hand_orientation_needs_a_tpose(robot, name, tmp_path):
+    """Bandai's rest pose has every bone along local +X: without its profile's tpose table hand
+    rotations cannot be calibrated. Asked for explicitly that is an error; by default the task is off."""
+    import yaml
+
+    from retargetkit.profiles import profile_motion
+
+    src = Path(__file__).resolve().parents[1] / "plugins" / "retargetkit_humans" / "profiles" / "bandai.yaml"
+    data = yaml.safe_load(src.read_text())
+    data.pop("tpose")
+    data["name"] = "bandai_no_tpose"
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(data))
+    motion = profile_motion(read_bvh(shared_path("data", "human", *ARM_CLIPS[0].split("/"))), str(tmp_path / "p.yaml"))
     with pytest.raises(ConfigError, match="T-pose") as info:
-        build(name, robot, human, {"type": name, "weights": {"hand_orientation": 1.0}})
+        build(name, robot, motion.skeleton, {"type": name, "weights": {"hand_orientation": 1.0}})
     assert info.value.key == "retargeters[0].weights.hand_orientation"
+    rt = build(name, robot, motion.skeleton)  # the default: the task is off, and the trajectory says why
+    assert "T-pose" in rt.retarget(motion.slice(0, 3)).info["hand_orientation"]
 
 
 def test_solver_is_validated_for_mink_only(robot):

@@ -15,7 +15,7 @@ failed or non-finite solve holds the last good pose. The first frame after
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -25,92 +25,22 @@ from retargetkit.motion import Motion
 from retargetkit.retargeter import Retargeter
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
-from retargetkit.targets import HANDS, REQUIRED_ROLES, TargetBuilder
+from retargetkit.targets import ARM_BASES, HANDS, REQUIRED_ROLES, TargetBuilder, Targets
 from retargetkit.trajectory import JointTrajectory
-from retargetkit import rotations as rot
 
 from .config import IKConfig
 
 
 @dataclass
 class FrameTargets:
-    """Targets of one frame: positions of robot frames, torso and hand-body rotations."""
+    """Targets of one frame: world positions of robot frames, arm frames relative to their
+    shoulder frames (``relative``: frame -> world-axes vector from the base), torso and
+    hand-body rotations."""
 
     positions: dict[str, np.ndarray]
     torso_rotation: np.ndarray | None
     hand_rotations: dict[str, np.ndarray]
-
-
-class HandOrientations:
-    """Target world rotations of the hand frames' bodies from the human hand bones.
-
-    The human rest pose (identity local rotations) must be a T-pose, like the
-    robot at ``intermediate.tpose`` (mocopi's is; Bandai's, with every bone
-    along its local +X, is not: a ConfigError says so); a hand body's target
-    is the human hand's world rotation (robot axes, heading removed as the
-    TargetBuilder does) applied to the robot hand body's T-pose rotation.
-    """
-
-    def __init__(self, builder: TargetBuilder, robot: RobotBundle, human: Skeleton):
-        self.builder = builder
-        self.human = human
-        self._check_rest_is_tpose(builder.axes)
-        kin = robot.kinematics
-        kin.set_q(robot.q_from_mapping(robot.intermediate.tpose))
-        self.rest: dict[str, np.ndarray] = {}
-        for frame, (_, _, hand_role) in HANDS.items():
-            if frame in robot.frames and human.has_role(hand_role):
-                b = kin.body_id(robot.frames[frame].body)
-                self.rest[frame] = kin.data.xmat[b].reshape(3, 3).copy()
-        self.axes = builder.axes
-
-    def _check_rest_is_tpose(self, axes: np.ndarray, tol_deg: float = 25.0) -> None:
-        from retargetkit.fk import forward_kinematics
-
-        hj = self.human
-        J = hj.n_joints
-        rest = np.zeros((1, J, 4))
-        rest[..., 0] = 1.0
-        pos, _ = forward_kinematics(hj.parents, hj.offsets[None].copy(), rest)
-        p = pos[0] @ axes.T
-        unit = lambda v: v / max(np.linalg.norm(v), 1e-9)
-        checks = {"spine not upright": (p[hj.role_index("chest")] - p[hj.role_index("pelvis")], np.array([0, 0, 1.0])),
-                  "left arm not sideways": (p[hj.role_index("left_forearm")] - p[hj.role_index("left_upper_arm")],
-                                            np.array([0, 1.0, 0])),
-                  "right arm not sideways": (p[hj.role_index("right_forearm")] - p[hj.role_index("right_upper_arm")],
-                                             np.array([0, -1.0, 0]))}
-        bad = [name for name, (v, want) in checks.items() if float(unit(v) @ want) < np.cos(np.radians(tol_deg))]
-        if bad:
-            err = ConfigError(
-                f"hand orientation needs a human skeleton whose rest pose is a T-pose; the rest pose of profile "
-                f"{hj.profile or '(none)'} is not ({', '.join(bad)}); set weights.hand_orientation: 0")
-            err.config_key = "weights.hand_orientation"
-            raise err
-
-    def build(self, motion: Motion) -> dict[str, np.ndarray]:
-        """Frame -> ``(T, 3, 3)`` target rotations."""
-        if not self.rest:
-            return {}
-        pos, quat = motion.world()
-        hj = self.human
-        p = pos @ self.axes.T
-        if hj.has_role("left_upper_leg") and hj.has_role("right_upper_leg"):
-            lateral = p[:, hj.role_index("left_upper_leg")] - p[:, hj.role_index("right_upper_leg")]
-        else:
-            lateral = p[:, hj.role_index("left_upper_arm")] - p[:, hj.role_index("right_upper_arm")]
-        yaw = np.unwrap(np.arctan2(-lateral[:, 0], lateral[:, 1]))
-        if self.builder.heading == "first_frame":
-            yaw = np.full_like(yaw, yaw[0])
-        elif self.builder.heading == "keep":
-            yaw = np.zeros_like(yaw)
-        c, s = np.cos(-yaw), np.sin(-yaw)
-        rz = np.zeros((len(yaw), 3, 3))
-        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
-        out = {}
-        for frame, rest in self.rest.items():
-            r = rot.to_matrix(quat[:, hj.role_index(HANDS[frame][2])])
-            out[frame] = rz @ self.axes @ r @ self.axes.T @ rest
-        return out
+    relative: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class IKRetargeter(Retargeter):
@@ -124,14 +54,28 @@ class IKRetargeter(Retargeter):
         self.config = config or IKConfig()
         cfg = self.config
         self.builder = TargetBuilder(robot, human, scale=cfg.scale or None, heading=cfg.heading,
-                                     up=cfg.up, forward=cfg.forward)
+                                     up=cfg.up, forward=cfg.forward, heading_tau=cfg.heading_tau,
+                                     head_target=cfg.head_target)
+        self._heading = self.builder.heading_tracker()  # the stream's (step); retarget uses a fresh one
         weights = cfg.position_weights()
         #: frames with a position task, in TargetBuilder order
-        self.position_frames = tuple(f for f in self.builder.frames if f in weights)
-        self.position_weights = {f: weights[f] for f in self.position_frames}
+        position_frames = tuple(f for f in self.builder.frames if f in weights)
+        #: of those, the arm frames tracked relative to their shoulder frame (``arm_tasks: shoulder``)
+        self.relative_frames = tuple(f for f in position_frames if cfg.arm_tasks == "shoulder"
+                                     and ARM_BASES.get(f) in self.builder.frames)
+        self.position_frames = tuple(f for f in position_frames if f not in self.relative_frames)
+        self.position_weights = {f: weights[f] for f in position_frames}
         self.use_torso = cfg.weights.get("torso", 0.0) > 0 and "torso" in robot.frames
-        self.hand_frames = tuple(f for f in HANDS if f in robot.frames) if cfg.weights.get("hand_orientation", 0.0) > 0 else ()
-        self.hands = HandOrientations(self.builder, robot, human) if self.hand_frames else None
+        self.hand_frames: tuple[str, ...] = ()
+        self.hand_orientation = "off"
+        if cfg.weights.get("hand_orientation", 0.0) > 0:
+            self.hand_orientation = self.builder.hands.status
+            if self.hand_orientation == "ok":
+                self.hand_frames = tuple(f for f in HANDS if f in self.builder.hands.rest)
+            elif cfg.hand_orientation_required:
+                err = ConfigError(f"hand orientation: {self.hand_orientation}; or set weights.hand_orientation: 0")
+                err.config_key = "weights.hand_orientation"
+                raise err
         self.lo = robot.joint_ranges[:, 0] + cfg.limit_margin
         self.hi = robot.joint_ranges[:, 1] - cfg.limit_margin
         bad = self.lo > self.hi
@@ -142,7 +86,8 @@ class IKRetargeter(Retargeter):
         self._q = self.home.copy()
         self._q_prev2: np.ndarray | None = None
         self._first = True
-        self._ref_frame: Motion | None = None
+        self._unlimited = False  # retarget's first pass (offline_velocity: nearest): no velocity limit
+        self._metric: TaskMetric | None = None
         self.failures = 0
         self.nonfinite_frames = 0
         #: set by a back end with self-collision avoidance (see retargetkit_mink.collisions.CollisionGuard)
@@ -171,50 +116,63 @@ class IKRetargeter(Retargeter):
         self._q = np.clip(q, self.lo, self.hi)
         self._q_prev2 = None
         self._first = True
-        self._ref_frame = None
+        self._heading.reset()
         self.failures = 0
         if self.collision_guard is not None:
             self.collision_guard.backtracks = 0
         self._set_state(self._q)
 
     def step(self, motion: Motion) -> np.ndarray:
+        """The newest frame of ``motion``; the heading filter carries over from earlier steps,
+        so a stream of steps gives what :meth:`retarget` gives on the whole clip."""
         n = motion.n_frames
-        last = motion.slice(n - 1, n)
-        if self.config.heading == "first_frame":
-            # the heading of the first frame seen since reset, not of this call's first frame
-            if self._ref_frame is None:
-                self._ref_frame = motion.slice(0, 1)
-            ref = self._ref_frame
-            last = replace(last, rotations=np.concatenate([ref.rotations, last.rotations]),
-                           root_translation=np.concatenate([ref.root_translation, last.root_translation]),
-                           joint_translations=None if last.joint_translations is None or ref.joint_translations is None
-                           else np.concatenate([ref.joint_translations, last.joint_translations]))
-        frames = self.frame_targets(last)
+        frames = self.frame_targets(motion.slice(n - 1, n), self._heading)
         return self._advance(frames[-1], 1.0 / motion.fps)
 
     def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
-        """Whole clip: targets built at once, then one warm-started solve per frame."""
+        """Whole clip: targets built at once, then one warm-started solve per frame.
+
+        With ``offline_velocity: nearest`` (default) the frames are solved without the
+        velocity limit and the result is replaced by the nearest velocity-feasible
+        trajectory (:func:`retargetkit.velocity.nearest_velocity_feasible`: a too-fast
+        motion loses amplitude instead of lagging), then clamped to the joint ranges and
+        made collision-free frame by frame; ``causal`` runs the live loop (:meth:`step`).
+        """
         self.reset()
         t0 = time.perf_counter()
-        frames = self.frame_targets(motion)
+        frames = self.frame_targets(motion, self.builder.heading_tracker())
         build_s = time.perf_counter() - t0
         T = motion.n_frames
         q = np.empty((T, self.robot.n_joints))
         compute = np.empty(T)
         cpu = np.empty(T)
         dt = 1.0 / motion.fps
+        nearest = self.config.offline_velocity == "nearest"
+        self._unlimited = nearest
         share = build_s / max(T, 1)
-        for t in range(T):
+        try:
+            for t in range(T):
+                t1, c1 = time.perf_counter(), time.thread_time()
+                q[t] = self._advance(frames[t], dt)
+                compute[t] = time.perf_counter() - t1 + share
+                cpu[t] = time.thread_time() - c1 + share
+                if progress is not None and (t % 16 == 15 or t == T - 1):
+                    progress(16 if t % 16 == 15 else T % 16)
+        finally:
+            self._unlimited = False
+        if nearest and T > 1:
             t1, c1 = time.perf_counter(), time.thread_time()
-            q[t] = self._advance(frames[t], dt)
-            compute[t] = time.perf_counter() - t1 + share
-            cpu[t] = time.thread_time() - c1 + share
-            if progress is not None and (t % 16 == 15 or t == T - 1):
-                progress(16 if t % 16 == 15 else T % 16)
+            q = self._velocity_feasible(q, dt)
+            post, post_cpu = time.perf_counter() - t1, time.thread_time() - c1
+            compute += post / T
+            cpu += post_cpu / T
+            self._q, self._q_prev2 = q[-1].copy(), q[-2].copy()
+            self._set_state(self._q)
         info = {"retargeter": self.backend, "targets_s": build_s, "solver_failures": self.failures,
                 "nonfinite_input_frames": self.nonfinite_frames,
                 "collision_backtracks": 0 if self.collision_guard is None else self.collision_guard.backtracks,
-                "scales": dict(self.builder.scales), "compute_cpu_s": cpu}
+                "scales": dict(self.builder.scales), "hand_orientation": self.hand_orientation,
+                "compute_cpu_s": cpu}
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info)
 
     # -- internals ------------------------------------------------------------
@@ -238,23 +196,52 @@ class IKRetargeter(Retargeter):
         return replace(motion, rotations=motion.rotations[idx], root_translation=motion.root_translation[idx],
                        joint_translations=jt), int((~ok).sum())
 
-    def frame_targets(self, motion: Motion) -> list[FrameTargets]:
-        """Per-frame targets of a motion (TargetBuilder positions and torso rotation, hand rotations)."""
+    def targets(self, motion: Motion) -> Targets:
+        """The TargetBuilder targets of a whole clip with this retargeter's settings (its heading,
+        scales and axes): what its metrics are measured against."""
+        motion, _ = self._finite(motion)
+        tg = self.builder.build(motion, self.builder.heading_tracker())
+        return tg if self.config.arm_tasks == "shoulder" else replace(tg, arm_bases={})
+
+    def frame_targets(self, motion: Motion, heading=None) -> list[FrameTargets]:
+        """Per-frame targets of a motion (world and shoulder-relative positions, torso and hand
+        rotations); ``heading``: the heading tracker (default a fresh one)."""
         motion, self.nonfinite_frames = self._finite(motion)
-        tg = self.builder.build(motion)
-        pos = {f: tg.position(f) for f in self.position_frames if f in tg.frames}
+        tg = self.builder.build(motion, heading)
+        pos = {f: tg.position(f) for f in self.position_frames}
+        rel = {f: tg.relative(f) for f in self.relative_frames}
         torso = tg.torso_rotation if self.use_torso else None
-        hands = self.hands.build(motion) if self.hands is not None else {}
+        hands = {f: tg.hand_rotations[f] for f in self.hand_frames}
         return [FrameTargets({f: p[t] for f, p in pos.items()}, None if torso is None else torso[t],
-                             {f: r[t] for f, r in hands.items()}) for t in range(len(tg))]
+                             {f: r[t] for f, r in hands.items()}, {f: v[t] for f, v in rel.items()})
+                for t in range(len(tg))]
+
+    def _velocity_feasible(self, q: np.ndarray, dt: float) -> np.ndarray:
+        """The velocity-feasible trajectory nearest to ``q`` in the metric of the tasks
+        (:class:`TaskMetric`), within the ranges and collision-free."""
+        from retargetkit.velocity import nearest_velocity_feasible
+
+        if self._metric is None:
+            self._metric = TaskMetric(self)
+        step = self.vmax * dt
+        out = np.clip(nearest_velocity_feasible(q, step, metric=self._metric(q)), self.lo, self.hi)
+        guard = self.collision_guard
+        if guard is not None:
+            if guard.min_distance(out[0], 0.0) < min(guard.min_distance(q[0], 0.0), 0.0):
+                out[0] = q[0]  # the first pass's first frame was solved with the collision constraint
+            for t in range(1, len(out)):
+                # a shortened step moves the next frame's box: clamp into it, then towards the previous frame
+                out[t] = np.clip(out[t], out[t - 1] - step, out[t - 1] + step)
+                out[t] = guard.backtrack(out[t - 1], out[t])
+        return out
 
     def _advance(self, targets: FrameTargets, dt: float) -> np.ndarray:
         q_prev = self._q
-        first = self._first
+        first = self._first or self._unlimited  # no velocity limit for this frame
         q_pred = None if first or self._q_prev2 is None else np.clip(2.0 * q_prev - self._q_prev2, self.lo, self.hi)
         try:
             q = self._solve(targets, q_prev, q_pred, None if first else dt,
-                            self.config.first_frame_iterations if first else self.config.iterations)
+                            self.config.first_frame_iterations if self._first else self.config.iterations)
             ok = q is not None and bool(np.all(np.isfinite(q)))
         except Exception:  # a failed QP or a numerical error: hold the last good pose
             q, ok = None, False
@@ -263,7 +250,7 @@ class IKRetargeter(Retargeter):
             q = q_prev.copy()
             self._set_state(q)
         q = self._guard(q, q_prev, None if first else dt)
-        if self.collision_guard is not None and not first:
+        if self.collision_guard is not None and not self._first:
             q = self.collision_guard.backtrack(q_prev, q)
         self._q_prev2 = None if first else q_prev
         self._q = q
@@ -276,3 +263,63 @@ class IKRetargeter(Retargeter):
             step = self.vmax * dt
             q = np.clip(q, q_prev - step, q_prev + step)
         return np.clip(q, self.lo, self.hi)
+
+
+class TaskMetric:
+    """Per-frame joint-space metric ``M_t = sum_k (w_k J_k)^T (w_k J_k) + alpha * tr/n * I`` of a
+    retargeter's tasks (world and shoulder-relative positions, torso and hand orientations) at a
+    trajectory's frames: how much a joint error costs there. The identity share ``alpha`` keeps
+    the metric definite and the joints near the unlimited solution where the tasks do not see
+    them. MuJoCo Jacobians on the bundle's model, the same for every back end."""
+
+    def __init__(self, rt: IKRetargeter, alpha: float = 0.3):
+        import mujoco
+
+        from .model import joint_addresses, model_with_frame_sites, site_name
+
+        self.mj = mujoco
+        self.model = model_with_frame_sites(rt.robot)
+        self.data = mujoco.MjData(self.model)
+        self.qadr, self.dofadr = joint_addresses(self.model, rt.robot)
+        self.alpha = alpha
+        site = lambda f: self.model.site(site_name(f)).id
+        self.points = [(site(f), rt.position_weights[f]) for f in rt.position_frames]
+        self.relative = []
+        for f in rt.relative_frames:
+            base = rt.robot.frames[ARM_BASES[f]].body
+            chest = int(self.model.body(base).parentid[0])
+            self.relative.append((site(f), site(ARM_BASES[f]), chest, rt.position_weights[f]))
+        w = rt.config.weights
+        body = lambda f: self.model.body(rt.robot.frames[f].body).id
+        self.rotations = [(body(f), w["hand_orientation"]) for f in rt.hand_frames]
+        if rt.use_torso:
+            self.rotations.append((body("torso"), w["torso"]))
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        m, d, mj = self.model, self.data, self.mj
+        n = q.shape[1]
+        out = np.empty((len(q), n, n))
+        jp, jb, jr = (np.zeros((3, m.nv)) for _ in range(3))
+        for t in range(len(q)):
+            d.qpos[:] = m.qpos0
+            d.qpos[self.qadr] = q[t]
+            mj.mj_kinematics(m, d)
+            mj.mj_comPos(m, d)
+            rows = []
+            for sid, wt in self.points:
+                mj.mj_jacSite(m, d, jp, None, sid)
+                rows.append(wt * jp[:, self.dofadr])
+            for sid, bid, chest, wt in self.relative:
+                mj.mj_jacSite(m, d, jp, None, sid)
+                mj.mj_jacSite(m, d, jb, None, bid)
+                mj.mj_jacBody(m, d, None, jr, chest)
+                r = d.site_xpos[sid] - d.site_xpos[bid]
+                cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+                rows.append(wt * (jp - jb + cross @ jr)[:, self.dofadr])
+            for bid, wt in self.rotations:
+                mj.mj_jacBody(m, d, None, jr, bid)
+                rows.append(wt * jr[:, self.dofadr])
+            J = np.vstack(rows) if rows else np.zeros((0, n))
+            H = J.T @ J
+            out[t] = H + self.alpha * max(float(np.trace(H)) / n, 1e-6) * np.eye(n)
+        return out

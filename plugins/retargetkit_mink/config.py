@@ -5,14 +5,15 @@ A retargeter entry of a pipeline file, all keys optional::
     - type: mink              # or placo
       weights:                # task costs (position tasks: per metre; orientation: per radian)
         head: 8.0
-        left_hand: 10.0
-        right_hand: 10.0
-        left_elbow: 1.0
+        left_wrist: 10.0      # the wrists, where the limb-relative error measures the hands
+        right_wrist: 10.0
+        left_hand: 2.0        # the palms (from the human hand's orientation where the profile has a T-pose)
+        right_hand: 2.0
+        left_elbow: 1.0       # any TargetBuilder frame; 0 disables its task
         right_elbow: 1.0
-        left_wrist: 0.0       # any TargetBuilder frame; 0 disables its task
-        right_wrist: 0.0
         torso: 2.0            # torso orientation task
-        hand_orientation: 0.0 # orientation of the hand frames' bodies from the human hands
+        hand_orientation: 1.0 # orientation of the hand frames' bodies from the human hands (off, with a
+                              # note in the trajectory's info, where the human profile has no T-pose)
         posture: 0.1          # regularisation toward the robot's home pose (per radian)
         velocity: 0.0         # cost of q - q_prev (per radian): smoothing against the previous frame
         acceleration: 0.0     # cost of q - (2 q_prev - q_prev2) (per radian): penalises velocity changes
@@ -27,8 +28,13 @@ A retargeter entry of a pipeline file, all keys optional::
       collision_margin: 0.01  # m: the distance the constraint keeps between two geoms
       collision_distance: 0.05  # m: pairs closer than this are constrained
       velocity_scale: 1.0     # fraction of the bundle's velocity limits to use
+      offline_velocity: nearest  # whole clips: the velocity-feasible trajectory nearest to the unlimited
+                              # solution (no lag); causal: the live loop's per-frame limit (step() is always causal)
       limit_margin: 0.0       # rad kept away from the joint limits
-      heading: per_frame      # passed to TargetBuilder: per_frame, first_frame or keep
+      arm_tasks: shoulder     # elbow/wrist/hand targets relative to the robot's own shoulders; world: world points
+      heading: per_frame      # the human heading removed (TargetBuilder): per_frame, low_pass, first_frame or keep
+      heading_tau: 1.0        # s: the low_pass time constant (slower turns are removed, faster twists kept)
+      head_target: limb       # limb: the whole pelvis-to-head vector scaled; chain: spine and neck directions
       scale: {all: 1.0}       # TargetBuilder scale overrides (spine, neck, shoulder, upper_arm, forearm, all)
       up: null                # the human files' axes; null: the human profile's (mocopi, bandai: Y)
       forward: null           # null: the human profile's (mocopi, bandai: Z)
@@ -45,21 +51,21 @@ from typing import Any, Mapping
 from retargetkit.config import Checker
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError
-from retargetkit.targets import HANDS, SCALE_KEYS, SEGMENTS
+from retargetkit.targets import HANDS, HEADINGS, SCALE_KEYS, SEGMENTS
 
 #: Default task costs. Frames of the TargetBuilder not named here default to 0 (no task).
 DEFAULT_WEIGHTS: dict[str, float] = {
     "head": 8.0,
-    "left_hand": 10.0,
-    "right_hand": 10.0,
+    "left_hand": 2.0,
+    "right_hand": 2.0,
     "left_elbow": 1.0,
     "right_elbow": 1.0,
-    "left_wrist": 0.0,
-    "right_wrist": 0.0,
+    "left_wrist": 10.0,
+    "right_wrist": 10.0,
     "left_shoulder": 0.0,
     "right_shoulder": 0.0,
     "torso": 2.0,
-    "hand_orientation": 0.0,
+    "hand_orientation": 1.0,
     "posture": 0.1,
     "velocity": 0.0,
     "acceleration": 0.0,
@@ -72,8 +78,8 @@ POSITION_FRAMES = tuple(f for f in list(SEGMENTS) + list(HANDS) if f != "torso")
 DEFAULT_GAINS = {"position": 1.0, "orientation": 1.0, "posture": 1.0}
 
 COMMON_KEYS = ("type", "weights", "gains", "iterations", "first_frame_iterations", "first_frame_damping", "tolerance", "damping",
-               "velocity_scale", "limit_margin", "heading", "scale", "up", "forward", "self_collision",
-               "collision_margin", "collision_distance")
+               "velocity_scale", "limit_margin", "heading", "heading_tau", "head_target", "arm_tasks", "scale", "up", "forward",
+               "self_collision", "collision_margin", "collision_distance", "offline_velocity")
 
 _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 
@@ -91,11 +97,17 @@ class IKConfig:
     damping: float = 5.0
     solver: str = "daqp"
     velocity_scale: float = 1.0
+    offline_velocity: str = "nearest"
     self_collision: bool = True
     collision_margin: float = 0.01
     collision_distance: float = 0.05
     limit_margin: float = 0.0
     heading: str = "per_frame"
+    heading_tau: float = 1.0
+    head_target: str = "limb"
+    arm_tasks: str = "shoulder"
+    #: set when the config itself asks for hand orientation (then a profile without a T-pose is an error)
+    hand_orientation_required: bool = False
     scale: dict[str, float] = field(default_factory=dict)
     up: str | None = None  # None: the human profile's axes
     forward: str | None = None
@@ -140,6 +152,7 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     w.only(list(DEFAULT_WEIGHTS) + [f for f in POSITION_FRAMES if f not in DEFAULT_WEIGHTS])
     for k in w.mapping():
         out.weights[k] = w.number(k, minimum=0.0)
+    out.hand_orientation_required = out.weights["hand_orientation"] > 0 and "hand_orientation" in w.mapping()
 
     g = c.sub("gains", {})
     g.mapping()
@@ -153,6 +166,7 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     out.damping = c.number("damping", out.damping, minimum=0.0)
     out.first_frame_damping = c.number("first_frame_damping", None, minimum=0.0)
     out.velocity_scale = c.number("velocity_scale", out.velocity_scale, minimum=1e-6, maximum=1.0)
+    out.offline_velocity = c.choice("offline_velocity", ("nearest", "causal"), out.offline_velocity)
     out.limit_margin = c.number("limit_margin", out.limit_margin, minimum=0.0, maximum=0.5)
     out.self_collision = c.get("self_collision", out.self_collision, types=bool)
     out.collision_margin = c.number("collision_margin", out.collision_margin, minimum=-0.05, maximum=0.2)
@@ -160,7 +174,10 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     if out.collision_distance <= out.collision_margin:
         raise c.error(f"collision_distance ({out.collision_distance}) must be larger than collision_margin "
                       f"({out.collision_margin})", f"{c.key}.collision_distance" if c.key else "collision_distance")
-    out.heading = c.choice("heading", ("per_frame", "first_frame", "keep"), out.heading)
+    out.heading = c.choice("heading", HEADINGS, out.heading)
+    out.heading_tau = c.number("heading_tau", out.heading_tau, minimum=1e-3, maximum=3600.0)
+    out.arm_tasks = c.choice("arm_tasks", ("shoulder", "world"), out.arm_tasks)
+    out.head_target = c.choice("head_target", ("limb", "chain"), out.head_target)
     out.up = c.choice("up", _AXES) if c.mapping().get("up") is not None else out.up
     out.forward = c.choice("forward", _AXES) if c.mapping().get("forward") is not None else out.forward
     if out.up and out.forward and out.up.lstrip("+-") == out.forward.lstrip("+-"):

@@ -3,7 +3,9 @@
 Per frame, warm-started from the previous frame's solution, a few QP
 iterations minimise
 
-    sum_frames (w_f * |p_f(q) - p_f*|)^2            (head, hands, elbows, ...)
+    sum_frames (w_f * |p_f(q) - p_f*|)^2            (head, ...: world points)
+  + sum_arm (w_a * |R_c^T ((p_a(q) - p_s(q)) - v_a*)|)^2   (elbows, wrists, palms relative to
+                                                    their shoulder s, in the chest's axes R_c)
   + (w_torso * |log(R_torso(q)^T R_torso*)|)^2      (+ optional hand orientations)
   + (w_posture * |q - q_home|)^2                    (+ optional velocity / acceleration smoothing)
   + damping * |dq|^2
@@ -25,12 +27,20 @@ import numpy as np
 
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
+from retargetkit.targets import ARM_BASES
 
 from .common import FrameTargets, IKRetargeter
 from .collisions import CollisionGuard, collision_body_pairs, collision_limit
 from .config import IKConfig
 from .model import joint_addresses, model_with_frame_sites, site_name
-from .tasks import FrameVelocityLimit, SitePositionsTask
+from .tasks import FrameVelocityLimit, RelativeSitePositionsTask, SitePositionsTask
+
+
+def shoulder_base_body(model: mujoco.MjModel, robot: RobotBundle, shoulder_frame: str) -> str:
+    """The body whose axes an arm's relative targets are taken in: the parent of the shoulder
+    frame's body (the chest for a shoulder frame on the first arm link)."""
+    body = model.body(robot.frames[shoulder_frame].body)
+    return model.body(int(body.parentid[0])).name
 
 
 def available_solvers() -> tuple[str, ...]:
@@ -57,6 +67,13 @@ class MinkRetargeter(IKRetargeter):
         if self.position_frames:
             self.position_task = SitePositionsTask(self.model, [site_name(f) for f in self.position_frames],
                                                    [self.position_weights[f] for f in self.position_frames], gain=gp)
+        self.relative_task = None
+        if self.relative_frames:
+            bases = [ARM_BASES[f] for f in self.relative_frames]
+            base_bodies = [shoulder_base_body(self.model, robot, b) for b in bases]
+            self.relative_task = RelativeSitePositionsTask(
+                self.model, [site_name(f) for f in self.relative_frames], [site_name(b) for b in bases], base_bodies,
+                [self.position_weights[f] for f in self.relative_frames], gain=gp)
         self.torso_task = None
         if self.use_torso:
             self.torso_task = mink.FrameTask(robot.frames["torso"].body, "body", position_cost=0.0,
@@ -88,7 +105,8 @@ class MinkRetargeter(IKRetargeter):
                                                        cfg.collision_distance)
                 self.limits.append(self.collision_limit)
                 self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs, self.qadr)
-        self.tasks = [t for t in (self.position_task, self.torso_task, self.posture_task) if t is not None]
+        self.tasks = [t for t in (self.position_task, self.relative_task, self.torso_task, self.posture_task)
+                      if t is not None]
         self.tasks += list(self.hand_tasks.values())
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
         self._zero = np.zeros(3)
@@ -103,6 +121,9 @@ class MinkRetargeter(IKRetargeter):
         if self.position_task is not None:
             for i, f in enumerate(self.position_frames):
                 self.position_task.set_target(i, targets.positions[f])
+        if self.relative_task is not None:
+            for i, f in enumerate(self.relative_frames):
+                self.relative_task.set_target(i, targets.relative[f])
         if self.torso_task is not None and targets.torso_rotation is not None:
             self.torso_task.set_target(mink.SE3.from_rotation_and_translation(
                 mink.SO3.from_matrix(targets.torso_rotation), self._zero))
@@ -135,7 +156,7 @@ class MinkRetargeter(IKRetargeter):
         limits = self.limits
         damping = cfg.damping_for(dt is None)
         for it in range(iterations):
-            if self.collision_limit is not None and (it == 0 or dt is None):
+            if self.collision_limit is not None and (it == 0 or self._first):
                 # collision rows: linearised once per frame (every iteration of the first, long frame)
                 self.collision_limit.start_frame()
             dq = mink.solve_ik(self.configuration, tasks, 1.0, cfg.solver, damping=damping, limits=limits)

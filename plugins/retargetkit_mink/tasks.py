@@ -6,6 +6,12 @@
   its error is coupled to the (unset) orientation through the SE(3)
   logarithm, so plain world-frame point residuals are used, and stacking
   them saves per-task Python overhead in the QP assembly.
+* :class:`RelativeSitePositionsTask`: sites relative to base sites, in the
+  axes of a base body: ``e_i = R_b^T ((p_i - p_base_i) - v_i)`` with ``R_b``
+  the base body's current rotation, so the arm tasks move the arm, not the
+  trunk (a trunk rotation turns both the arm and the axes the error is taken
+  in); the Jacobian holds ``R_b`` fixed for the iteration, as placo's relative
+  position task does with a target re-expressed every iteration.
 * :class:`FrameVelocityLimit`: mink's VelocityLimit bounds each QP step by
   ``v_max * dt``; with several IK iterations per frame the steps add up, so
   this subclass bounds the *frame's* total motion instead:
@@ -46,6 +52,59 @@ class SitePositionsTask(Task):
         m, d = configuration.model, configuration.data
         for sid, rows in zip(self.site_ids, self._rows):
             mujoco.mj_jacSite(m, d, rows, None, sid)
+        return self._jac
+
+    def compute_qp_residual(self, configuration: Configuration):
+        return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
+
+
+class RelativeSitePositionsTask(Task):
+    """Drive ``site_i - base_i`` (world) to ``v_i``, the error taken in each base body's axes."""
+
+    def __init__(self, model: mujoco.MjModel, sites: Sequence[str], bases: Sequence[str], base_bodies: Sequence[str],
+                 costs: Sequence[float], gain: float = 1.0, lm_damping: float = 0.0):
+        if not len(sites) == len(bases) == len(base_bodies) == len(costs):
+            raise ValueError("one base site, base body and cost per site")
+        self.k = 3 * len(sites)
+        super().__init__(cost=np.repeat(np.asarray(costs, dtype=np.float64), 3), gain=gain, lm_damping=lm_damping)
+        self.site_ids = np.array([model.site(s).id for s in sites], dtype=int)
+        self.base_ids = np.array([model.site(s).id for s in bases], dtype=int)
+        self.body_ids = np.array([model.body(b).id for b in base_bodies], dtype=int)
+        self.target = np.zeros((len(sites), 3))
+        self._jac = np.zeros((self.k, model.nv))
+        self._js, self._jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        self._sites = sorted(set(self.site_ids.tolist()) | set(self.base_ids.tolist()))
+        self._bodies = sorted(set(self.body_ids.tolist()))
+
+    def set_target(self, i: int, vector: np.ndarray) -> None:
+        """World-axes vector from base ``i`` to site ``i``."""
+        self.target[i] = vector
+
+    def _rel(self, data) -> np.ndarray:
+        return data.site_xpos[self.site_ids] - data.site_xpos[self.base_ids]
+
+    def compute_error(self, configuration: Configuration) -> np.ndarray:
+        d = configuration.data
+        err = self._rel(d) - self.target
+        R = d.xmat[self.body_ids].reshape(-1, 3, 3)
+        return np.einsum("kji,kj->ki", R, err).reshape(-1)
+
+    def compute_jacobian(self, configuration: Configuration) -> np.ndarray:
+        m, d = configuration.model, configuration.data
+        site_jac = {}
+        for sid in self._sites:  # each site and base body once (the bases and chests are shared)
+            mujoco.mj_jacSite(m, d, self._js, None, sid)
+            site_jac[sid] = self._js.copy()
+        body_jac = {}
+        for bid in self._bodies:
+            mujoco.mj_jacBody(m, d, None, self._jr, bid)
+            body_jac[bid] = self._jr.copy()
+        rel = self._rel(d)
+        for i, (sid, bid, body) in enumerate(zip(self.site_ids, self.base_ids, self.body_ids)):
+            r = rel[i]
+            cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+            R = d.xmat[body].reshape(3, 3)
+            self._jac[3 * i:3 * i + 3] = R.T @ (site_jac[sid] - site_jac[bid] + cross @ body_jac[body])
         return self._jac
 
     def compute_qp_residual(self, configuration: Configuration):

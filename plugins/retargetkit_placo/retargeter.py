@@ -1,6 +1,9 @@
 """The ``placo`` retargeter: the same tasks and limits as ``mink``, through placo's KinematicsSolver.
 
-The bundle's MJCF is exported to URDF (:mod:`retargetkit_placo.urdf`) and
+The arm tasks relative to the shoulders are placo relative position tasks
+from a link at the shoulder fixed to the chest, their world-axes targets
+re-expressed in the chest's axes every iteration (what mink's
+RelativeSitePositionsTask computes). The bundle's MJCF is exported to URDF (:mod:`retargetkit_placo.urdf`) and
 loaded from the string. placo always has a floating base; it is masked.
 Per frame, warm-started from the previous solution, a few QP iterations
 minimise the same weighted sum as the mink retargeter (placo weights are the
@@ -26,6 +29,7 @@ import placo
 
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
+from retargetkit.targets import ARM_BASES
 from retargetkit_mink.collisions import CollisionGuard, CollisionRows
 from retargetkit_mink.common import FrameTargets, IKRetargeter
 from retargetkit_mink.config import IKConfig
@@ -33,6 +37,10 @@ from retargetkit_mink.config import IKConfig
 from .urdf import bundle_to_urdf
 
 _FREE = 1e6  # a box bound that never binds
+
+
+def _anchor_link(shoulder_frame: str) -> str:
+    return f"rk_anchor_{shoulder_frame}"
 
 
 class PlacoRetargeter(IKRetargeter):
@@ -44,7 +52,8 @@ class PlacoRetargeter(IKRetargeter):
         super().__init__(robot, human, config, fps)
         cfg = self.config
         model = mujoco.MjModel.from_xml_path(str(robot.model_path))
-        text, self.frame_links = bundle_to_urdf(robot, model)
+        anchors = self._shoulder_anchors(robot, model)
+        text, self.frame_links = bundle_to_urdf(robot, model, extra_links=anchors)
         self.urdf = text
         self.wrapper = placo.RobotWrapper(str(robot.root), 0, text)
         w = self.wrapper
@@ -61,10 +70,17 @@ class PlacoRetargeter(IKRetargeter):
         s.dt = 1.0 / self.fps
         self.gains = dict(cfg.gains)
         self.position_tasks = {}
-        for f, weight in self.position_weights.items():
+        for f in self.position_frames:
             task = s.add_position_task(self.frame_links[f], np.zeros(3))
-            task.configure(f"position_{f}", "soft", weight ** 2)
+            task.configure(f"position_{f}", "soft", self.position_weights[f] ** 2)
             self.position_tasks[f] = task
+        #: arm frame -> (task, anchor link): the frame's position in the anchor's axes (see _shoulder_anchors)
+        self.relative_tasks = {}
+        for f in self.relative_frames:
+            anchor = _anchor_link(ARM_BASES[f])
+            task = s.add_relative_position_task(anchor, self.frame_links[f], np.zeros(3))
+            task.configure(f"relative_{f}", "soft", self.position_weights[f] ** 2)
+            self.relative_tasks[f] = (task, anchor)
         self.torso_task = None
         if self.use_torso:
             self.torso_task = s.add_orientation_task(robot.frames["torso"].body, np.eye(3))
@@ -111,6 +127,25 @@ class PlacoRetargeter(IKRetargeter):
             self.collision_constraint.configure("self_collisions", "hard", 1.0)
         self.reset()
 
+    def _shoulder_anchors(self, robot: RobotBundle, model: mujoco.MjModel) -> dict[str, tuple[str, np.ndarray]]:
+        """Links at the shoulder frames fixed to the chest (the shoulder body's parent), whose
+        axes the relative arm targets are taken in, as mink's RelativeSitePositionsTask does."""
+        bases = {ARM_BASES[f] for f in self.relative_frames}
+        if not bases:
+            return {}
+        kin = robot.kinematics
+        q = robot.q_from_mapping(robot.intermediate.tpose)
+        frames = kin.frame_positions(q)
+        out = {}
+        for b in sorted(bases):
+            body = model.body(robot.frames[b].body)
+            parent = model.body(int(body.parentid[0])).name
+            kin.set_q(q)
+            pid = kin.body_id(parent)
+            R, x = kin.data.xmat[pid].reshape(3, 3), kin.data.xpos[pid]
+            out[_anchor_link(b)] = (parent, R.T @ (frames[b] - x))
+        return out
+
     def _update_collision_rows(self) -> None:
         """Hard rows ``A q <= b`` keeping near geom pairs apart, linearised at the current q."""
         q = self._current_q()
@@ -142,6 +177,13 @@ class PlacoRetargeter(IKRetargeter):
                 cur = w.get_T_world_frame(self.frame_links[f])[:3, 3]
                 p = cur + gp * (p - cur)
             task.target_world = p
+        for f, (task, anchor) in self.relative_tasks.items():
+            v = targets.relative[f]
+            R = w.get_T_world_frame(anchor)[:3, :3]
+            if gp < 1.0:
+                cur = w.get_T_world_frame(self.frame_links[f])[:3, 3] - w.get_T_world_frame(anchor)[:3, 3]
+                v = cur + gp * (v - cur)
+            task.target = R.T @ v  # re-expressed in the chest's current axes every iteration
         if self.torso_task is not None and targets.torso_rotation is not None:
             self.torso_task.R_world_frame = self._blend(self.robot.frames["torso"].body, targets.torso_rotation, go)
         for f, task in self.hand_tasks.items():
@@ -197,7 +239,7 @@ class PlacoRetargeter(IKRetargeter):
         try:
             for it in range(iterations):
                 self._set_targets(targets)
-                if self.collision_constraint is not None and (it == 0 or dt is None):
+                if self.collision_constraint is not None and (it == 0 or self._first):
                     # rows on q itself stay valid across the frame's iterations (linearised at its start)
                     self._update_collision_rows()
                 dq = s.solve(True)

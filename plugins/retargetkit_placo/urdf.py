@@ -98,8 +98,12 @@ def _collisions(model: mujoco.MjModel, body: int) -> str:
 
 
 def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None,
-                   collision_bodies: set[str] | None = None) -> tuple[str, dict[str, str]]:
-    """URDF text of the bundle's model and the frame -> link name map."""
+                   collision_bodies: set[str] | None = None,
+                   extra_links: dict[str, tuple[str, np.ndarray]] | None = None) -> tuple[str, dict[str, str]]:
+    """URDF text of the bundle's model and the frame -> link name map.
+
+    ``extra_links``: more fixed links, name -> (parent body, position in the body's axes).
+    """
     if model is None:
         model = mujoco.MjModel.from_xml_path(str(bundle.model_path))
     name = lambda kind, i: mujoco.mj_id2name(model, kind, i)
@@ -189,6 +193,11 @@ def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None,
         f = bundle.frames[fname]
         link(lname)
         joint(f"{lname}__fixed", "fixed", f.body, lname, f.pos)
+    for lname, (body, pos) in (extra_links or {}).items():
+        if lname in body_names or lname in frames.values():
+            raise ValueError(f"extra link {lname!r} clashes with a body or frame link")
+        link(lname)
+        joint(f"{lname}__fixed", "fixed", body, lname, np.asarray(pos, dtype=np.float64))
     robot = quoteattr(bundle.name or "robot")
     text = f'<?xml version="1.0"?>\n<robot name={robot}>\n' + "\n".join(links) + "\n" + "\n".join(joints) + "\n</robot>\n"
     return text, frames
