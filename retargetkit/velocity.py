@@ -17,7 +17,8 @@ feasible by one forward pass that clamps each step into the box.
 
 Guarantees (tested, fuzzed): the result satisfies ``|q_{t+1} - q_t| <= step``
 for every joint and frame; a trajectory that already does is returned
-unchanged; a trajectory within a box ``[lo, hi]`` stays within it.
+unchanged; the result stays within each joint's range over ``y`` (so within
+any box ``y`` is in, e.g. the joint ranges).
 """
 
 from __future__ import annotations
@@ -44,8 +45,9 @@ def nearest_velocity_feasible(y: np.ndarray, step: np.ndarray | float, iteration
     d = np.diff(y, axis=0)
     if np.all(np.abs(d) <= c):
         return y.copy()
+    box = (y.min(axis=0), y.max(axis=0))
     if metric is not None:
-        return _clamp_forward(_admm_metric(y, c, np.asarray(metric, dtype=np.float64), iterations), c)
+        return _clamp_forward(_admm_metric(y, c, np.asarray(metric, dtype=np.float64), iterations), c, box)
     # (I + rho D^T D) q = y + rho D^T (w - u), D the (T-1, T) forward difference
     ab = np.zeros((3, T))
     ab[0, 1:] = ab[2, :-1] = -rho
@@ -63,12 +65,13 @@ def nearest_velocity_feasible(y: np.ndarray, step: np.ndarray | float, iteration
         dq = np.diff(q, axis=0)
         w = np.clip(dq + u, -c, c)
         u += dq - w
-    return _clamp_forward(q, c)
+    return _clamp_forward(q, c, box)
 
 
-def _clamp_forward(q: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Exact feasibility (ADMM is only near it): each step clamped into the box."""
-    out = q.copy()
+def _clamp_forward(q: np.ndarray, c: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Exact feasibility (ADMM is only near it): within ``y``'s per-joint range (a 1-Lipschitz
+    clip, so no step grows), then each step clamped into the velocity box."""
+    out = np.clip(q, *box)
     for t in range(1, len(out)):
         out[t] = np.clip(out[t], out[t - 1] - c, out[t - 1] + c)
     return out

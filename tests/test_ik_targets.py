@@ -167,3 +167,24 @@ def test_run_writes_metrics_from_the_retargeters_own_targets(robot, tmp_path):
     t_plain = np.loadtxt(out / "plain" / "targets.csv", delimiter=",", skiprows=1)
     t_scaled = np.loadtxt(out / "scaled" / "targets.csv", delimiter=",", skiprows=1)
     assert np.abs(t_plain - t_scaled).max() > 0.01  # the targets differ as the settings do
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_offline_clips_do_not_lag_behind_a_fast_motion(robot, name):
+    """On a walk with fast arm swings the causal loop rides its velocity limits a quarter period
+    late; offline_velocity: nearest cuts the swing instead: lower limb-relative error, and still no
+    velocity, joint-limit or self-collision violations (measured: hands 15.1 / 15.9 -> 9.8 / 10.2 cm)."""
+    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.metrics import limit_violations, self_collisions
+
+    motion = load("bandai2/dataset-2_walk_active_001.bvh", 7.0)
+    ref = TargetBuilder(robot, motion.skeleton).human_world(motion)
+    err = {}
+    for mode in ("causal", "nearest"):
+        traj = build(name, robot, motion.skeleton, {"offline_velocity": mode}).retarget(motion)
+        e = limb_relative_errors_cm(ref, human_limbs(motion.skeleton), robot_positions_m(robot, traj), robot_limbs(robot))
+        err[mode] = (e["left_hand"] + e["right_hand"]) / 2
+        lim = limit_violations(robot, traj)
+        assert lim["velocity_limit_violations"] == 0 and lim["joint_limit_violations"] == 0, (mode, lim)
+        assert self_collisions(robot, traj)["self_collision_frames"] == 0
+    assert err["nearest"] < 0.85 * err["causal"], err
