@@ -3,9 +3,9 @@
     python benchmarks/ik_clips.py [--clips 50] [--json]
 
 Clips are drawn deterministically from ../shared/data/human/bandai2 (every
-k-th file in name order). End-effector error is against the scaled human
-(per-limb bone-length scaling, root-relative, heading removed; see
-retargetkit/targets.py). "agreement" is the mean distance between the two
+k-th file in name order). End-effector error is against each retargeter's own
+targets (``Retargeter.targets``: the scaled human, hands relative to the robot's
+shoulders; see retargetkit/targets.py and docs/ik.md). "agreement" is the mean distance between the two
 retargeters' hand positions, to compare with their errors to the human.
 """
 
@@ -55,7 +55,8 @@ def evaluate_clip(path: Path, names: tuple[str, ...]) -> dict:
         t0 = time.perf_counter()
         traj = r.retarget(motion)
         elapsed = time.perf_counter() - t0
-        m = evaluate(robot, traj, targets)
+        own = r.targets(motion)  # its own settings (shoulder-relative arms), else the default builder's
+        m = evaluate(robot, traj, own if own is not None else targets)
         m["wall_fps"] = motion.n_frames / elapsed
         out[name] = m
         frames = [robot.end_effectors[k] for k in ("left_hand", "right_hand")]
