@@ -205,6 +205,26 @@ def test_refinement_follows_the_human_better_within_limits(robot, demo):
     assert out["refined"][2] < out["pure"][2], out  # and the executed cycle closes better
 
 
+def test_head_weight_of_the_limb_term_moves_the_head(robot, demo):
+    """refine.limb_head weights the head's share of the limb term, offline and streaming: a larger
+    weight brings the head nearer the human's (limb-relative)."""
+    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.targets import TargetBuilder
+
+    clip = demo.slice(0, 200)
+    human = TargetBuilder(robot, clip.skeleton).human_world(clip)
+    head = {}
+    for w in (1.0, 8.0):  # (the default is 6)
+        g = _gan(robot, clip.skeleton, refine={"limb_head": w})
+        ee = limb_relative_errors_cm(human, human_limbs(clip.skeleton), robot_positions_m(robot, g.retarget(clip)),
+                                     robot_limbs(robot))
+        g.reset()
+        live = np.stack([g.step(clip.slice(max(0, t - 63), t + 1)) for t in range(0, 60)])
+        head[w] = (ee["head"], live)
+    assert head[8.0][0] < head[1.0][0], head
+    assert np.abs(head[8.0][1] - head[1.0][1]).max() > 1e-4  # the streaming step weighs it too
+
+
 def test_refine_config_errors(robot, demo):
     from retargetkit_gan.refine import RefineConfig
 

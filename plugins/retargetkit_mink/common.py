@@ -296,6 +296,8 @@ class TaskMetric:
             self.rotations.append((body("torso"), w["torso"]))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
+        from .tasks import relative_jacobian
+
         m, d, mj = self.model, self.data, self.mj
         n = q.shape[1]
         out = np.empty((len(q), n, n))
@@ -313,9 +315,8 @@ class TaskMetric:
                 mj.mj_jacSite(m, d, jp, None, sid)
                 mj.mj_jacSite(m, d, jb, None, bid)
                 mj.mj_jacBody(m, d, None, jr, chest)
-                r = d.site_xpos[sid] - d.site_xpos[bid]
-                cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-                rows.append(wt * (jp - jb + cross @ jr)[:, self.dofadr])
+                J = relative_jacobian(jp, jb, jr, d.site_xpos[sid] - d.site_xpos[bid], d.xmat[chest].reshape(3, 3))
+                rows.append(wt * J[:, self.dofadr])
             for bid, wt in self.rotations:
                 mj.mj_jacBody(m, d, None, jr, bid)
                 rows.append(wt * jr[:, self.dofadr])

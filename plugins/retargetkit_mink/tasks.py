@@ -58,6 +58,18 @@ class SitePositionsTask(Task):
         return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
 
 
+def skew(r: np.ndarray) -> np.ndarray:
+    """``[r]x``: the matrix with ``skew(r) @ w == np.cross(r, w)``."""
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def relative_jacobian(j_site: np.ndarray, j_base: np.ndarray, j_rot_body: np.ndarray, r: np.ndarray,
+                      R: np.ndarray) -> np.ndarray:
+    """Jacobian of ``R^T (p_site - p_base)`` with the body's axes ``R`` turning and the target fixed
+    in them: ``R^T (J_site - J_base + [r]x J_rot)``, ``r = p_site - p_base`` (world)."""
+    return R.T @ (j_site - j_base + skew(r) @ j_rot_body)
+
+
 class RelativeSitePositionsTask(Task):
     """Drive ``site_i - base_i`` (world) to ``v_i``, the error taken in each base body's axes."""
 
@@ -101,10 +113,8 @@ class RelativeSitePositionsTask(Task):
             body_jac[bid] = self._jr.copy()
         rel = self._rel(d)
         for i, (sid, bid, body) in enumerate(zip(self.site_ids, self.base_ids, self.body_ids)):
-            r = rel[i]
-            cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-            R = d.xmat[body].reshape(3, 3)
-            self._jac[3 * i:3 * i + 3] = R.T @ (site_jac[sid] - site_jac[bid] + cross @ body_jac[body])
+            self._jac[3 * i:3 * i + 3] = relative_jacobian(site_jac[sid], site_jac[bid], body_jac[body], rel[i],
+                                                           d.xmat[body].reshape(3, 3))
         return self._jac
 
     def compute_qp_residual(self, configuration: Configuration):
