@@ -36,6 +36,28 @@ def _levels(parents: Sequence[int]) -> list[np.ndarray]:
     return [np.array(groups[d], dtype=np.intp) for d in sorted(groups)]
 
 
+def _fk_single(par: list[int], t: list[list[float]], r: list[list[float]]) -> tuple[list, list]:
+    """:func:`forward_kinematics` of one pose, the same arithmetic in Python floats."""
+    pos: list = [None] * len(par)
+    wrot: list = [None] * len(par)
+    for j, p in enumerate(par):
+        if p < 0:
+            pos[j], wrot[j] = list(t[j]), list(r[j])
+            continue
+        aw, ax, ay, az = wrot[p]
+        bw, bx, by, bz = r[j]
+        wrot[j] = [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                   aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
+        vx, vy, vz = t[j]
+        tx = 2.0 * (ay * vz - az * vy)
+        ty = 2.0 * (az * vx - ax * vz)
+        tz = 2.0 * (ax * vy - ay * vx)
+        px, py, pz = pos[p]
+        pos[j] = [px + (vx + aw * tx + (ay * tz - az * ty)), py + (vy + aw * ty + (az * tx - ax * tz)),
+                  pz + (vz + aw * tz + (ax * ty - ay * tx))]
+    return pos, wrot
+
+
 def forward_kinematics(
     parents: Sequence[int], translations: np.ndarray, rotations: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -61,6 +83,11 @@ def forward_kinematics(
     lead, J = shape[:-1], shape[-1]
     par = np.array(_check_parents(parents, J), dtype=np.intp)
     n = int(np.prod(lead, dtype=np.int64))
+    if n == 1:  # one pose (a live step): plain floats beat a few hundred tiny numpy calls
+        r1 = np.broadcast_to(rotations, shape + (4,)).reshape(J, 4)
+        t1 = np.broadcast_to(translations, shape + (3,)).reshape(J, 3)
+        p1, w1 = _fk_single(par.tolist(), t1.tolist(), r1.tolist())
+        return np.array(p1).reshape(lead + (J, 3)), np.array(w1).reshape(lead + (J, 4))
     # Work joint-major with each quaternion/vector component contiguous over
     # the batch, ``(J, 4, N)``, and all joints of one tree depth at once: a few
     # dozen large numpy operations per level instead of many small ones per joint.

@@ -6,7 +6,7 @@ iterations minimise
     sum_frames (w_f * |p_f(q) - p_f*|)^2            (head, ...: world points)
   + sum_arm (w_a * |R_c^T ((p_a(q) - p_s(q)) - v_a*)|)^2   (elbows, wrists, palms relative to
                                                     their shoulder s, in the chest's axes R_c)
-  + (w_torso * |log(R_torso(q)^T R_torso*)|)^2      (+ optional hand orientations)
+  + (w_torso * |log(R_torso(q) R_torso*^T)|)^2      (+ the hand orientations; one stacked task)
   + (w_posture * |q - q_home|)^2                    (+ optional velocity / acceleration smoothing)
   + damping * |dq|^2
 
@@ -33,7 +33,7 @@ from .common import FrameTargets, IKRetargeter
 from .collisions import CollisionGuard, collision_body_pairs, collision_limit
 from .config import IKConfig
 from .model import joint_addresses, model_with_frame_sites, site_name
-from .tasks import FrameVelocityLimit, RelativeSitePositionsTask, SitePositionsTask
+from .tasks import BodyOrientationsTask, FrameVelocityLimit, RelativeSitePositionsTask, SitePositionsTask
 
 
 def shoulder_base_body(model: mujoco.MjModel, robot: RobotBundle, shoulder_frame: str) -> str:
@@ -74,15 +74,14 @@ class MinkRetargeter(IKRetargeter):
             self.relative_task = RelativeSitePositionsTask(
                 self.model, [site_name(f) for f in self.relative_frames], [site_name(b) for b in bases], base_bodies,
                 [self.position_weights[f] for f in self.relative_frames], gain=gp)
-        self.torso_task = None
-        if self.use_torso:
-            self.torso_task = mink.FrameTask(robot.frames["torso"].body, "body", position_cost=0.0,
-                                             orientation_cost=cfg.weights["torso"], gain=go)
-        self.hand_tasks = {
-            f: mink.FrameTask(robot.frames[f].body, "body", position_cost=0.0,
-                              orientation_cost=cfg.weights["hand_orientation"], gain=go)
-            for f in self.hand_frames
-        }
+        #: frames with an orientation task (the torso, the hands), stacked in one task
+        self.orientation_frames = (("torso",) if self.use_torso else ()) + tuple(self.hand_frames)
+        self.orientation_task = None
+        if self.orientation_frames:
+            costs = [cfg.weights["torso"] if f == "torso" else cfg.weights["hand_orientation"]
+                     for f in self.orientation_frames]
+            self.orientation_task = BodyOrientationsTask(
+                self.model, [robot.frames[f].body for f in self.orientation_frames], costs, gain=go)
         self.posture_task = None
         if cfg.weights.get("posture", 0.0) > 0:
             self.posture_task = mink.PostureTask(self.model, cost=cfg.weights["posture"], gain=cfg.gains["posture"])
@@ -105,9 +104,8 @@ class MinkRetargeter(IKRetargeter):
                                                        cfg.collision_distance)
                 self.limits.append(self.collision_limit)
                 self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs, self.qadr)
-        self.tasks = [t for t in (self.position_task, self.relative_task, self.torso_task, self.posture_task)
+        self.tasks = [t for t in (self.position_task, self.relative_task, self.orientation_task, self.posture_task)
                       if t is not None]
-        self.tasks += list(self.hand_tasks.values())
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
         self._zero = np.zeros(3)
         self.reset()
@@ -124,12 +122,9 @@ class MinkRetargeter(IKRetargeter):
         if self.relative_task is not None:
             for i, f in enumerate(self.relative_frames):
                 self.relative_task.set_target(i, targets.relative[f])
-        if self.torso_task is not None and targets.torso_rotation is not None:
-            self.torso_task.set_target(mink.SE3.from_rotation_and_translation(
-                mink.SO3.from_matrix(targets.torso_rotation), self._zero))
-        for f, task in self.hand_tasks.items():
-            task.set_target(mink.SE3.from_rotation_and_translation(
-                mink.SO3.from_matrix(targets.hand_rotations[f]), self._zero))
+        if self.orientation_task is not None:
+            for i, f in enumerate(self.orientation_frames):
+                self.orientation_task.set_target(i, targets.torso_rotation if f == "torso" else targets.hand_rotations[f])
 
     def _full(self, q: np.ndarray) -> np.ndarray:
         full = self._q_full.copy()

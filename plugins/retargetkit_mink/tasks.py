@@ -12,6 +12,11 @@
   trunk (a trunk rotation turns both the arm and the axes the error is taken
   in); the Jacobian holds ``R_b`` fixed for the iteration, as placo's relative
   position task does with a target re-expressed every iteration.
+* :class:`BodyOrientationsTask`: world orientations of several bodies in one
+  task, ``e_i = log(R_i R_i*^T)`` (rotation vector, world axes) with the
+  bodies' world angular Jacobians: one task instead of one mink FrameTask per
+  body (torso, hands), which halves the per-iteration Python cost of the
+  orientation tasks.
 * :class:`FrameVelocityLimit`: mink's VelocityLimit bounds each QP step by
   ``v_max * dt``; with several IK iterations per frame the steps add up, so
   this subclass bounds the *frame's* total motion instead:
@@ -84,9 +89,13 @@ class RelativeSitePositionsTask(Task):
         self.body_ids = np.array([model.body(b).id for b in base_bodies], dtype=int)
         self.target = np.zeros((len(sites), 3))
         self._jac = np.zeros((self.k, model.nv))
-        self._js, self._jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self._sites = sorted(set(self.site_ids.tolist()) | set(self.base_ids.tolist()))
         self._bodies = sorted(set(self.body_ids.tolist()))
+        self._site_jac = np.zeros((len(self._sites), 3, model.nv))
+        self._body_jac = np.zeros((len(self._bodies), 3, model.nv))
+        self._site_k = np.array([self._sites.index(s) for s in self.site_ids.tolist()])
+        self._base_k = np.array([self._sites.index(s) for s in self.base_ids.tolist()])
+        self._body_k = np.array([self._bodies.index(b) for b in self.body_ids.tolist()])
 
     def set_target(self, i: int, vector: np.ndarray) -> None:
         """World-axes vector from base ``i`` to site ``i``."""
@@ -103,18 +112,79 @@ class RelativeSitePositionsTask(Task):
 
     def compute_jacobian(self, configuration: Configuration) -> np.ndarray:
         m, d = configuration.model, configuration.data
-        site_jac = {}
-        for sid in self._sites:  # each site and base body once (the bases and chests are shared)
-            mujoco.mj_jacSite(m, d, self._js, None, sid)
-            site_jac[sid] = self._js.copy()
-        body_jac = {}
-        for bid in self._bodies:
-            mujoco.mj_jacBody(m, d, None, self._jr, bid)
-            body_jac[bid] = self._jr.copy()
-        rel = self._rel(d)
-        for i, (sid, bid, body) in enumerate(zip(self.site_ids, self.base_ids, self.body_ids)):
-            self._jac[3 * i:3 * i + 3] = relative_jacobian(site_jac[sid], site_jac[bid], body_jac[body], rel[i],
-                                                           d.xmat[body].reshape(3, 3))
+        for k, sid in enumerate(self._sites):  # each site and base body once (the bases and chests are shared)
+            mujoco.mj_jacSite(m, d, self._site_jac[k], None, sid)
+        for k, bid in enumerate(self._bodies):
+            mujoco.mj_jacBody(m, d, None, self._body_jac[k], bid)
+        r = self._rel(d)  # (K, 3)
+        cross = np.zeros((len(r), 3, 3))  # [r]x per row block
+        cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+        cross[:, 1, 0], cross[:, 2, 0], cross[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+        inner = (self._site_jac[self._site_k] - self._site_jac[self._base_k]
+                 + np.einsum("kij,kjn->kin", cross, self._body_jac[self._body_k]))
+        R = d.xmat[self.body_ids].reshape(-1, 3, 3)
+        self._jac[:] = np.einsum("kji,kjn->kin", R, inner).reshape(self.k, -1)  # R^T (...), as relative_jacobian
+        return self._jac
+
+    def compute_qp_residual(self, configuration: Configuration):
+        return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis * angle) of a rotation matrix, also near 0 and pi."""
+    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * w
+    if np.pi - angle < 1e-4:  # near pi: the axis from the symmetric part
+        axis = np.sqrt(np.maximum((np.diag(R) + 1.0) / 2.0, 0.0))
+        k = int(np.argmax(axis))
+        axis = (R[k] + R[:, k]) / 2.0
+        axis[k] = np.sqrt(max((R[k, k] + 1.0) / 2.0, 0.0))
+        axis = axis / max(np.linalg.norm(axis), 1e-12)
+        if w @ axis < 0:
+            axis = -axis
+        return angle * axis
+    return angle / (2.0 * np.sin(angle)) * w
+
+
+class BodyOrientationsTask(Task):
+    """Drive bodies' world rotations to targets: ``e_i = log(R_i R_i*^T)`` (rows 3i..3i+2)."""
+
+    def __init__(self, model: mujoco.MjModel, bodies: Sequence[str], costs: Sequence[float], gain: float = 1.0,
+                 lm_damping: float = 0.0):
+        if len(bodies) != len(costs):
+            raise ValueError("one cost per body")
+        self.k = 3 * len(bodies)
+        super().__init__(cost=np.repeat(np.asarray(costs, dtype=np.float64), 3), gain=gain, lm_damping=lm_damping)
+        self.body_ids = np.array([model.body(b).id for b in bodies], dtype=int)
+        self.target = np.repeat(np.eye(3)[None], len(bodies), axis=0)
+        self.active = np.ones(len(bodies), dtype=bool)
+        self._jac = np.zeros((self.k, model.nv))
+
+    def set_target(self, i: int, rotation: np.ndarray | None) -> None:
+        """World rotation target of body ``i``; None leaves the body free (zero rows)."""
+        self.active[i] = rotation is not None
+        if rotation is not None:
+            self.target[i] = rotation
+
+    def compute_error(self, configuration: Configuration) -> np.ndarray:
+        d = configuration.data
+        e = np.zeros((len(self.body_ids), 3))
+        for i, b in enumerate(self.body_ids):
+            if self.active[i]:
+                e[i] = rotation_log(d.xmat[b].reshape(3, 3) @ self.target[i].T)
+        return e.reshape(-1)
+
+    def compute_jacobian(self, configuration: Configuration) -> np.ndarray:
+        m, d = configuration.model, configuration.data
+        for i, b in enumerate(self.body_ids):
+            rows = self._jac[3 * i:3 * i + 3]
+            if self.active[i]:
+                mujoco.mj_jacBody(m, d, None, rows, b)
+            else:
+                rows[:] = 0.0
         return self._jac
 
     def compute_qp_residual(self, configuration: Configuration):
