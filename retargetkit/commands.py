@@ -174,8 +174,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from .batch import all_rows, export_npz, find_clips, run_batch, summary_table
-    from .config import load_yaml
-    from .pipeline import apply_overrides, parse_pipeline
+    from .config import apply_overrides, load_yaml
+    from .pipeline import parse_pipeline
 
     if args.workers < 1:
         raise RetargetkitError(f"--workers: expected a positive integer, got {args.workers}")

@@ -63,12 +63,12 @@ from typing import Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from . import registry
-from .config import Checker, load_yaml
+from .config import Checker, apply_overrides, load_yaml
 from .context import BuildContext
 from .errors import ConfigError, RetargetkitError
 from .limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 from .motion import Motion
-from .pipeline import StageSpec, _stage, apply_overrides
+from .pipeline import StageSpec, _stage
 from .retargeter import Retargeter
 from .splits import clip_content, find_clip, spread
 

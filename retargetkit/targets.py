@@ -162,7 +162,6 @@ class Targets:
         hand_rotations: hand frame -> ``(T, 3, 3)`` target world rotation of its body (empty
             when the human profile has no usable T-pose; ``info["hand_rotations"]`` says why).
         arm_bases: arm frame -> the shoulder frame its relative target is measured from.
-        yaw: ``(T,)`` the heading removed from each frame (radians).
     """
 
     frames: tuple[str, ...]
@@ -173,7 +172,6 @@ class Targets:
     info: dict = field(default_factory=dict)
     hand_rotations: dict[str, np.ndarray] = field(default_factory=dict)
     arm_bases: dict[str, str] = field(default_factory=dict)
-    yaw: np.ndarray | None = None
 
     def position(self, frame: str) -> np.ndarray:
         return self.positions[:, self.frames.index(frame)]
@@ -366,7 +364,7 @@ class TargetBuilder:
         positions = np.stack([out[f] for f in frames], axis=1)
         bases = {f: b for f, b in ARM_BASES.items() if f in frames and b in frames}
         info = {"heading": self.heading, "hand_rotations": self.hands.status}
-        return Targets(frames, positions, torso_rot, dict(self.scales), motion.fps, info, hand_rot, bases, yaw)
+        return Targets(frames, positions, torso_rot, dict(self.scales), motion.fps, info, hand_rot, bases)
 
 
 class HandRotations:

@@ -12,8 +12,11 @@ With a metric per frame (``metric``: ``(T, n, n)``, e.g. ``J^T W J`` of the
 retargeter's tasks plus a multiple of the identity) the distance is measured
 where it matters, ``sum_t (q_t - y_t)^T M_t (q_t - y_t)``: the joints that move
 the hands least give way first. Solved by ADMM on the differences ``w = D q``
-(the q-update is one banded solve, factorised once), then made exactly
-feasible by one forward pass that clamps each step into the box.
+(the q-update is one block-tridiagonal sparse solve, factorised once), then made exactly
+feasible by one forward pass that clamps each step into the box. (In plain
+joint space, without a metric, the GAN's cheaper zero-phase limiter
+``retargetkit_gan.angles.limit_velocity``, the mean of a forward and a backward
+rate-limited pass, is close to it.)
 
 Guarantees (tested, fuzzed): the result satisfies ``|q_{t+1} - q_t| <= step``
 for every joint and frame; a trajectory that already does is returned
@@ -27,12 +30,10 @@ import numpy as np
 
 
 def nearest_velocity_feasible(y: np.ndarray, step: np.ndarray | float, iterations: int = 300,
-                              rho: float = 1.0, metric: np.ndarray | None = None) -> np.ndarray:
+                              metric: np.ndarray | None = None) -> np.ndarray:
     """``(T, n)`` trajectory nearest to ``y`` (least squares, or in ``metric``: ``(T, n, n)``
     symmetric positive definite) whose per-frame steps stay within ``step`` (``(n,)`` or a
     scalar, > 0): see the module docstring."""
-    from scipy.linalg import solve_banded
-
     y = np.asarray(y, dtype=np.float64)
     if y.ndim != 2:
         raise ValueError(f"expected a (T, n) trajectory, got shape {y.shape}")
@@ -40,32 +41,10 @@ def nearest_velocity_feasible(y: np.ndarray, step: np.ndarray | float, iteration
     c = np.broadcast_to(np.asarray(step, dtype=np.float64), (n,))
     if np.any(~(c > 0)):
         raise ValueError("step must be positive")
-    if T < 2:
+    if T < 2 or np.all(np.abs(np.diff(y, axis=0)) <= c):
         return y.copy()
-    d = np.diff(y, axis=0)
-    if np.all(np.abs(d) <= c):
-        return y.copy()
-    box = (y.min(axis=0), y.max(axis=0))
-    if metric is not None:
-        return _clamp_forward(_admm_metric(y, c, np.asarray(metric, dtype=np.float64), iterations), c, box)
-    # (I + rho D^T D) q = y + rho D^T (w - u), D the (T-1, T) forward difference
-    ab = np.zeros((3, T))
-    ab[0, 1:] = ab[2, :-1] = -rho
-    ab[1] = 1.0 + 2.0 * rho
-    ab[1, 0] = ab[1, -1] = 1.0 + rho
-    w = np.clip(d, -c, c)
-    u = np.zeros_like(w)
-    q = y
-    for _ in range(iterations):
-        v = rho * (w - u)
-        rhs = y.copy()
-        rhs[:-1] -= v
-        rhs[1:] += v
-        q = solve_banded((1, 1), ab, rhs)
-        dq = np.diff(q, axis=0)
-        w = np.clip(dq + u, -c, c)
-        u += dq - w
-    return _clamp_forward(q, c, box)
+    M = np.broadcast_to(np.eye(n), (T, n, n)) if metric is None else np.asarray(metric, dtype=np.float64)
+    return _clamp_forward(_admm(y, c, M, iterations), c, (y.min(axis=0), y.max(axis=0)))
 
 
 def _clamp_forward(q: np.ndarray, c: np.ndarray, box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
@@ -77,7 +56,7 @@ def _clamp_forward(q: np.ndarray, c: np.ndarray, box: tuple[np.ndarray, np.ndarr
     return out
 
 
-def _admm_metric(y: np.ndarray, c: np.ndarray, metric: np.ndarray, iterations: int) -> np.ndarray:
+def _admm(y: np.ndarray, c: np.ndarray, metric: np.ndarray, iterations: int) -> np.ndarray:
     """ADMM for ``min sum (q-y)^T M_t (q-y)`` s.t. ``|D q| <= c``: (M + rho D^T D) factorised once."""
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu

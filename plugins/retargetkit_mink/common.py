@@ -14,6 +14,7 @@ failed or non-finite solve holds the last good pose. The first frame after
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
@@ -76,6 +77,9 @@ class IKRetargeter(Retargeter):
                 err = ConfigError(f"hand orientation: {self.hand_orientation}; or set weights.hand_orientation: 0")
                 err.config_key = "weights.hand_orientation"
                 raise err
+            else:  # the default asked for it: go on without, and say so
+                logging.getLogger(__name__).warning("%s: hand orientation task off: %s", self.backend,
+                                                    self.hand_orientation)
         self.lo = robot.joint_ranges[:, 0] + cfg.limit_margin
         self.hi = robot.joint_ranges[:, 1] - cfg.limit_margin
         bad = self.lo > self.hi
@@ -265,62 +269,80 @@ class IKRetargeter(Retargeter):
         return np.clip(q, self.lo, self.hi)
 
 
+class TargetTasks:
+    """The target-following tasks of an IK retargeter on a MuJoCo model with frame sites (mink
+    tasks): world points, shoulder-relative arm points, torso and hand orientations. The mink back
+    end solves with them; :class:`TaskMetric` weighs joint errors by their Jacobians."""
+
+    def __init__(self, rt: IKRetargeter, model, position_gain: float = 1.0, orientation_gain: float = 1.0):
+        from .model import shoulder_base_body, site_name
+        from .tasks import BodyOrientationsTask, RelativeSitePositionsTask, SitePositionsTask
+
+        w, robot = rt.position_weights, rt.robot
+        self.position_frames, self.relative_frames = rt.position_frames, rt.relative_frames
+        self.position = None
+        if self.position_frames:
+            self.position = SitePositionsTask(model, [site_name(f) for f in self.position_frames],
+                                              [w[f] for f in self.position_frames], gain=position_gain)
+        self.relative = None
+        if self.relative_frames:
+            bases = [ARM_BASES[f] for f in self.relative_frames]
+            self.relative = RelativeSitePositionsTask(
+                model, [site_name(f) for f in self.relative_frames], [site_name(b) for b in bases],
+                [shoulder_base_body(model, robot, b) for b in bases], [w[f] for f in self.relative_frames],
+                gain=position_gain)
+        #: frames with an orientation task (the torso, the hands), stacked in one task
+        self.orientation_frames = (("torso",) if rt.use_torso else ()) + tuple(rt.hand_frames)
+        self.orientation = None
+        if self.orientation_frames:
+            cw = rt.config.weights
+            self.orientation = BodyOrientationsTask(
+                model, [robot.frames[f].body for f in self.orientation_frames],
+                [cw["torso"] if f == "torso" else cw["hand_orientation"] for f in self.orientation_frames],
+                gain=orientation_gain)
+
+    def tasks(self) -> list:
+        return [t for t in (self.position, self.relative, self.orientation) if t is not None]
+
+    def set_targets(self, targets: FrameTargets) -> None:
+        if self.position is not None:
+            for i, f in enumerate(self.position_frames):
+                self.position.set_target(i, targets.positions[f])
+        if self.relative is not None:
+            for i, f in enumerate(self.relative_frames):
+                self.relative.set_target(i, targets.relative[f])
+        if self.orientation is not None:
+            for i, f in enumerate(self.orientation_frames):
+                self.orientation.set_target(i, targets.torso_rotation if f == "torso" else targets.hand_rotations[f])
+
+
 class TaskMetric:
     """Per-frame joint-space metric ``M_t = sum_k (w_k J_k)^T (w_k J_k) + alpha * tr/n * I`` of a
-    retargeter's tasks (world and shoulder-relative positions, torso and hand orientations) at a
-    trajectory's frames: how much a joint error costs there. The identity share ``alpha`` keeps
-    the metric definite and the joints near the unlimited solution where the tasks do not see
-    them. MuJoCo Jacobians on the bundle's model, the same for every back end."""
+    retargeter's :class:`TargetTasks` at a trajectory's frames: how much a joint error costs there.
+    The identity share ``alpha`` keeps the metric definite and the joints near the unlimited
+    solution where the tasks do not see them. The same for every back end."""
 
     def __init__(self, rt: IKRetargeter, alpha: float = 0.3):
-        import mujoco
+        import mink
 
-        from .model import joint_addresses, model_with_frame_sites, site_name
+        from .model import joint_addresses, model_with_frame_sites
 
-        self.mj = mujoco
-        self.model = model_with_frame_sites(rt.robot)
-        self.data = mujoco.MjData(self.model)
-        self.qadr, self.dofadr = joint_addresses(self.model, rt.robot)
+        model = model_with_frame_sites(rt.robot)
+        self.configuration = mink.Configuration(model)
+        self.qadr, self.dofadr = joint_addresses(model, rt.robot)
+        self.tasks = TargetTasks(rt, model).tasks()
         self.alpha = alpha
-        site = lambda f: self.model.site(site_name(f)).id
-        self.points = [(site(f), rt.position_weights[f]) for f in rt.position_frames]
-        self.relative = []
-        for f in rt.relative_frames:
-            base = rt.robot.frames[ARM_BASES[f]].body
-            chest = int(self.model.body(base).parentid[0])
-            self.relative.append((site(f), site(ARM_BASES[f]), chest, rt.position_weights[f]))
-        w = rt.config.weights
-        body = lambda f: self.model.body(rt.robot.frames[f].body).id
-        self.rotations = [(body(f), w["hand_orientation"]) for f in rt.hand_frames]
-        if rt.use_torso:
-            self.rotations.append((body("torso"), w["torso"]))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
-        from .tasks import relative_jacobian
-
-        m, d, mj = self.model, self.data, self.mj
+        c = self.configuration
         n = q.shape[1]
         out = np.empty((len(q), n, n))
-        jp, jb, jr = (np.zeros((3, m.nv)) for _ in range(3))
+        full = c.model.qpos0.copy()
         for t in range(len(q)):
-            d.qpos[:] = m.qpos0
-            d.qpos[self.qadr] = q[t]
-            mj.mj_kinematics(m, d)
-            mj.mj_comPos(m, d)
-            rows = []
-            for sid, wt in self.points:
-                mj.mj_jacSite(m, d, jp, None, sid)
-                rows.append(wt * jp[:, self.dofadr])
-            for sid, bid, chest, wt in self.relative:
-                mj.mj_jacSite(m, d, jp, None, sid)
-                mj.mj_jacSite(m, d, jb, None, bid)
-                mj.mj_jacBody(m, d, None, jr, chest)
-                J = relative_jacobian(jp, jb, jr, d.site_xpos[sid] - d.site_xpos[bid], d.xmat[chest].reshape(3, 3))
-                rows.append(wt * J[:, self.dofadr])
-            for bid, wt in self.rotations:
-                mj.mj_jacBody(m, d, None, jr, bid)
-                rows.append(wt * jr[:, self.dofadr])
-            J = np.vstack(rows) if rows else np.zeros((0, n))
+            full[self.qadr] = q[t]
+            c.update(full)
+            J = np.vstack([task.cost[:, None] * task.compute_jacobian(c)[:, self.dofadr] for task in self.tasks]
+                          or [np.zeros((0, n))])
             H = J.T @ J
             out[t] = H + self.alpha * max(float(np.trace(H)) / n, 1e-6) * np.eye(n)
         return out

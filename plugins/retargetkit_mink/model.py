@@ -45,3 +45,11 @@ def joint_addresses(model: mujoco.MjModel, bundle: RobotBundle) -> tuple[np.ndar
     """qpos and dof addresses of the bundle's joints, in bundle order."""
     ids = [model.joint(n).id for n in bundle.joint_names]
     return np.array([model.jnt_qposadr[j] for j in ids], dtype=int), np.array([model.jnt_dofadr[j] for j in ids], dtype=int)
+
+
+def shoulder_base_body(model: mujoco.MjModel, bundle: RobotBundle, shoulder_frame: str) -> str:
+    """The body whose axes an arm's relative targets are taken in: the parent of the shoulder
+    frame's body (the chest for a shoulder frame on the first arm link)."""
+    body = model.body(bundle.frames[shoulder_frame].body)
+    return model.body(int(body.parentid[0])).name
+

@@ -27,20 +27,11 @@ import numpy as np
 
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
-from retargetkit.targets import ARM_BASES
-
-from .common import FrameTargets, IKRetargeter
+from .common import FrameTargets, IKRetargeter, TargetTasks
 from .collisions import CollisionGuard, collision_body_pairs, collision_limit
 from .config import IKConfig
-from .model import joint_addresses, model_with_frame_sites, site_name
-from .tasks import BodyOrientationsTask, FrameVelocityLimit, RelativeSitePositionsTask, SitePositionsTask
-
-
-def shoulder_base_body(model: mujoco.MjModel, robot: RobotBundle, shoulder_frame: str) -> str:
-    """The body whose axes an arm's relative targets are taken in: the parent of the shoulder
-    frame's body (the chest for a shoulder frame on the first arm link)."""
-    body = model.body(robot.frames[shoulder_frame].body)
-    return model.body(int(body.parentid[0])).name
+from .model import joint_addresses, model_with_frame_sites
+from .tasks import FrameVelocityLimit
 
 
 def available_solvers() -> tuple[str, ...]:
@@ -62,26 +53,7 @@ class MinkRetargeter(IKRetargeter):
         self.configuration = mink.Configuration(self.model)
         self.data = self.configuration.data
         self.qadr, self.dofadr = joint_addresses(self.model, robot)
-        gp, go = cfg.gains["position"], cfg.gains["orientation"]
-        self.position_task = None
-        if self.position_frames:
-            self.position_task = SitePositionsTask(self.model, [site_name(f) for f in self.position_frames],
-                                                   [self.position_weights[f] for f in self.position_frames], gain=gp)
-        self.relative_task = None
-        if self.relative_frames:
-            bases = [ARM_BASES[f] for f in self.relative_frames]
-            base_bodies = [shoulder_base_body(self.model, robot, b) for b in bases]
-            self.relative_task = RelativeSitePositionsTask(
-                self.model, [site_name(f) for f in self.relative_frames], [site_name(b) for b in bases], base_bodies,
-                [self.position_weights[f] for f in self.relative_frames], gain=gp)
-        #: frames with an orientation task (the torso, the hands), stacked in one task
-        self.orientation_frames = (("torso",) if self.use_torso else ()) + tuple(self.hand_frames)
-        self.orientation_task = None
-        if self.orientation_frames:
-            costs = [cfg.weights["torso"] if f == "torso" else cfg.weights["hand_orientation"]
-                     for f in self.orientation_frames]
-            self.orientation_task = BodyOrientationsTask(
-                self.model, [robot.frames[f].body for f in self.orientation_frames], costs, gain=go)
+        self.target_tasks = TargetTasks(self, self.model, cfg.gains["position"], cfg.gains["orientation"])
         self.posture_task = None
         if cfg.weights.get("posture", 0.0) > 0:
             self.posture_task = mink.PostureTask(self.model, cost=cfg.weights["posture"], gain=cfg.gains["posture"])
@@ -104,27 +76,14 @@ class MinkRetargeter(IKRetargeter):
                                                        cfg.collision_distance)
                 self.limits.append(self.collision_limit)
                 self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs, self.qadr)
-        self.tasks = [t for t in (self.position_task, self.relative_task, self.orientation_task, self.posture_task)
-                      if t is not None]
+        self.tasks = self.target_tasks.tasks() + ([self.posture_task] if self.posture_task is not None else [])
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
-        self._zero = np.zeros(3)
         self.reset()
 
     def _set_state(self, q: np.ndarray) -> None:
         self.data.qpos[:] = self.model.qpos0
         self.data.qpos[self.qadr] = q
         self.configuration.update()
-
-    def _set_targets(self, targets: FrameTargets) -> None:
-        if self.position_task is not None:
-            for i, f in enumerate(self.position_frames):
-                self.position_task.set_target(i, targets.positions[f])
-        if self.relative_task is not None:
-            for i, f in enumerate(self.relative_frames):
-                self.relative_task.set_target(i, targets.relative[f])
-        if self.orientation_task is not None:
-            for i, f in enumerate(self.orientation_frames):
-                self.orientation_task.set_target(i, targets.torso_rotation if f == "torso" else targets.hand_rotations[f])
 
     def _full(self, q: np.ndarray) -> np.ndarray:
         full = self._q_full.copy()
@@ -134,7 +93,7 @@ class MinkRetargeter(IKRetargeter):
     def _solve(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None, dt: float | None,
                iterations: int) -> np.ndarray:
         cfg = self.config
-        self._set_targets(targets)
+        self.target_tasks.set_targets(targets)
         tasks = self.tasks
         if dt is not None and self.smoothing_tasks:
             tasks = list(tasks)

@@ -32,19 +32,31 @@ import numpy as np
 from mink import Configuration, Constraint, Task, VelocityLimit
 
 
-class SitePositionsTask(Task):
+class StackedTask(Task):
+    """Several 3-row items (points, vectors, rotations) in one task, one cost per item: one
+    task's Python overhead in the QP assembly instead of one per item."""
+
+    def __init__(self, model: mujoco.MjModel, n_items: int, costs: Sequence[float], gain: float = 1.0,
+                 lm_damping: float = 0.0):
+        if len(costs) != n_items:
+            raise ValueError(f"{len(costs)} costs for {n_items} items")
+        self.k = 3 * n_items
+        super().__init__(cost=np.repeat(np.asarray(costs, dtype=np.float64), 3), gain=gain, lm_damping=lm_damping)
+        self._jac = np.zeros((self.k, model.nv))
+
+    def compute_qp_residual(self, configuration: Configuration):
+        return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
+
+
+class SitePositionsTask(StackedTask):
     """Drive sites' world positions to targets: ``e_i = p_site_i - p_target_i`` (rows 3i..3i+2)."""
 
     def __init__(self, model: mujoco.MjModel, sites: Sequence[str], costs: Sequence[float], gain: float = 1.0,
                  lm_damping: float = 0.0):
-        if len(sites) != len(costs):
-            raise ValueError("one cost per site")
-        self.k = 3 * len(sites)
-        super().__init__(cost=np.repeat(np.asarray(costs, dtype=np.float64), 3), gain=gain, lm_damping=lm_damping)
+        super().__init__(model, len(sites), costs, gain, lm_damping)
         self.sites = tuple(sites)
         self.site_ids = np.array([model.site(s).id for s in sites], dtype=int)
         self.target = np.zeros((len(sites), 3))
-        self._jac = np.zeros((self.k, model.nv))
         self._rows = [self._jac[3 * i:3 * i + 3] for i in range(len(sites))]
 
     def set_target(self, i: int, position: np.ndarray) -> None:
@@ -59,36 +71,22 @@ class SitePositionsTask(Task):
             mujoco.mj_jacSite(m, d, rows, None, sid)
         return self._jac
 
-    def compute_qp_residual(self, configuration: Configuration):
-        return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
 
+class RelativeSitePositionsTask(StackedTask):
+    """Drive ``site_i - base_i`` (world) to ``v_i``, the error taken in each base body's axes.
 
-def skew(r: np.ndarray) -> np.ndarray:
-    """``[r]x``: the matrix with ``skew(r) @ w == np.cross(r, w)``."""
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-
-
-def relative_jacobian(j_site: np.ndarray, j_base: np.ndarray, j_rot_body: np.ndarray, r: np.ndarray,
-                      R: np.ndarray) -> np.ndarray:
-    """Jacobian of ``R^T (p_site - p_base)`` with the body's axes ``R`` turning and the target fixed
-    in them: ``R^T (J_site - J_base + [r]x J_rot)``, ``r = p_site - p_base`` (world)."""
-    return R.T @ (j_site - j_base + skew(r) @ j_rot_body)
-
-
-class RelativeSitePositionsTask(Task):
-    """Drive ``site_i - base_i`` (world) to ``v_i``, the error taken in each base body's axes."""
+    Jacobian: ``R^T (J_site - J_base + [r]x J_rot)``, ``r = p_site - p_base`` (world), with the
+    body's axes ``R`` turning and the target fixed in them."""
 
     def __init__(self, model: mujoco.MjModel, sites: Sequence[str], bases: Sequence[str], base_bodies: Sequence[str],
                  costs: Sequence[float], gain: float = 1.0, lm_damping: float = 0.0):
-        if not len(sites) == len(bases) == len(base_bodies) == len(costs):
-            raise ValueError("one base site, base body and cost per site")
-        self.k = 3 * len(sites)
-        super().__init__(cost=np.repeat(np.asarray(costs, dtype=np.float64), 3), gain=gain, lm_damping=lm_damping)
+        if not len(sites) == len(bases) == len(base_bodies):
+            raise ValueError("one base site and base body per site")
+        super().__init__(model, len(sites), costs, gain, lm_damping)
         self.site_ids = np.array([model.site(s).id for s in sites], dtype=int)
         self.base_ids = np.array([model.site(s).id for s in bases], dtype=int)
         self.body_ids = np.array([model.body(b).id for b in base_bodies], dtype=int)
         self.target = np.zeros((len(sites), 3))
-        self._jac = np.zeros((self.k, model.nv))
         self._sites = sorted(set(self.site_ids.tolist()) | set(self.base_ids.tolist()))
         self._bodies = sorted(set(self.body_ids.tolist()))
         self._site_jac = np.zeros((len(self._sites), 3, model.nv))
@@ -123,45 +121,27 @@ class RelativeSitePositionsTask(Task):
         inner = (self._site_jac[self._site_k] - self._site_jac[self._base_k]
                  + np.einsum("kij,kjn->kin", cross, self._body_jac[self._body_k]))
         R = d.xmat[self.body_ids].reshape(-1, 3, 3)
-        self._jac[:] = np.einsum("kji,kjn->kin", R, inner).reshape(self.k, -1)  # R^T (...), as relative_jacobian
+        self._jac[:] = np.einsum("kji,kjn->kin", R, inner).reshape(self.k, -1)  # R^T (...)
         return self._jac
-
-    def compute_qp_residual(self, configuration: Configuration):
-        return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
 
 
 def rotation_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle) of a rotation matrix, also near 0 and pi."""
-    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if angle < 1e-6:
-        return 0.5 * w
-    if np.pi - angle < 1e-4:  # near pi: the axis from the symmetric part
-        axis = np.sqrt(np.maximum((np.diag(R) + 1.0) / 2.0, 0.0))
-        k = int(np.argmax(axis))
-        axis = (R[k] + R[:, k]) / 2.0
-        axis[k] = np.sqrt(max((R[k, k] + 1.0) / 2.0, 0.0))
-        axis = axis / max(np.linalg.norm(axis), 1e-12)
-        if w @ axis < 0:
-            axis = -axis
-        return angle * axis
-    return angle / (2.0 * np.sin(angle)) * w
+    """Rotation vector (axis * angle, angle in [0, pi]) of a rotation matrix (MuJoCo's conversions)."""
+    q, v = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
+    mujoco.mju_quat2Vel(v, q, 1.0)
+    return v
 
 
-class BodyOrientationsTask(Task):
+class BodyOrientationsTask(StackedTask):
     """Drive bodies' world rotations to targets: ``e_i = log(R_i R_i*^T)`` (rows 3i..3i+2)."""
 
     def __init__(self, model: mujoco.MjModel, bodies: Sequence[str], costs: Sequence[float], gain: float = 1.0,
                  lm_damping: float = 0.0):
-        if len(bodies) != len(costs):
-            raise ValueError("one cost per body")
-        self.k = 3 * len(bodies)
-        super().__init__(cost=np.repeat(np.asarray(costs, dtype=np.float64), 3), gain=gain, lm_damping=lm_damping)
+        super().__init__(model, len(bodies), costs, gain, lm_damping)
         self.body_ids = np.array([model.body(b).id for b in bodies], dtype=int)
         self.target = np.repeat(np.eye(3)[None], len(bodies), axis=0)
         self.active = np.ones(len(bodies), dtype=bool)
-        self._jac = np.zeros((self.k, model.nv))
 
     def set_target(self, i: int, rotation: np.ndarray | None) -> None:
         """World rotation target of body ``i``; None leaves the body free (zero rows)."""
@@ -186,9 +166,6 @@ class BodyOrientationsTask(Task):
             else:
                 rows[:] = 0.0
         return self._jac
-
-    def compute_qp_residual(self, configuration: Configuration):
-        return self._weighted_residual(self.compute_error(configuration), self.compute_jacobian(configuration))
 
 
 class FrameVelocityLimit(VelocityLimit):

@@ -33,6 +33,7 @@ from retargetkit.targets import ARM_BASES
 from retargetkit_mink.collisions import CollisionGuard, CollisionRows
 from retargetkit_mink.common import FrameTargets, IKRetargeter
 from retargetkit_mink.config import IKConfig
+from retargetkit_mink.model import shoulder_base_body
 
 from .urdf import bundle_to_urdf
 
@@ -138,8 +139,7 @@ class PlacoRetargeter(IKRetargeter):
         frames = kin.frame_positions(q)
         out = {}
         for b in sorted(bases):
-            body = model.body(robot.frames[b].body)
-            parent = model.body(int(body.parentid[0])).name
+            parent = shoulder_base_body(model, robot, b)
             kin.set_q(q)
             pid = kin.body_id(parent)
             R, x = kin.data.xmat[pid].reshape(3, 3), kin.data.xpos[pid]
