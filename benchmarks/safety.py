@@ -57,7 +57,7 @@ def main() -> int:
     from retargetkit.robot import get_robot
 
     robot = get_robot("torobo")
-    motion = read_bvh(ROOT / "examples" / "data" / "demo.bvh")
+    motion = read_bvh(ROOT / "retargetkit" / "data" / "demo.bvh")
     motion = motion.with_skeleton(with_profile(motion.skeleton, "mocopi"))
     mink = registry.build("retargeter", "mink", {"type": "mink"}, BuildContext(robot=robot, human=motion.skeleton))
     free = mink.retarget(motion).q

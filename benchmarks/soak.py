@@ -52,7 +52,7 @@ def main() -> int:
     from retargetkit_mocopi.source import MocopiSource
 
     robot = get_robot("torobo")
-    motion = read_bvh(ROOT / "examples" / "data" / "demo.bvh")
+    motion = read_bvh(ROOT / "retargetkit" / "data" / "demo.bvh")
     motion = motion.with_skeleton(with_profile(motion.skeleton, "mocopi"))
     in_rate, cmd_rate = 50.0 * args.speed, 25.0 * args.speed
     source = MocopiSource(bind="127.0.0.1", port=0, fps=50.0, timeout=5.0)

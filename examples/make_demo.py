@@ -1,4 +1,4 @@
-"""Write ``examples/data/demo.bvh``: a short keyframed demo clip on the Sony mocopi skeleton.
+"""Write ``retargetkit/data/demo.bvh``: a short keyframed demo clip on the Sony mocopi skeleton.
 
 The clip is synthetic: a 1.7 m adult standing still (feet planted, root fixed)
 and performing upper-body moves that exercise a humanoid retargeter. It is
@@ -41,7 +41,7 @@ from retargetkit.skeleton import Skeleton  # noqa: E402
 
 FPS = 50
 DURATION = 16.0
-OUT = ROOT / "examples" / "data" / "demo.bvh"
+OUT = ROOT / "retargetkit" / "data" / "demo.bvh"
 CHANNELS = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
 
 # -- skeleton: mocopi joints and parents, our own 1.7 m proportions (cm) ------------------

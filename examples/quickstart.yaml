@@ -4,7 +4,7 @@
 # inference) next to both IK retargeters.
 # Run:  retargetkit run examples/quickstart.yaml
 # Then open out/quickstart/<retargeter>/contact_sheet.png or render.mp4.
-source: {type: bvh, path: examples/data/demo.bvh}
+source: {type: bvh, path: retargetkit/data/demo.bvh}
 robot: torobo
 retargeters:
   - {type: gan}          # robots/torobo/retargetkit_robot_torobo/models/gan_mocopi.safetensors (refine: false for the pure network)

@@ -1,6 +1,6 @@
 # Live teleoperation with Sony mocopi (or `retargetkit mocopi-replay` of a file):
 #   retargetkit teleop examples/teleop.yaml
-#   retargetkit mocopi-replay examples/data/demo.bvh --to 127.0.0.1:12351 --loop   # in another terminal
+#   retargetkit mocopi-replay retargetkit/data/demo.bvh --to 127.0.0.1:12351 --loop   # in another terminal
 # Point the mocopi app at this PC's address and add the phone's address to `allow`.
 source: {type: mocopi, bind: 127.0.0.1, port: 12351, allow: [127.0.0.1]}
 robot: torobo

@@ -228,6 +228,33 @@ def cmd_robot_fk(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robot_init(args: argparse.Namespace) -> int:
+    from .robotgen.bundle import draft_bundle, write_bundle
+
+    draft = draft_bundle(args.model, args.name)
+    out = write_bundle(draft, args.out, force=args.force)
+    print(f"drafted robot bundle {draft.name!r} from {draft.source.name} in {out}")
+    print("guessed (confirm):")
+    for line in draft.plan_text:
+        print(f"  {line}")
+    for note in draft.notes:
+        print(f"  - {note}")
+    print(f"next: retargetkit robot check {out}   then: pip install {out}")
+    return 0
+
+
+def cmd_robot_check(args: argparse.Namespace) -> int:
+    from .testing import IK_RETARGETERS, check_robot_bundle
+
+    report = check_robot_bundle(args.bundle, retargeters=() if args.no_ik else IK_RETARGETERS, strict=False)
+    if args.json:
+        _print_json({"subject": report.subject, "ok": report.ok, "numbers": report.numbers,
+                     "checks": [{"name": c.name, "ok": c.ok, "detail": c.detail} for c in report.checks]})
+    else:
+        print("\n".join(report.lines()))
+    return 0 if report.ok else 1
+
+
 # -- parser ---------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="retargetkit", description="Human motion capture to humanoid-robot motion.")
@@ -270,6 +297,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--q", help='joint values as JSON, e.g. \'{"torso/joint_1": 0.3}\' (missing joints 0)')
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_robot_fk)
+    rp = rsub.add_parser("init", help="draft a pip-installable robot bundle from an MJCF or URDF")
+    rp.add_argument("model", help="MODEL.xml (MJCF) or MODEL.urdf")
+    rp.add_argument("--name", required=True, help="robot name (a Python identifier, e.g. g1)")
+    rp.add_argument("--out", required=True, metavar="DIR", help="package folder to write")
+    rp.add_argument("--force", action="store_true", help="overwrite a non-empty --out folder")
+    rp.set_defaults(func=cmd_robot_init)
+    rp = rsub.add_parser("check", help="run the bundle contract suite (retargetkit.testing) on a bundle")
+    rp.add_argument("bundle", help="an installed robot name, a bundle folder or its robot.yaml")
+    rp.add_argument("--no-ik", action="store_true", help="skip the IK retargeters on the demo clip")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_robot_check)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     from .commands import add_core_commands

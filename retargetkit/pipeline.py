@@ -2,7 +2,7 @@
 
 A pipeline is YAML::
 
-    source: {type: bvh, path: examples/data/demo.bvh}
+    source: {type: bvh, path: retargetkit/data/demo.bvh}
     robot: torobo
     retargeters: [{type: mink}, {type: placo}]
     sinks: [{type: files, dir: out/}, {type: mujoco, render: out/render.mp4}]
@@ -14,7 +14,6 @@ configs validated) before any work starts, so a bad pipeline fails fast.
 
 from __future__ import annotations
 
-import inspect
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,7 @@ from .errors import ConfigError, PluginConflictError, RetargetkitError, UnknownN
 from .metrics import evaluate
 from .motion import Motion
 from .retargeter import Retargeter
-from .robot import RobotBundle, get_robot
+from .robot import RobotBundle, find_bundle_yaml, get_robot, is_bundle_path
 from .skeleton import Skeleton
 from .sink import RetargetResult, RobotSink
 from .source import MotionSource
@@ -98,7 +97,13 @@ def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> Pipeline
     c.mapping()
     c.only(TOP_KEYS)
     robot = c.get("robot", types=str)
-    _check_name("robot", robot, p, "robot")
+    if is_bundle_path(robot):  # a bundle folder or robot.yaml, tried before it is packaged
+        found = BuildContext(robot=None, config_path=Path(p) if p else None).resolve(robot)
+        if find_bundle_yaml(found) is None:
+            raise ConfigError(f"no robot bundle at {robot} (expected a folder with robot.yaml, or the robot.yaml)", p, "robot")
+        robot = str(found)
+    else:
+        _check_name("robot", robot, p, "robot")
     source = _stage("source", c.get("source"), "source", p)
     rts = c.get("retargeters", types=list)
     if not rts:
@@ -161,16 +166,7 @@ def build_pipeline(spec: PipelineSpec, mode: str = "offline",
 
 
 def _retarget(retargeter: Retargeter, motion: Motion, progress: Callable[[int], None] | None):
-    try:
-        params = inspect.signature(retargeter.retarget).parameters
-    except (TypeError, ValueError):
-        params = {}
-    if "progress" in params:
-        return retargeter.retarget(motion, progress=progress)
-    traj = retargeter.retarget(motion)
-    if progress:
-        progress(motion.n_frames)
-    return traj
+    return retargeter.retarget(motion, progress=progress)
 
 
 def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[RetargetResult]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Callable
 
 import numpy as np
 
@@ -44,8 +45,11 @@ class Retargeter(ABC):
     def step(self, motion: Motion) -> np.ndarray:
         """Joint values ``(n,)`` for the last frame of ``motion`` (earlier frames are context)."""
 
-    def retarget(self, motion: Motion) -> JointTrajectory:
-        """Whole-clip retargeting; the default calls :meth:`step` frame by frame."""
+    def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
+        """Whole-clip retargeting; the default calls :meth:`step` frame by frame.
+
+        ``progress(n)``, where given, is called as frames are done with the number done since
+        the last call (the calls add up to ``motion.n_frames``)."""
         import time
 
         self.reset()
@@ -55,6 +59,8 @@ class Retargeter(ABC):
             t0 = time.perf_counter()
             q[t] = self.step(motion.slice(t, t + 1))
             dt[t] = time.perf_counter() - t0
+            if progress is not None:
+                progress(1)
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=dt)
 
     def targets(self, motion: Motion):

@@ -20,7 +20,7 @@ from retargetkit.motion import Motion
 from retargetkit.profiles import load_profile, with_profile
 from retargetkit.skeleton import Skeleton
 
-DEMO = Path(__file__).resolve().parents[1] / "examples" / "data" / "demo.bvh"
+DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 
 BANDAI_REST = [
     ("joint_Root", -1, (0, 0, 0)), ("Hips", 0, (0, 91.5, 0)), ("Spine", 1, (15.74, 0, 0)), ("Chest", 2, (8.98, -0.41, 0)),

@@ -18,7 +18,7 @@ from retargetkit.robot import get_robot
 
 from conftest import run_cli
 
-DEMO = Path(__file__).resolve().parents[1] / "examples" / "data" / "demo.bvh"
+DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 
 
 def make_clips(folder: Path, n: int, frames: int = 50, corrupt: bool = False) -> list[Path]:

@@ -17,7 +17,7 @@ from retargetkit.errors import CheckpointError  # noqa: E402
 from retargetkit.profiles import with_profile  # noqa: E402
 from test_gan import _tiny_config, _tiny_datasets, bandai_like, robot, upper  # noqa: E402,F401  (fixtures)
 
-DEMO = Path(__file__).resolve().parents[1] / "examples" / "data" / "demo.bvh"
+DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 
 
 @pytest.fixture(scope="module")

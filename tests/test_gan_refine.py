@@ -15,7 +15,7 @@ from retargetkit import rotations as rot  # noqa: E402
 from retargetkit.errors import ConfigError  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-DEMO = REPO / "examples" / "data" / "demo.bvh"
+DEMO = REPO / "retargetkit" / "data" / "demo.bvh"
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from retargetkit.trajectory import JointCommand, JointTrajectory  # noqa: E402
 W, H = 320, 240
 FPS = 30.0
 DURATION = 3.0
-DEMO = Path(__file__).resolve().parents[1] / "examples" / "data" / "demo.bvh"
+DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 
 
 @pytest.fixture(scope="module")

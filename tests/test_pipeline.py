@@ -15,7 +15,7 @@ from retargetkit.errors import ConfigError
 from retargetkit.pipeline import apply_overrides, load_pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "examples" / "data" / "demo.bvh"
+DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
 
 
 def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:

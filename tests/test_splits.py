@@ -11,7 +11,7 @@ import pytest
 from retargetkit.splits import clip_content, content_split, hash_side
 
 REPO = Path(__file__).resolve().parents[1]
-DEMO = REPO / "examples" / "data" / "demo.bvh"
+DEMO = REPO / "retargetkit" / "data" / "demo.bvh"
 
 
 @pytest.mark.parametrize("name, content", [

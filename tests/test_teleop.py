@@ -16,7 +16,7 @@ from retargetkit.recording import read_recording
 from retargetkit.robot import get_robot
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "examples" / "data" / "demo.bvh"
+DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
 
 
 def test_teleop_replay_at_25hz(tmp_path):

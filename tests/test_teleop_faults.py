@@ -29,7 +29,7 @@ P = pytest.importorskip("retargetkit_mocopi.protocol")
 from retargetkit_mocopi.sender import MocopiReplay  # noqa: E402
 from retargetkit_mocopi.source import MocopiSource  # noqa: E402
 
-DEMO = Path(__file__).resolve().parents[1] / "examples" / "data" / "demo.bvh"
+DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 RATE = 50.0
 
 

@@ -28,7 +28,7 @@ from retargetkit.trajectory import JointTrajectory
 from conftest import default_sigint
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "examples" / "data" / "demo.bvh"
+DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
 # both hands deep in the torso (found by a seeded search over the arm joints; MuJoCo reports contacts)
 HANDS_IN_TORSO = np.array([0.0, 0.0, 0.0, 1.353, -0.022, -1.5, 1.967, 1.553, 0.465, 1.009, 3.542, -0.132, -1.844, 2.253,
                            -0.161, 0.917, 0.594, 0.0, 0.0, 0.0])

@@ -530,7 +530,7 @@ def test_bad_input_one_clear_line(tmp_path):
     line = _one_error_line(cli("report", str(tmp_path / "empty")))
     assert "no retargeter outputs" in line and "joints.csv" in line
     p = tmp_path / "none.yaml"
-    p.write_text(f"source: {{type: bvh, path: {ROOT / 'examples/data/demo.bvh'}}}\nrobot: torobo\nretargeters: []\n")
+    p.write_text(f"source: {{type: bvh, path: {ROOT / 'retargetkit/data/demo.bvh'}}}\nrobot: torobo\nretargeters: []\n")
     line = _one_error_line(cli("compare", str(p), "--static", str(tmp_path / "x.html")))
     assert "retargeters" in line and "at least one retargeter" in line
     line = _one_error_line(cli("compare", str(p), "--no-open", "--duration", "1"))

@@ -2,7 +2,7 @@
 # on: the mocopi model trains on jump.bvh only). The gan without checkpoint: takes the bundle's
 # mocopi model for this mocopi input. Run:
 #   retargetkit eval examples/gan/eval_mocopi.yaml [--out out/eval_mocopi.json]
-#   retargetkit eval examples/gan/eval_mocopi.yaml --human-dir examples/data   # the quickstart demo clip
+#   retargetkit eval examples/gan/eval_mocopi.yaml --human-dir retargetkit/data   # the quickstart demo clip
 name: gan_vs_ik_mocopi
 robot: torobo
 human:

@@ -59,7 +59,7 @@ from __future__ import annotations
 import logging
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
@@ -295,8 +295,8 @@ class GANRetargeter(Retargeter):
             self._out = self._out + np.clip(self._target - self._out, -lim, lim)
         return self._out.copy()
 
-    def retarget(self, motion: Motion) -> JointTrajectory:
-        """Whole clip, offline (sliding windows, blended)."""
+    def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
+        """Whole clip, offline (sliding windows, blended); ``progress`` hears of all frames at the end."""
         import time
 
         t0 = time.perf_counter()
@@ -331,6 +331,8 @@ class GANRetargeter(Retargeter):
         if self.vmax.any():
             q = limit_velocity(q, motion.times, self.vmax)
         dt = (time.perf_counter() - t0) / max(motion.n_frames, 1)
+        if progress is not None:
+            progress(motion.n_frames)
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=np.full(motion.n_frames, dt),
                                info={**info, "beyond_limits_before_clamp": int(self._beyond)})
 
