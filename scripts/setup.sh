@@ -29,5 +29,5 @@ PY=${PYTHON:-python3}
 [[ -x .venv/bin/python ]] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 extra=""; [[ $WITH_TEST == 1 ]] && extra="[test]"
-.venv/bin/python -m pip install -q "torch==2.13.0" -e ".${extra}" -e robots/torobo
+.venv/bin/python -m pip install -q "torch==2.13.0" -e ".${extra}" -e robots/torobo -e robots/g1
 echo "retargetkit is set up in .venv (activate: . .venv/bin/activate)"

@@ -22,8 +22,8 @@ import numpy as np
 import yaml
 
 from ..errors import ConfigError
-from .model import add_primitive_geometry, exclude_touching_pairs, freeze_joints, load_model, robot_bodies_with_collision
-from .skeleton import GeneratedSkeleton, intermediate_skeleton, neutral, solve_tpose, top_height
+from .model import add_position_actuators, add_primitive_geometry, has_position_servos, exclude_touching_pairs, freeze_joints, load_model, robot_bodies_with_collision
+from .skeleton import GeneratedSkeleton, intermediate_skeleton, neutral, solve_tpose, vertical_extent
 from .tree import BodyPlan, ModelTreeError, plan_upper_body
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -97,7 +97,7 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
     frozen = [model.joint(j).name for j in plan.frozen]
     if frozen:
         freeze_joints(spec, frozen)
-        notes.append(f"{len(frozen)} hinges outside the upper body frozen at 0 (legs stand straight): {', '.join(frozen)}")
+        notes.append(f"{len(frozen)} joints outside the upper body's hinges frozen at 0 (legs stand straight): {', '.join(frozen)}")
         model = _compile(spec, source)
         plan = plan_upper_body(model)
     for side, arm in plan.arms.items():
@@ -108,11 +108,19 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
     notes += skel.notes
 
     # collision geometry
-    bodies_without = [b for b in range(1, model.nbody) if model.body_mass[b] > 0 and b not in robot_bodies_with_collision(model)]
+    structure = {plan.base_body, plan.chest_body} | {int(model.jnt_bodyid[j]) for j in plan.upper_joints()}
+    bodies_without = sorted(structure - robot_bodies_with_collision(model))  # the bodies the hinges move
     if bodies_without:
         points = _rest_points(model, skel, plan)
         n = add_primitive_geometry(spec, model, plan, points)
-        notes.append(f"{len(bodies_without)} bodies had no collision geometry: built {n} primitive capsules between the joint origins")
+        notes.append(f"{len(bodies_without)} of the {len(structure)} moving bodies had no collision geometry: "
+                     f"built {n} primitive capsules between the joint origins")
+        model = _compile(spec, source)
+    if not has_position_servos(model):
+        had = model.nu
+        n = add_position_actuators(spec, model)
+        notes.append(f"the model has no position servos ({had} other actuators): {n} position servos (kp 100, kv 10) "
+                     "for the physics mode instead (confirm the gains)")
         model = _compile(spec, source)
     home_q = {j: neutral(model, j) for j in plan.upper_joints()}
     poses = []
@@ -125,7 +133,8 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
     if excluded:
         notes.append(f"{len(excluded)} body pairs touching at home or the T-pose excluded from contacts")
         model = _compile(spec, source)
-    height = top_height(model, {})
+    bottom, top = vertical_extent(model, {})
+    height = top - min(bottom, 0.0)  # above the floor (z = 0), or above the lowest point where that is lower
 
     jname = lambda j: model.joint(j).name
     joints = [jname(j) for j in range(model.njnt)]
@@ -189,7 +198,7 @@ def _plan_lines(model, plan: BodyPlan, tpose: dict[int, float], skel: GeneratedS
         "T-pose       " + (", ".join(f"{model.joint(j).name} {v:+.4f}" for j, v in tpose.items() if v) or "q = 0"),
         "roles        " + ", ".join(f"{k}={v}" for k, v in skel.block["roles"].items()),
         "frames       " + ", ".join(f"{k}={v['body']}" for k, v in skel.frames.items()),
-        f"height       {height:.3f} m (top of the geometry at q = 0)",
+        f"height       {height:.3f} m (top of the geometry at q = 0 above z = 0, or above its lowest point)",
     ]
     return lines
 

@@ -57,6 +57,7 @@ def load_model(path: Path) -> LoadedModel:
     out = LoadedModel(spec, path)
     if path.suffix.lower() == ".urdf":
         out.velocity_limits = urdf_velocity_limits(path)
+        spec.compiler.fusestatic = False  # keep the base and the fixed links (hands, head) as bodies
     missing = [m for m in spec.meshes if not _mesh_path(spec, path, m.file).is_file()]
     if missing:
         names = {m.name for m in missing}
@@ -229,3 +230,40 @@ def exclude_touching_pairs(spec, model, poses: list[np.ndarray], clearance: floa
         e.bodyname1, e.bodyname2 = model.body(a).name, model.body(b).name
         names.append((e.bodyname1, e.bodyname2))
     return names
+
+
+def has_position_servos(model) -> bool:
+    """True if some actuator is a position servo on a joint (affine bias ``-kp * q``)."""
+    import mujoco
+
+    return any(int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+               and int(model.actuator_biastype[a]) == int(mujoco.mjtBias.mjBIAS_AFFINE) and model.actuator_biasprm[a, 1] < 0
+               for a in range(model.nu))
+
+
+def add_position_actuators(spec, model, kp: float = 100.0, kv: float = 10.0) -> int:
+    """Replace the joint actuators by a position servo per hinge (ctrlrange = the joint range;
+    force range = the joint's ``actuatorfrcrange`` where set), for the MuJoCo sink's physics mode.
+    Returns the number added."""
+    import mujoco
+
+    for a in list(spec.actuators):
+        if a.trntype == mujoco.mjtTrn.mjTRN_JOINT:
+            spec.delete(a)
+    n = 0
+    for j in range(model.njnt):
+        if int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE):
+            continue
+        a = spec.add_actuator()
+        a.name = model.joint(j).name
+        a.target = model.joint(j).name
+        a.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        a.set_to_position(kp=kp, kv=kv)
+        if model.jnt_limited[j]:
+            a.ctrlrange = model.jnt_range[j].tolist()
+            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if model.jnt_actfrclimited[j]:
+            a.forcerange = model.jnt_actfrcrange[j].tolist()
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        n += 1
+    return n

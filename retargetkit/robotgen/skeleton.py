@@ -334,14 +334,14 @@ def _wrist_index(pose: Pose, arm: Chain, k_elbow: int) -> int | None:
     return None
 
 
-def top_height(model, q: dict[int, float], bodies: list[int] | None = None) -> float:
-    """Highest point (m) of the geoms (of ``bodies``, default all robot bodies) at ``q``."""
+def vertical_extent(model, q: dict[int, float], bodies: list[int] | None = None) -> tuple[float, float]:
+    """Lowest and highest point (m) of the geoms (of ``bodies``, default all robot bodies) at ``q``."""
     import mujoco
 
     pose = Pose(model)
     pose.set(q)
     m, d = model, pose.d
-    top = -np.inf
+    top, bottom = -np.inf, np.inf
     for g in range(m.ngeom):
         b = int(m.geom_bodyid[g])
         if b == 0 or (bodies is not None and b not in bodies):
@@ -357,5 +357,5 @@ def top_height(model, q: dict[int, float], bodies: list[int] | None = None) -> f
             h = abs(R[2, 2]) * s[1] + np.sqrt(max(0.0, 1 - R[2, 2] ** 2)) * s[0]
         else:  # meshes, ellipsoids: the bounding sphere
             h = m.geom_rbound[g]
-        top = max(top, float(c[2] + h))
-    return top
+        top, bottom = max(top, float(c[2] + h)), min(bottom, float(c[2] - h))
+    return bottom, top

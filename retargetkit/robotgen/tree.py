@@ -33,7 +33,8 @@ class Chain:
 class BodyPlan:
     """The upper-body plan of a humanoid model.
 
-    ``frozen`` are the hinges the bundle fixes (legs, fingers, anything not waist, head or arm).
+    ``frozen`` are the joints the bundle fixes (legs, fingers, grippers, ball joints: anything
+    not a waist, head or arm hinge).
     """
 
     base_body: int
@@ -184,6 +185,7 @@ def plan_upper_body(model) -> BodyPlan:
         if cand:
             head_body = max(cand, key=lambda b: tree.pos(b)[2])
     used = set(waist.joints + head.joints + arms["left"].joints + arms["right"].joints)
-    frozen = [j for js in tree.hinges.values() for j in js if j not in used]
+    free = int(tree.mj.mjtJoint.mjJNT_FREE)
+    frozen = [j for j in range(model.njnt) if j not in used and int(model.jnt_type[j]) != free]  # legs, fingers, slides, balls
     return BodyPlan(base_body=base, chest_body=chest, waist=waist, head=head, head_body=head_body,
                     arms=arms, legs=legs, frozen=sorted(frozen))

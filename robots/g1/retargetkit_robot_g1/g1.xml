@@ -205,23 +205,23 @@
   </contact>
 
   <actuator>
-    <general name="waist_yaw_joint" joint="waist_yaw_joint"/>
-    <general name="waist_roll_joint" joint="waist_roll_joint"/>
-    <general name="waist_pitch_joint" joint="waist_pitch_joint"/>
-    <general name="left_shoulder_pitch_joint" joint="left_shoulder_pitch_joint"/>
-    <general name="left_shoulder_roll_joint" joint="left_shoulder_roll_joint"/>
-    <general name="left_shoulder_yaw_joint" joint="left_shoulder_yaw_joint"/>
-    <general name="left_elbow_joint" joint="left_elbow_joint"/>
-    <general name="left_wrist_roll_joint" joint="left_wrist_roll_joint"/>
-    <general name="left_wrist_pitch_joint" joint="left_wrist_pitch_joint"/>
-    <general name="left_wrist_yaw_joint" joint="left_wrist_yaw_joint"/>
-    <general name="right_shoulder_pitch_joint" joint="right_shoulder_pitch_joint"/>
-    <general name="right_shoulder_roll_joint" joint="right_shoulder_roll_joint"/>
-    <general name="right_shoulder_yaw_joint" joint="right_shoulder_yaw_joint"/>
-    <general name="right_elbow_joint" joint="right_elbow_joint"/>
-    <general name="right_wrist_roll_joint" joint="right_wrist_roll_joint"/>
-    <general name="right_wrist_pitch_joint" joint="right_wrist_pitch_joint"/>
-    <general name="right_wrist_yaw_joint" joint="right_wrist_yaw_joint"/>
+    <general name="waist_yaw_joint" joint="waist_yaw_joint" ctrlrange="-1.57 1.57" forcelimited="true" forcerange="-88 88" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="waist_roll_joint" joint="waist_roll_joint" ctrlrange="-0.52 0.52" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="waist_pitch_joint" joint="waist_pitch_joint" ctrlrange="-0.52 0.52" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_shoulder_pitch_joint" joint="left_shoulder_pitch_joint" ctrlrange="-3.0892 1.149" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_shoulder_roll_joint" joint="left_shoulder_roll_joint" ctrlrange="-0.6 2.2515" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_shoulder_yaw_joint" joint="left_shoulder_yaw_joint" ctrlrange="-1.4 2" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_elbow_joint" joint="left_elbow_joint" ctrlrange="-1.0472 1.7" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_wrist_roll_joint" joint="left_wrist_roll_joint" ctrlrange="-1.97222 1.97222" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_wrist_pitch_joint" joint="left_wrist_pitch_joint" ctrlrange="-1.61443 1.61443" forcelimited="true" forcerange="-5 5" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_wrist_yaw_joint" joint="left_wrist_yaw_joint" ctrlrange="-1.61443 1.61443" forcelimited="true" forcerange="-5 5" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_shoulder_pitch_joint" joint="right_shoulder_pitch_joint" ctrlrange="-3.0892 1.149" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_shoulder_roll_joint" joint="right_shoulder_roll_joint" ctrlrange="-2.2515 0.6" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_shoulder_yaw_joint" joint="right_shoulder_yaw_joint" ctrlrange="-2 1.4" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_elbow_joint" joint="right_elbow_joint" ctrlrange="-1.0472 1.7" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_wrist_roll_joint" joint="right_wrist_roll_joint" ctrlrange="-1.97222 1.97222" forcelimited="true" forcerange="-25 25" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_wrist_pitch_joint" joint="right_wrist_pitch_joint" ctrlrange="-1.61443 1.61443" forcelimited="true" forcerange="-5 5" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_wrist_yaw_joint" joint="right_wrist_yaw_joint" ctrlrange="-1.61443 1.61443" forcelimited="true" forcerange="-5 5" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
   </actuator>
 
   <sensor>

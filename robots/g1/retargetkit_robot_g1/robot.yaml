@@ -7,7 +7,7 @@ model: g1.xml
 license: BSD-3-Clause, from g1_mocap_29dof.xml's licence (LICENSE, kept in this package)
 description: 'g1: upper body drafted by `retargetkit robot init` from g1_mocap_29dof.xml: 3 waist, 0 head
   and 2 x 7 arm hinges (17 in all) on a fixed base. Faces +x, left = +y, z up.'
-height: 1.3007
+height: 1.3347
 base_body: pelvis
 velocity_limits:
   default: 3.0
