@@ -42,7 +42,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
             "problems": problems,
         })
         return 0
-    titles = {"source": "sources", "retargeter": "retargeters", "sink": "sinks", "robot": "robots", "human_profile": "human profiles"}
+    titles = {"source": "sources", "retargeter": "retargeters", "sink": "sinks", "robot": "robots",
+              "robot_section": "robot.yaml plugin sections", "human_profile": "human profiles"}
     for kind in registry.KINDS:
         entries = by_kind.get(kind, [])
         print(f"{titles[kind]}:")

@@ -1,4 +1,5 @@
-"""Hook specifications: how plugins add sources, retargeters, sinks, robots, profiles and commands.
+"""Hook specifications: how plugins add sources, retargeters, sinks, robots, robot.yaml sections,
+profiles and commands.
 
 Every hook receives a ``register`` callback owned by the core; plugins never
 touch a registry directly. A plugin module implements any subset::
@@ -52,6 +53,16 @@ def retargetkit_register_robots(register: Register) -> None:
     """Register robot bundles: ``register(name, path_to_robot_yaml, description=...)``.
 
     The bundle is loaded lazily, only when a pipeline or command names it.
+    """
+
+
+@hookspec
+def retargetkit_register_robot_sections(register: Register) -> None:
+    """Register the plugin sections of robot.yaml: ``register(name, validate, description=...)``.
+
+    A bundle's ``plugins: {name: {...}}`` section belongs to the plugin that registers
+    ``name``; ``validate(section, where)`` returns the checked mapping or raises
+    :class:`retargetkit.errors.ConfigError` with the key path (``where`` is the file).
     """
 
 

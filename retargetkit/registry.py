@@ -29,6 +29,7 @@ KINDS = {
     "retargeter": "retargetkit_register_retargeters",
     "sink": "retargetkit_register_sinks",
     "robot": "retargetkit_register_robots",
+    "robot_section": "retargetkit_register_robot_sections",
     "human_profile": "retargetkit_register_human_profiles",
 }
 

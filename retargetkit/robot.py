@@ -49,7 +49,12 @@ if TYPE_CHECKING:
 
 ROBOT_KEYS = (
     "name", "description", "license", "model", "height", "base_body", "velocity_limits",
-    "acceleration_limits", "home", "frames", "end_effectors", "intermediate_skeleton", "ik", "gan",
+    "acceleration_limits", "home", "frames", "end_effectors", "intermediate_skeleton", "plugins",
+)
+#: the named robot frames the core knows (IK targets, metrics, viewers); others are refused
+FRAME_NAMES = (
+    "waist", "torso", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist", "left_hand", "right_hand",
 )
 
 
@@ -146,7 +151,11 @@ class RobotBundle:
     intermediate: IntermediateSkeleton
     description: str = ""
     license: str = ""
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    plugins: Mapping[str, Any] = field(default_factory=dict)
+
+    def plugin_section(self, name: str) -> Mapping[str, Any]:
+        """robot.yaml's ``plugins.<name>`` (validated by the plugin that registered ``name``), or {}."""
+        return self.plugins.get(name, {})
 
     @property
     def n_joints(self) -> int:
@@ -267,6 +276,8 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
     frames: dict[str, RobotFrame] = {}
     fc = c.sub("frames", {})
     for fname in fc.mapping():
+        if fname not in FRAME_NAMES:
+            raise err(f"unknown frame name {fname!r} (known: {', '.join(FRAME_NAMES)})", f"frames.{fname}")
         f = fc.sub(fname)
         f.only(("body", "pos"))
         body = f.get("body", types=str)
@@ -284,13 +295,31 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
         ee[role] = target
 
     inter = _load_intermediate(c.sub("intermediate_skeleton"), joint_names, err)
-    extra = {k: data[k] for k in ("ik", "gan") if k in data}
+    plugins = _plugin_sections(c.sub("plugins", {}), str(p), err)
     return RobotBundle(
         name=name, root=p.parent.resolve(), model_path=model_path, height=height, base_body=base_body,
         joint_names=tuple(joint_names), joint_ranges=ranges, velocity_limits=vel, acceleration_limits=acc,
         home=home, frames=frames, end_effectors=ee, intermediate=inter,
-        description=c.get("description", "", types=str), license=c.get("license", "", types=str), extra=extra,
+        description=c.get("description", "", types=str), license=c.get("license", "", types=str), plugins=plugins,
     )
+
+
+def _plugin_sections(c: Checker, path: str, err) -> dict[str, Any]:
+    """``plugins:``: each section checked by the plugin that registered its name."""
+    from . import registry
+    from .errors import ConfigError
+
+    known = registry.all_registered("robot_section")
+    out: dict[str, Any] = {}
+    for name, section in c.mapping().items():
+        if name not in known:
+            raise err(f"no installed plugin owns section {name!r} (sections: {', '.join(sorted(known)) or 'none'})",
+                      f"plugins.{name}")
+        try:
+            out[name] = known[name].target(section, path)
+        except ConfigError as e:
+            raise RobotBundleError(e.reason, path, f"plugins.{name}" + (f".{e.key}" if e.key else "")) from None
+    return out
 
 
 def _forward_parent_message(items: list, name: str, parent: Any, known: list[str]) -> str:

@@ -50,7 +50,7 @@ import numpy as np
 from . import rotations as rot
 from .errors import ConfigError, ProfileError
 from .motion import Motion
-from .robot import RobotBundle
+from .robot import FRAME_NAMES, RobotBundle
 
 #: robot frame -> (parent frame, human role of the segment start, human role of the end, scale key)
 SEGMENTS: dict[str, tuple[str, str, str, str]] = {
@@ -64,6 +64,7 @@ SEGMENTS: dict[str, tuple[str, str, str, str]] = {
     "right_wrist": ("right_elbow", "right_forearm", "right_hand", "forearm"),
 }
 HANDS = {"left_hand": ("left_wrist", "left_forearm", "left_hand"), "right_hand": ("right_wrist", "right_forearm", "right_hand")}
+assert set(SEGMENTS) | set(HANDS) | {"waist"} == set(FRAME_NAMES), "the target chain covers the robot frame vocabulary"
 #: arm frame -> the shoulder frame its relative target is taken from
 ARM_BASES = {f"{side}_{part}": f"{side}_shoulder" for side in ("left", "right") for part in ("elbow", "wrist", "hand")}
 HEADINGS = ("low_pass", "per_frame", "first_frame", "keep")
@@ -251,7 +252,12 @@ class TargetBuilder:
         kin = robot.kinematics
         q_t = robot.q_from_mapping(robot.intermediate.tpose)
         self.rest = {k: v for k, v in kin.frame_positions(q_t).items()}
-        self.frames = tuple(f for f in list(SEGMENTS) + list(HANDS) if f in robot.frames)
+        chain = {f: v[0] for f, v in list(SEGMENTS.items()) + list(HANDS.items())}
+        reachable = {"waist"} if "waist" in robot.frames else set()
+        for f, parent in chain.items():  # parents come first: a frame whose chain is broken gets no target
+            if f in robot.frames and parent in reachable:
+                reachable.add(f)
+        self.frames = tuple(f for f in chain if f in reachable)
         if "waist" not in self.rest or "torso" not in self.rest:
             raise ConfigError(f"robot {robot.name!r} needs frames 'waist' and 'torso' for IK targets")
         # torso body rotation at the T-pose relative to the canonical (forward, left, up) basis

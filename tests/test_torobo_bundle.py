@@ -318,9 +318,30 @@ def _edit_home_outside_range(d):
     return "outside the joint range", "home.left_arm/joint_2"
 
 
+def _edit_misspelt_frame(d):
+    d["frames"]["left_wirst"] = d["frames"].pop("left_wrist")  # used to drop the IK's wrist task silently
+    return "unknown frame name 'left_wirst'", "frames.left_wirst"
+
+
+def _edit_unowned_plugin_section(d):
+    d["plugins"] = {"nobody": {"x": 1}}
+    return "no installed plugin owns section 'nobody'", "plugins.nobody"
+
+
+def _edit_bad_gan_section(d):
+    d["plugins"] = {"gan": {"checkpoint": "models/gan.safetensors", "model": "x"}}  # checked by the gan plugin
+    return "unknown key", "plugins.gan.model"
+
+
+def _edit_old_top_level_gan_key(d):
+    d["gan"] = {"checkpoint": "models/gan.safetensors"}  # now under plugins:
+    return "unknown key", "gan"
+
+
 @pytest.mark.parametrize("edit", [
     _edit_unknown_robot_joint, _edit_axis_not_unit, _edit_parent_declared_later, _edit_cycle,
     _edit_unknown_key, _edit_unknown_nested_key, _edit_unknown_body, _edit_home_outside_range,
+    _edit_misspelt_frame, _edit_unowned_plugin_section, _edit_bad_gan_section, _edit_old_top_level_gan_key,
 ], ids=lambda f: f.__name__[len("_edit_"):])
 def test_loader_rejects(tmp_path, raw, edit):
     data = copy.deepcopy(raw)

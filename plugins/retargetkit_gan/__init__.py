@@ -21,6 +21,21 @@ def retargetkit_register_retargeters(register):
              description="CycleGAN of skeleton-aware networks (Yagi et al.), offline and streaming")
 
 
+def validate_robot_section(section, where):
+    """robot.yaml ``plugins: {gan: {checkpoint: models/x.safetensors}}``: the bundle's default model."""
+    from retargetkit.config import Checker
+
+    c = Checker(section, where, "")
+    c.mapping()
+    c.only(("checkpoint",))
+    return {"checkpoint": c.get("checkpoint", types=str)} if "checkpoint" in section else {}
+
+
+@hookimpl
+def retargetkit_register_robot_sections(register):
+    register("gan", validate_robot_section, description="the bundle's default gan model (checkpoint: path in the bundle)")
+
+
 @hookimpl
 def retargetkit_register_commands(subparsers):
     from .commands import add_commands

@@ -109,11 +109,11 @@ def shipped_models(robot: RobotBundle) -> dict[str, Path]:
 
 
 def default_checkpoint(robot: RobotBundle, human: Skeleton | None = None) -> Path | None:
-    """The bundle's shipped model for ``human``: ``gan.checkpoint`` in robot.yaml if set; else the shipped
+    """The bundle's shipped model for ``human``: ``plugins.gan.checkpoint`` in robot.yaml if set; else the shipped
     model trained on ``human``'s profile (e.g. the mocopi model for mocopi input); else ``models/gan.safetensors``
     (other profiles are then adapted onto its skeleton by roles)."""
-    g = robot.extra.get("gan") if isinstance(robot.extra, Mapping) else None
-    if isinstance(g, Mapping) and g.get("checkpoint"):
+    g = robot.plugin_section("gan")
+    if g.get("checkpoint"):
         return robot.root / str(g["checkpoint"])
     if human is not None and human.profile:
         match = shipped_models(robot).get(human.profile)

@@ -3,7 +3,7 @@
 Construction (Yagi et al., Section V-A; it generalises what Torobo's hand-made tool did):
 
 * **T-pose.** Waist and head at 0 (or the nearest in-range value). Per arm, a grid over
-  ``{0, +-pi/2, pi}`` within each hinge's range picks the pose whose joint anchors point
+  ``{0, +-pi/2, pi}`` clipped into each hinge's range picks the pose whose joint anchors point
   most straight out sideways (fewest and smallest non-zero values break ties). Then the
   first two hinges (the shoulder) are refined by least squares so that the elbow and
   the last arm joint are at the shoulder's height while the last joint keeps its
@@ -107,12 +107,25 @@ def _arm_score(pose: Pose, arm: Chain, lateral: np.ndarray) -> float:
     return total / len(points)
 
 
+def _grid(model, joint: int) -> list[float]:
+    """:data:`GRID` clipped into the hinge's range (so a limited elbow still gets its nearest bend)."""
+    if not model.jnt_limited[joint]:
+        return list(GRID)
+    lo, hi = model.jnt_range[joint]
+    out: list[float] = []
+    for v in GRID:
+        c = round(float(np.clip(v, lo, hi)), 4)
+        if c not in out:
+            out.append(c)
+    return out
+
+
 def solve_tpose(model, plan: BodyPlan) -> dict[int, float]:
     """The T-pose (joint id -> rad) of the plan's upper-body hinges (see the module docstring)."""
     pose = Pose(model)
     q = {j: neutral(model, j) for j in plan.upper_joints()}
     for side, arm in plan.arms.items():
-        options = [[v for v in GRID if _in_range(model, j, v)] or [neutral(model, j)] for j in arm.joints]
+        options = [_grid(model, j) for j in arm.joints]
         scored = []
         for combo in itertools.product(*options):
             qq = dict(q)
@@ -247,18 +260,33 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
     # arms
     arm_names: dict[str, list[str]] = {}
     hand_p: dict[str, np.ndarray] = {}
+    wrist_p: dict[str, np.ndarray] = {}
+    elbows: dict[str, int] = {}
+    wrists: dict[str, int | None] = {}
     for side, arm in plan.arms.items():
         last, names = add_chain(arm, chest)
         arm_names[side] = names
         anchors = [pose.anchor(j) for j in arm.joints]
-        length = 0.0
-        for a, b in zip(reversed(anchors[:-1]), [anchors[-1]] * len(anchors)):
-            length = float(np.linalg.norm(b - a))
-            if length > 0.01:
-                break
+        k_elbow = elbow_index(pose, arm, tpose)
+        pose.set(tpose)
+        k_wrist = _wrist_index(pose, arm, k_elbow)
+        elbows[side], wrists[side] = k_elbow, k_wrist
+        upper = float(np.linalg.norm(anchors[k_elbow] - anchors[0]))
         direction = anchors[-1] - anchors[0]
-        a = _unit_axis_closest(pose.body_rot(arm.end_body), direction / np.linalg.norm(direction))
-        hand_p[side] = anchors[-1] + length * a
+        direction /= np.linalg.norm(direction)
+        a = _unit_axis_closest(pose.body_rot(arm.end_body), direction)
+        if k_wrist is not None:  # one wrist segment beyond the last hinge, at most a quarter of the upper arm
+            length = 0.0
+            for p in reversed(anchors[:-1]):
+                length = float(np.linalg.norm(anchors[-1] - p))
+                if length > 0.01:
+                    break
+            hand_p[side] = anchors[-1] + min(length, 0.25 * upper) * a
+            wrist_p[side] = anchors[k_wrist]
+        else:  # no wrist hinge: the hand end is the far end of the forearm body
+            wrist_p[side] = _far_end(model, pose, arm.end_body, anchors[-1], direction, upper)
+            hand_p[side] = wrist_p[side]
+            notes.append(f"the {side} arm has no wrist hinge: its hand end is the far end of the forearm body")
         add(f"{side.capitalize()}HandEnd", last, hand_p[side], end_effector=f"{side}_hand")
 
     # the block
@@ -276,7 +304,6 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
             item["end_effector"] = j["ee"]
         out_joints.append(item)
     pose.set(tpose)
-    elbows, wrists = {}, {}
     roles = {"pelvis": root, "chest": chest}
     if waist_names:
         roles["spine"] = waist_names[0]
@@ -287,9 +314,7 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         roles["head"] = "HeadEnd"
     for side, arm in plan.arms.items():
         names = arm_names[side]
-        k_elbow = elbow_index(pose, arm, tpose)
-        k_wrist = _wrist_index(pose, arm, k_elbow)
-        elbows[side], wrists[side] = k_elbow, k_wrist
+        k_elbow, k_wrist = elbows[side], wrists[side]
         roles[f"{side}_shoulder"] = names[0]
         roles[f"{side}_upper_arm"] = names[min(1, k_elbow - 1)] if k_elbow > 1 else names[0]
         roles[f"{side}_forearm"] = names[k_elbow]
@@ -312,6 +337,8 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         frames[f"{side}_hand"] = {"body": bname(arm.end_body), "pos": local(arm.end_body, hand_p[side])}
         if wrists[side] is not None:
             frames[f"{side}_wrist"] = {"body": bname(arm.bodies[wrists[side]])}
+        else:
+            frames[f"{side}_wrist"] = {"body": bname(arm.end_body), "pos": local(arm.end_body, wrist_p[side])}
         frames[f"{side}_elbow"] = {"body": bname(arm.bodies[elbows[side]])}
         frames[f"{side}_shoulder"] = {"body": bname(arm.bodies[0])}
     frames["torso"] = {"body": bname(plan.chest_body), "pos": local(plan.chest_body, chest_p)}
@@ -331,7 +358,36 @@ def _wrist_index(pose: Pose, arm: Chain, k_elbow: int) -> int | None:
     for k in range(k_elbow + 1, len(arm.joints)):
         if abs(float(pose.axis(arm.joints[k]) @ forearm)) < 0.7:
             return k
+    # only twists after the elbow: the first one at the forearm's far end
+    upper = float(np.linalg.norm(pose.anchor(arm.joints[k_elbow]) - pose.anchor(arm.joints[0])))
+    for k in range(k_elbow + 1, len(arm.joints)):
+        if np.linalg.norm(pose.anchor(arm.joints[k]) - pose.anchor(arm.joints[k_elbow])) > 0.5 * upper:
+            return k
     return None
+
+
+def _far_end(model, pose: Pose, body: int, start: np.ndarray, direction: np.ndarray, upper: float) -> np.ndarray:
+    """The point of ``body``'s subtree (body origins, geom centres and capsule ends) farthest along
+    ``direction`` from ``start``; without any beyond 1 cm, ``start + upper * direction``."""
+    children: dict[int, list[int]] = {}
+    for b in range(1, model.nbody):
+        children.setdefault(int(model.body_parentid[b]), []).append(b)
+    sub, stack = [], [body]
+    while stack:
+        b = stack.pop()
+        sub.append(b)
+        stack.extend(children.get(b, []))
+    pts = [pose.body_pos(b) for b in sub if b != body]
+    for g in range(model.ngeom):
+        if int(model.geom_bodyid[g]) in sub:
+            c, R = pose.d.geom_xpos[g], pose.d.geom_xmat[g].reshape(3, 3)
+            pts.append(c.copy())
+            if int(model.geom_type[g]) in (int(pose.mj.mjtGeom.mjGEOM_CAPSULE), int(pose.mj.mjtGeom.mjGEOM_CYLINDER)):
+                pts += [c + R[:, 2] * model.geom_size[g][1], c - R[:, 2] * model.geom_size[g][1]]
+    best = max(pts, key=lambda p: float((p - start) @ direction), default=None)
+    if best is None or float((best - start) @ direction) < 0.01:
+        return start + upper * direction
+    return start + float((best - start) @ direction) * direction
 
 
 def vertical_extent(model, q: dict[int, float], bodies: list[int] | None = None) -> tuple[float, float]:

@@ -1,0 +1,182 @@
+"""`retargetkit robot init` / `robot check`: bundles drafted from MJCF/URDF, checked by the contract suite.
+
+Torobo's own MJCF must give today's intermediate skeleton (1 mm); the shipped G1 bundle must be
+exactly what `robot init` makes of the shared description; synthetic humanoids cover arms of 4-7
+hinges, no waist / head / legs, a head on a joint above the arms, opaque names, rotated body
+frames, a floating base, missing meshes and a bent zero pose.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import shared_path
+from synthetic_robots import Humanoid
+
+from retargetkit import rotations as rot
+from retargetkit.cli import main
+from retargetkit.fk import forward_kinematics
+from retargetkit.robotgen.bundle import RobotInitError, draft_bundle, write_bundle
+from retargetkit.testing import check_robot_bundle
+
+REPO = Path(__file__).resolve().parents[1]
+TOROBO_XML = REPO / "robots" / "torobo" / "retargetkit_robot_torobo" / "torobo.xml"
+TOROBO_YAML = REPO / "robots" / "torobo" / "retargetkit_robot_torobo" / "robot.yaml"
+G1_DIR = REPO / "robots" / "g1"
+
+
+def rest_positions_cm(block: dict) -> tuple[list[str], np.ndarray]:
+    names = [j["name"] for j in block["joints"]]
+    parents = [names.index(j["parent"]) if "parent" in j else -1 for j in block["joints"]]
+    pos, _ = forward_kinematics(parents, np.array([j["offset"] for j in block["joints"]], float), rot.identity((len(names),)))
+    return names, pos
+
+
+def test_torobo_mjcf_gives_todays_skeleton_within_1mm():
+    shipped = yaml.safe_load(TOROBO_YAML.read_text())["intermediate_skeleton"]
+    made = draft_bundle(TOROBO_XML, "torobo").robot_yaml["intermediate_skeleton"]
+    a_names, a = rest_positions_cm(made)
+    b_names, b = rest_positions_cm(shipped)
+    assert len(a_names) == len(b_names)
+    assert np.max(np.linalg.norm(a - b, axis=1)) <= 0.1  # cm: 1 mm
+    for x, y in zip(made["joints"], shipped["joints"]):
+        assert x.get("robot_joint") == y.get("robot_joint")
+        assert x.get("end_effector") == y.get("end_effector")
+        if "axis" in y:
+            np.testing.assert_allclose(x["axis"], y["axis"], atol=1e-5)
+        parent = lambda j, names, items: items[names.index(j["parent"])].get("robot_joint", names.index(j["parent"])) if "parent" in j else None
+        assert parent(x, a_names, made["joints"]) == parent(y, b_names, shipped["joints"])
+    for k, v in shipped["tpose"].items():
+        assert made["tpose"][k] == pytest.approx(v, abs=1e-4)
+    # the roles name the same skeleton joints (by the robot joint they drive)
+    by_name = lambda block: {j["name"]: j.get("robot_joint", j["name"]) for j in block["joints"]}
+    bm, bs = by_name(made), by_name(shipped)
+    assert {r: bm[j] for r, j in made["roles"].items()} == {r: bs[j] for r, j in shipped["roles"].items()}
+
+
+@pytest.fixture(scope="module")
+def g1_source() -> Path:
+    return shared_path("reference", "unitree_g1", "g1_mocap_29dof.xml")
+
+
+def test_shipped_g1_bundle_is_what_robot_init_makes(g1_source, tmp_path):
+    """Unedited: regenerating from the shared description gives the shipped files byte for byte."""
+    write_bundle(draft_bundle(g1_source, "g1"), tmp_path / "g1")
+    for rel in ("pyproject.toml", "retargetkit_robot_g1/robot.yaml", "retargetkit_robot_g1/g1.xml",
+                "retargetkit_robot_g1/__init__.py", "retargetkit_robot_g1/LICENSE"):
+        assert (tmp_path / "g1" / rel).read_text() == (G1_DIR / rel).read_text(), rel
+
+
+def test_g1_bundle_passes_the_contract_suite():
+    report = check_robot_bundle("g1", seconds=4.0)
+    assert report.ok
+    assert report.numbers["fk_error_mm"] < 1.0
+    for ik in ("mink", "placo"):
+        assert report.numbers[f"{ik}.limb_error_cm.left_hand"] < 10.0
+
+
+def test_g1_plan(g1_source):
+    d = draft_bundle(g1_source, "g1")
+    y = d.robot_yaml
+    joints = [j["robot_joint"] for j in y["intermediate_skeleton"]["joints"] if "robot_joint" in j]
+    assert len(joints) == 17 and joints[:3] == ["waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint"]
+    assert y["base_body"] == "pelvis" and y["frames"]["head"]["body"] == "torso_link"
+    assert y["intermediate_skeleton"]["roles"]["left_forearm"] == "LeftElbow"
+    assert y["intermediate_skeleton"]["roles"]["left_hand"] == "LeftWristPitch"
+    assert y["license"].startswith("BSD-3-Clause")
+    assert 1.2 < y["height"] < 1.4
+    assert any("mesh files are missing" in n for n in d.notes) and any("floating base" in n for n in d.notes)
+
+
+def test_g1_from_the_urdf(tmp_path):
+    urdf = shared_path("reference", "unitree_g1", "g1_custom_collision_29dof.urdf")
+    write_bundle(draft_bundle(urdf, "g1_urdf"), tmp_path / "b")
+    report = check_robot_bundle(tmp_path / "b", retargeters=("mink",), seconds=3.0)
+    assert report.ok
+    y = yaml.safe_load((tmp_path / "b" / "retargetkit_robot_g1_urdf" / "robot.yaml").read_text())
+    assert y["velocity_limits"]["left_elbow_joint"] > 0  # from the URDF's <limit velocity>
+
+
+VARIANTS = [
+    Humanoid(),
+    Humanoid(arm_dof=4),
+    Humanoid(arm_dof=5, waist=1),
+    Humanoid(arm_dof=6, waist=0, head=0, legs=False, floating=False),
+    Humanoid(opaque_names=True),
+    Humanoid(rotated_frames=True),
+    Humanoid(missing_mesh=True, elbow_straight_at_zero=False),
+    Humanoid(neck_above_arms=1, head=1, scale=0.6),
+    Humanoid(scale=1.4, rotated_frames=True, opaque_names=True, elbow_straight_at_zero=False),
+]
+
+
+@pytest.mark.parametrize("robot", VARIANTS, ids=lambda h: h.name())
+def test_synthetic_humanoids_pass_the_contract_suite(robot, tmp_path):
+    src = tmp_path / "model.xml"
+    src.write_text(robot.xml())
+    draft = draft_bundle(src, "synth")
+    inter = draft.robot_yaml["intermediate_skeleton"]
+    driven = [j["robot_joint"] for j in inter["joints"] if "robot_joint" in j]
+    assert len(driven) == robot.waist + robot.neck_above_arms + robot.head + 2 * robot.arm_dof
+    write_bundle(draft, tmp_path / "bundle")
+    report = check_robot_bundle(tmp_path / "bundle", retargeters=("mink",), seconds=3.0, strict=False)
+    assert report.ok, "\n".join(report.lines())
+    assert report.numbers["mink.limb_error_cm.left_hand"] < 0.25 * 100 * robot.scale
+
+
+def test_cli_init_then_check(tmp_path, capsys):
+    src = tmp_path / "model.xml"
+    src.write_text(Humanoid(arm_dof=6).xml())
+    out = tmp_path / "pkg"
+    assert main(["robot", "init", str(src), "--name", "mybot", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "left arm" in said and "T-pose" in said and "next: retargetkit robot check" in said
+    assert (out / "pyproject.toml").is_file() and (out / "retargetkit_robot_mybot" / "robot.yaml").is_file()
+    assert main(["robot", "init", str(src), "--name", "mybot", "--out", str(out)]) == 2  # not empty
+    assert "not empty" in capsys.readouterr().err
+    assert main(["robot", "check", str(out), "--no-ik"]) == 0
+    assert "checks passed" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--name", "Bad-Name"], "--name"),
+    (["--name", "ok", "--model", "missing.xml"], "not found"),
+    (["--name", "ok", "--model", "arm.xml"], "no pair of mirrored arm chains"),
+])
+def test_cli_init_errors_are_one_line(tmp_path, capsys, args, message):
+    (tmp_path / "arm.xml").write_text(
+        '<mujoco><worldbody><body name="a"><joint name="j1"/><geom size="0.1"/><body name="b" pos="0 0 1">'
+        '<joint name="j2"/><geom size="0.1"/><body name="c" pos="0 0 1"><joint name="j3"/><geom size="0.1"/>'
+        '</body></body></body></worldbody></mujoco>')
+    model = str(tmp_path / "arm.xml")
+    if "--model" in args:
+        i = args.index("--model")
+        model = str(tmp_path / args[i + 1])
+        args = args[:i] + args[i + 2:]
+    code = main(["robot", "init", model, *args, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_robot_check_reports_a_broken_bundle(tmp_path, capsys):
+    src = tmp_path / "model.xml"
+    src.write_text(Humanoid().xml())
+    write_bundle(draft_bundle(src, "synth"), tmp_path / "b")
+    y = tmp_path / "b" / "retargetkit_robot_synth" / "robot.yaml"
+    data = yaml.safe_load(y.read_text())
+    elbow = next(j for j in data["intermediate_skeleton"]["joints"] if j.get("robot_joint") == "left_elbow_joint")
+    elbow["offset"][1] += 0.2  # a 2 mm error in the skeleton
+    y.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert main(["robot", "check", str(tmp_path / "b"), "--no-ik"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL skeleton FK matches the robot" in out
+
+
+def test_init_refuses_a_model_without_a_humanoid_tree(tmp_path):
+    (tmp_path / "m.xml").write_text('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
+    with pytest.raises(RobotInitError, match="one robot body tree"):
+        draft_bundle(tmp_path / "m.xml", "x")
