@@ -83,7 +83,7 @@ def cmd_teleop(args: argparse.Namespace) -> int:
         say("teleop: stopped before the source delivered a skeleton")
         return 0
     source = built.source
-    if not hasattr(source, "latest"):
+    if not source.live:  # a file: played in real time
         source = ReplayAsLive(source, loop=bool(tc.get("loop", False, types=bool)))
     record = args.record or tc.get("record", None)
     if record is None:

@@ -31,7 +31,7 @@ from .robot import RobotBundle
 from .safety import SafetyFilter
 from .sink import RobotSink
 from .skeleton import Skeleton
-from .source import MotionSource, SourceFrame
+from .source import LiveSource, MotionSource, SourceFrame, as_live
 from .trajectory import JointCommand
 
 log = logging.getLogger("retargetkit.teleop")
@@ -81,10 +81,8 @@ def wait_for_source(source: MotionSource, say: Callable[[str], None], every: flo
             say(f"waiting for {source.describe()} ... ({waited:.0f} s)")
 
 
-class ReplayAsLive:
+class ReplayAsLive(LiveSource):
     """Plays an offline source in real time on a thread, so it can drive the loop."""
-
-    live = True
 
     def __init__(self, source: MotionSource, rate: float | None = None, loop: bool = False):
         self.motion = source.read()
@@ -140,6 +138,10 @@ class ReplayAsLive:
     def stats(self) -> dict[str, int]:
         return {"received": self._count, "accepted": self._count}
 
+    @property
+    def ended(self) -> bool:
+        return self._stop.is_set() or self.finished.is_set()
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=1.0)
@@ -181,10 +183,11 @@ class TeleopStats:
 class TeleopLoop:
     """Runs retargeters on live input at a fixed command rate."""
 
-    def __init__(self, source: Any, robot: RobotBundle, retargeters: dict[str, Retargeter], sinks: list[RobotSink],
+    def __init__(self, source: MotionSource, robot: RobotBundle, retargeters: dict[str, Retargeter], sinks: list[RobotSink],
                  safety: dict[str, SafetyFilter], rate: float = 25.0, recorder: RecordingWriter | None = None,
                  max_failures: int = 10):
-        self.source = source
+        """``source``: a :class:`~retargetkit.source.LiveSource` (others are adapted by ``as_live``)."""
+        self.source = as_live(source)
         self.robot = robot
         self.retargeters = retargeters
         self.sinks = sinks
@@ -254,12 +257,8 @@ class TeleopLoop:
                 if last_tick is not None:
                     self.stats.periods_ms.append((now - last_tick) * 1e3)
                 last_tick = now
-                if hasattr(self.source, "drain"):
-                    arrived = self.source.drain()
-                    frame = arrived[-1] if arrived else None
-                else:
-                    frame = self.source.latest()
-                    arrived = [frame] if frame is not None and frame.seq != last_seq else []
+                arrived = self.source.drain()
+                frame = arrived[-1] if arrived else None
                 fresh = frame is not None and frame.seq != last_seq
                 if self.recorder:
                     for f in arrived:
@@ -317,6 +316,5 @@ class TeleopLoop:
         out["retargeter_failures"] = {n: fc.summary() for n, fc in self.failures.items()}
         out["held_retargeters"] = [n for n, fc in self.failures.items() if fc.held]
         out["sink_errors"] = list(self.sink_errors)
-        if hasattr(self.source, "stats"):
-            out["source"] = self.source.stats()
+        out["source"] = self.source.stats()
         return out

@@ -369,3 +369,156 @@ def _arm_reach_cm(bundle: RobotBundle) -> float:
     pos, _ = forward_kinematics(sk.parents, sk.offsets, rot.identity((sk.n_joints,)))
     scale = {"cm": 1.0, "m": 100.0, "mm": 0.1}[sk.units]
     return float(np.linalg.norm(pos[sk.index(sk.end_effectors["left_hand"])] - pos[sk.index(sk.roles["left_shoulder"])])) * scale
+
+
+# -- live sources -----------------------------------------------------------------------------
+def check_live_source(make_source: Callable[[], Any], feed: Callable[[Any, Motion], None], *,
+                      clip: Motion | None = None, n_frames: int = 20, timeout: float = 5.0,
+                      strict: bool = True) -> ContractReport:
+    """The LiveSource contract: ``make_source()`` builds the source (adapted by
+    :func:`~retargetkit.source.as_live` if it only implements ``frames()``); ``feed(source, motion)``
+    sends ``motion``'s frames to it the way the device would (for mocopi: UDP datagrams to
+    its address). Then: the skeleton comes (with the roles the retargeters need); :meth:`drain`
+    gives every fed frame once, in order, as 1-frame motions on that skeleton, without waiting;
+    :meth:`latest` is the newest and is not consumed; :meth:`stats` is a mapping of counts;
+    :meth:`close` is idempotent and ends :meth:`frames`."""
+    from .source import LiveSource, as_live
+    from .targets import REQUIRED_ROLES
+
+    motion = (clip if clip is not None else demo_motion()).slice(0, n_frames)
+    report = ContractReport("live source")
+    state: dict[str, Any] = {}
+
+    def build() -> str:
+        src = make_source()
+        state["raw"] = src
+        state["src"] = as_live(src)
+        report.subject = f"live source {state['src'].describe()}"
+        return "" if isinstance(src, LiveSource) else f"{type(src).__name__} is not a LiveSource: adapted by as_live"
+
+    if not report.run("builds", build):
+        return report.raise_for_failures() if strict else report
+    src = state["src"]
+
+    def skeleton() -> str:
+        feed(src if state["raw"] is src else state["raw"], motion.slice(0, 1))
+        sk = src.wait_for_skeleton(timeout)
+        missing = [r for r in REQUIRED_ROLES if not sk.has_role(r)]
+        assert not missing, f"the skeleton lacks roles {missing}"
+        state["sk"] = sk
+        return f"{sk.n_joints} joints, profile {sk.profile}"
+
+    def drain() -> str:
+        import time
+
+        t_end = time.monotonic() + timeout
+        got = list(src.drain())
+        feed(state["raw"], motion)
+        while time.monotonic() < t_end:
+            got += src.drain()
+            if len([f for f in got if f.seq is not None]) >= motion.n_frames:
+                break
+            time.sleep(0.01)
+        fresh = got[-motion.n_frames:]
+        assert len(fresh) >= motion.n_frames, f"{len(got)} frames drained, {motion.n_frames} fed"
+        seqs = [f.seq for f in got]
+        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs), "drain() frames out of order or repeated"
+        for f in fresh:
+            assert f.motion.n_frames == 1, "a SourceFrame holds one frame"
+            assert f.motion.skeleton.n_joints == state["sk"].n_joints, "frames are not on the announced skeleton"
+            assert np.all(np.isfinite(f.motion.rotations)), "non-finite rotations"
+        t0 = time.perf_counter()
+        again = src.drain()
+        took = time.perf_counter() - t0
+        assert again == [], "drain() twice gave frames twice"
+        assert took < 0.05, f"drain() waited {took * 1000:.0f} ms"
+        last = src.latest()
+        assert last is not None and last.seq == got[-1].seq, "latest() is not the newest frame"
+        assert src.latest() is last, "latest() consumed the frame"
+        return f"{len(got)} frames in order"
+
+    def stats() -> str:
+        st = src.stats()
+        assert isinstance(st, Mapping) and all(isinstance(v, int) for v in st.values()), f"stats() gave {st!r}"
+        return ", ".join(f"{k} {v}" for k, v in st.items())
+
+    def close() -> str:
+        import threading
+
+        src.close()
+        src.close()
+        done = threading.Event()
+        threading.Thread(target=lambda: (list(src.frames()), done.set()), daemon=True).start()
+        assert done.wait(timeout), "frames() does not end after close()"
+        return ""
+
+    ok = report.run("the skeleton arrives, with the retargeters' roles", skeleton)
+    if ok:
+        report.run("drain() / latest(): every frame once, in order, without waiting", drain)
+    report.run("stats() counts", stats)
+    report.run("close() is idempotent and ends frames()", close)
+    return report.raise_for_failures() if strict else report
+
+
+# -- sinks ------------------------------------------------------------------------------------
+def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, config: Mapping[str, Any] | None = None, *,
+               clip: Motion | None = None, seconds: float = 2.0, strict: bool = True) -> ContractReport:
+    """The RobotSink contract: built through its registered factory (or ``sink(config, context)``),
+    it takes ``open``, an offline ``write_result`` (the IK's result on ``clip``), live ``send``
+    commands and ``close``; ``outputs()`` lists paths that exist; ``close(error)`` after a failure
+    leaves no finished-looking result behind and raises nothing."""
+    from . import registry
+    from .context import BuildContext
+    from .metrics import evaluate
+    from .sink import RetargetResult, RobotSink
+    from .trajectory import JointCommand
+
+    bundle = _bundle(robot)
+    name = sink if isinstance(sink, str) else getattr(sink, "__name__", "sink")
+    report = ContractReport(f"sink {name} on {bundle.name}")
+    motion = clip if clip is not None else demo_motion(seconds)
+    cfg = dict(config or {"type": name})
+    ctx = BuildContext(robot=bundle, human=motion.skeleton, fps=motion.fps, key="sink")
+
+    def make() -> RobotSink:
+        s = registry.build("sink", name, cfg, ctx) if isinstance(sink, str) else sink(cfg, ctx)
+        assert isinstance(s, RobotSink), f"the factory returned {type(s).__name__}, not a RobotSink"
+        return s
+
+    def trajectory():
+        from .trajectory import JointTrajectory
+
+        q = np.tile(bundle.home, (motion.n_frames, 1))
+        lo, hi = bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1]
+        q = q + 0.2 * np.sin(np.linspace(0, np.pi, motion.n_frames))[:, None] * (hi - lo) / 4
+        return JointTrajectory(bundle.joint_names, motion.times, bundle.clamp(q))
+
+    def offline() -> str:
+        s = make()
+        traj = trajectory()
+        s.open(bundle, ["contract"])
+        s.write_result(RetargetResult("contract", traj, motion, bundle, evaluate(bundle, traj, None)))
+        s.close(None)
+        outs = s.outputs()
+        missing = [o for o in outs if "://" not in o and not Path(o).exists()]
+        assert not missing, f"outputs() lists paths that do not exist: {missing[:3]}"
+        return f"outputs: {', '.join(outs) or '(none)'}"
+
+    def live() -> str:
+        s = make()
+        s.open(bundle, ["contract"])
+        for t, q in enumerate(trajectory().q[:10]):
+            s.send("contract", JointCommand(t, float(t) / motion.fps, bundle.joint_names, q))
+        s.close(None)
+        return ""
+
+    def failed_run() -> str:
+        s = make()
+        s.open(bundle, ["contract"])
+        s.close(RuntimeError("the run failed"))
+        return ""
+
+    report.run("open / write_result / close, outputs() exist", offline)
+    report.run("open / send x 10 / close", live)
+    report.run("close(error) after a failed run raises nothing", failed_run)
+    return report.raise_for_failures() if strict else report

@@ -30,7 +30,7 @@ from retargetkit.context import BuildContext
 from retargetkit.errors import ProfileError, RetargetkitError, SourceNotReady
 from retargetkit.profiles import HumanProfile, get_profile
 from retargetkit.skeleton import Skeleton
-from retargetkit.source import MotionSource, SourceFrame
+from retargetkit.source import LiveSource, SourceFrame
 
 from .convert import PROFILE, BoneLayout, BoneMismatchError, frame_to_motion, skeleton_from_definition
 from .protocol import DEFAULT_PORT, FrameMessage, ProtocolError, SkeletonDefinition, decode
@@ -131,7 +131,7 @@ def _parse_network(text: Any) -> ipaddress.IPv4Network:
         raise ValueError(f"expected an IPv4 address or network (192.168.1.20, 192.168.1.0/24), got {text!r}") from None
 
 
-class MocopiSource(MotionSource):
+class MocopiSource(LiveSource):
     """Receives mocopi UDP datagrams and delivers 1-frame motions.
 
     Args:
@@ -266,6 +266,10 @@ class MocopiSource(MotionSource):
             if len(self._allowed_cache) < 4096:
                 self._allowed_cache[host] = ok
         return ok
+
+    @property
+    def ended(self) -> bool:
+        return self._closed
 
     @property
     def running(self) -> bool:
