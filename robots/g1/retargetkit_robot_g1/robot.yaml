@@ -62,17 +62,17 @@ intermediate_skeleton:
     - {name: LeftShoulderRoll, parent: LeftShoulderPitch, offset: [4.034, -0.2819, -0.0001], robot_joint: left_shoulder_roll_joint, axis: [-2.6e-05, -0.000632, 1.0], sign: 1}
     - {name: LeftShoulderYaw, parent: LeftShoulderRoll, offset: [10.3283, 0.4667, 0.0006], robot_joint: left_shoulder_yaw_joint, axis: [-0.999884, 0.015237, -1.7e-05], sign: 1}
     - {name: LeftElbow, parent: LeftShoulderYaw, offset: [8.0508, -0.1237, 1.5784], robot_joint: left_elbow_joint, axis: [0.015237, 0.999884, 0.000632], sign: 1}
-    - {name: LeftWristRoll, parent: LeftElbow, offset: [10.0017, 0.037, -0.9997], robot_joint: left_wrist_roll_joint, axis: [0.999884, -0.015237, 1.7e-05], sign: 1}
-    - {name: LeftWristPitch, parent: LeftWristRoll, offset: [3.7996, -0.0579, 0.0001], robot_joint: left_wrist_pitch_joint, axis: [0.015237, 0.999884, 0.000632], sign: 1}
-    - {name: LeftWristYaw, parent: LeftWristPitch, offset: [4.5995, -0.0701, 0.0001], robot_joint: left_wrist_yaw_joint, axis: [-2.6e-05, -0.000632, 1.0], sign: 1}
+    - {name: LeftWristRoll, parent: LeftElbow, offset: [10.0017, 0.037, -0.9998], robot_joint: left_wrist_roll_joint, axis: [0.999884, -0.015237, 1.3e-05], sign: 1}
+    - {name: LeftWristPitch, parent: LeftWristRoll, offset: [3.7996, -0.0579, 0.0], robot_joint: left_wrist_pitch_joint, axis: [0.015237, 0.999884, 0.000632], sign: 1}
+    - {name: LeftWristYaw, parent: LeftWristPitch, offset: [4.5995, -0.0701, 0.0001], robot_joint: left_wrist_yaw_joint, axis: [-2.3e-05, -0.000632, 1.0], sign: 1}
     - {name: LeftHandEnd, parent: LeftWristYaw, offset: [4.5995, -0.0701, 0.0001], end_effector: left_hand}
     - {name: RightShoulderPitch, parent: Chest, offset: [-10.0215, 0.0, 0.0], robot_joint: right_shoulder_pitch_joint, axis: [0.961246, -0.275692, -0.000199], sign: 1}
     - {name: RightShoulderRoll, parent: RightShoulderPitch, offset: [-4.034, -0.2819, -0.0001], robot_joint: right_shoulder_roll_joint, axis: [2.6e-05, -0.000632, 1.0], sign: 1}
     - {name: RightShoulderYaw, parent: RightShoulderRoll, offset: [-10.3283, 0.4667, 0.0006], robot_joint: right_shoulder_yaw_joint, axis: [0.999884, 0.015237, -1.7e-05], sign: 1}
     - {name: RightElbow, parent: RightShoulderYaw, offset: [-8.0508, -0.1237, 1.5784], robot_joint: right_elbow_joint, axis: [0.015237, -0.999884, -0.000632], sign: 1}
-    - {name: RightWristRoll, parent: RightElbow, offset: [-10.0017, 0.037, -0.9997], robot_joint: right_wrist_roll_joint, axis: [-0.999884, -0.015237, 1.7e-05], sign: 1}
-    - {name: RightWristPitch, parent: RightWristRoll, offset: [-3.7996, -0.0579, 0.0001], robot_joint: right_wrist_pitch_joint, axis: [0.015237, -0.999884, -0.000632], sign: 1}
-    - {name: RightWristYaw, parent: RightWristPitch, offset: [-4.5995, -0.0701, 0.0001], robot_joint: right_wrist_yaw_joint, axis: [2.6e-05, -0.000632, 1.0], sign: 1}
+    - {name: RightWristRoll, parent: RightElbow, offset: [-10.0017, 0.037, -0.9998], robot_joint: right_wrist_roll_joint, axis: [-0.999884, -0.015237, 1.3e-05], sign: 1}
+    - {name: RightWristPitch, parent: RightWristRoll, offset: [-3.7996, -0.0579, 0.0], robot_joint: right_wrist_pitch_joint, axis: [0.015237, -0.999884, -0.000632], sign: 1}
+    - {name: RightWristYaw, parent: RightWristPitch, offset: [-4.5995, -0.0701, 0.0001], robot_joint: right_wrist_yaw_joint, axis: [2.3e-05, -0.000632, 1.0], sign: 1}
     - {name: RightHandEnd, parent: RightWristYaw, offset: [-4.5995, -0.0701, 0.0001], end_effector: right_hand}
   roles:
     pelvis: Root
