@@ -12,7 +12,6 @@ from typing import Sequence
 
 import numpy as np
 
-from . import rotations as rot
 
 
 def _check_parents(parents: Sequence[int], n_joints: int) -> list[int]:

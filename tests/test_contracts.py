@@ -7,7 +7,6 @@ line that says which.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from retargetkit.retargeter import Retargeter

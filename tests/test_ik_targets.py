@@ -77,8 +77,8 @@ def test_relative_task_jacobian_is_exact_for_a_chest_fixed_target(robot):
     with the chest-axes target held fixed, which is what placo's relative position task computes."""
     import mink
 
-    from retargetkit_mink.model import model_with_frame_sites, shoulder_base_body, site_name
-    from retargetkit_mink.tasks import RelativeSitePositionsTask
+    from retargetkit.ik.model import model_with_frame_sites, shoulder_base_body, site_name
+    from retargetkit.ik.tasks import RelativeSitePositionsTask
 
     m = model_with_frame_sites(robot)
     body = shoulder_base_body(m, robot, "left_shoulder")

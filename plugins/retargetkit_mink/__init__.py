@@ -1,7 +1,7 @@
 """The ``mink`` retargeter: per-frame differential IK on the robot's MJCF model (mink + MuJoCo).
 
 Registered as retargeter ``mink``. Its configuration is documented in
-:mod:`retargetkit_mink.config`; the solver in :mod:`retargetkit_mink.retargeter`.
+:mod:`retargetkit.ik.config` (shared with placo); the solver in :mod:`retargetkit_mink.retargeter`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from retargetkit.hookspecs import hookimpl
 
 def build_mink_retargeter(config: Mapping[str, Any] | None, context: BuildContext):
     """Factory: validate ``config`` (key paths under ``context.key``) and build the retargeter."""
-    from .config import build_with_key, parse_ik_config, require_context
+    from retargetkit.ik.config import build_with_key, parse_ik_config, require_context
     from .retargeter import available_solvers
 
     cfg = parse_ik_config(config, context, extra_keys=("solver",), solvers=available_solvers())

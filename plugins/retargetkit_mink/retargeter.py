@@ -13,8 +13,8 @@ iterations minimise
 subject to the joint ranges (mink ConfigurationLimit), the per-frame
 velocity limit (|q - q_prev| <= v_max / fps, summed over the iterations) and,
 by default, self-collision avoidance (mink CollisionAvoidanceLimit on the
-body pairs of :mod:`retargetkit_mink.collisions`). The common loop
-(:class:`retargetkit_mink.common.IKRetargeter`) then clamps to the velocity box
+body pairs of :mod:`retargetkit.ik.collisions`). The common loop
+(:class:`retargetkit.ik.base.IKRetargeter`) then clamps to the velocity box
 and the joint ranges, shortens a step that still ends in a collision, and holds
 the last good pose if the QP fails.
 """
@@ -27,11 +27,12 @@ import numpy as np
 
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
-from .common import FrameTargets, IKRetargeter, TargetTasks
-from .collisions import CollisionGuard, collision_body_pairs, collision_limit
-from .config import IKConfig
-from .model import joint_addresses, model_with_frame_sites
-from .tasks import FrameVelocityLimit
+from retargetkit.ik.base import FrameTargets, IKRetargeter, TargetTasks
+from retargetkit.collisions import CollisionGuard, collision_body_pairs
+from retargetkit.ik.collisions import collision_limit
+from retargetkit.ik.config import IKConfig
+from retargetkit.ik.model import joint_addresses, model_with_frame_sites
+from .limits import FrameVelocityLimit
 
 
 def available_solvers() -> tuple[str, ...]:

@@ -1,7 +1,7 @@
 """The ``placo`` retargeter: per-frame IK with placo's KinematicsSolver on a URDF exported from the MJCF.
 
 Registered as retargeter ``placo``. Same configuration keys as ``mink``
-(:mod:`retargetkit_mink.config`), except ``solver`` (placo has one QP solver).
+(:mod:`retargetkit.ik.config`), except ``solver`` (placo has one QP solver).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from retargetkit.hookspecs import hookimpl
 
 def build_placo_retargeter(config: Mapping[str, Any] | None, context: BuildContext):
     """Factory: validate ``config`` (key paths under ``context.key``) and build the retargeter."""
-    from retargetkit_mink.config import build_with_key, parse_ik_config, require_context
+    from retargetkit.ik.config import build_with_key, parse_ik_config, require_context
 
     cfg = parse_ik_config(config, context)
     robot, human = require_context(context, "placo")

@@ -30,10 +30,11 @@ import placo
 from retargetkit.robot import RobotBundle
 from retargetkit.skeleton import Skeleton
 from retargetkit.targets import ARM_BASES
-from retargetkit_mink.collisions import CollisionGuard, CollisionRows
-from retargetkit_mink.common import FrameTargets, IKRetargeter
-from retargetkit_mink.config import IKConfig
-from retargetkit_mink.model import shoulder_base_body
+from retargetkit.collisions import CollisionGuard
+from retargetkit.ik.collisions import CollisionRows
+from retargetkit.ik.base import FrameTargets, IKRetargeter
+from retargetkit.ik.config import IKConfig
+from retargetkit.ik.model import shoulder_base_body
 
 from .urdf import bundle_to_urdf
 

@@ -74,8 +74,6 @@ def _licence(source: Path) -> tuple[str, list[Path]]:
 
 def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
     """Read the model, find the upper body, the T-pose and the skeleton; build the bundle's model."""
-    import mujoco
-
     source = Path(model_path).resolve()
     if not NAME_RE.match(name):
         raise RobotInitError(f"robot name {name!r}: expected lower case letters, digits and _ (a Python identifier)", key="--name")

@@ -2,7 +2,7 @@
 
 Both back ends avoid the same body pairs, chosen by the core's
 :mod:`retargetkit.collisions`, whose :class:`CollisionGuard` is their last
-guard against penetration (re-exported here).
+guard against penetration.
 """
 
 from __future__ import annotations
@@ -10,8 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from retargetkit.collisions import (  # noqa: F401
-    CollisionGuard, _compatible, collidable_geoms, collision_body_pairs, geom_pairs)
+from retargetkit.collisions import collision_body_pairs, geom_pairs
 from retargetkit.robot import RobotBundle
 
 

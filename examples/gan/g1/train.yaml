@@ -1,0 +1,56 @@
+# The GAN retargeter for the Unitree G1 (robots/g1, drafted by `retargetkit robot init`), trained with
+# Torobo's recipe (examples/gan/train_content.yaml) on the leave-content-out split: nothing here is
+# G1-specific but the robot name and its robot data. Usage:
+#   retargetkit robot-data examples/gan/g1/robot_data.yaml
+#   retargetkit train examples/gan/g1/train.yaml [--resume]
+#   retargetkit eval examples/gan/eval.yaml --set robot=g1 --set "retargeters=[{type: gan, checkpoint: runs/gan/g1_bandai_content/model.safetensors}, {type: mink}]"
+name: g1_bandai_content
+run_dir: runs/gan/g1_bandai_content
+robot: g1
+human:
+  dir: [../shared/data/human/bandai2, ../shared/data/human/bandai1]
+  profile: bandai
+  split: plugins/retargetkit_gan/splits/bandai_content.json
+  augment: {mirror: true, time_scale: [0.8, 1.25]}
+robot_data: runs/robot_data/g1_content
+cache_dir: runs/cache
+model:
+  window: 64
+  kernel: 15
+  pools: [pair, pair, collapse]
+  root: none             # fixed-base robot: no root channels
+  fps: 30.0
+loss:
+  rec1: 5.0
+  rec2: 2000.0
+  rec3: 1000.0
+  ltc: 5.0
+  adv: 3.5
+  ee: 225.0
+  limb: 200.0            # limb-relative end-effector position consistency (not in the paper)
+  ee_velocity: per_frame # displacement per frame ...
+  ee_normalise: chain    # ... divided by each end effector's limb length
+  rec3_on_retargeted: true  # f_r consistency on x_hr too (the robot executes x_hr; paper: x_rr only)
+  limits: 100.0          # joint-limit hinge on the twist angles of x_hr and x_rr (not in the paper)
+  cycle: 2000.0          # h -> r (executable) -> h position cycle, trained directly (not in the paper)
+train:
+  steps: 4500            # resumable (--resume); the first session trained part of it, see docs/benchmarks.md
+  batch: 32              # windows per domain
+  lr: 2.0e-4
+  lr_decay_start: 0.6     # from 60 % of the steps, linear down to ...
+  lr_final: 0.1           # ... 0.1 x lr at the last step
+  betas: [0.9, 0.999]
+  seed: 0
+  reverse_p: 0.5
+  history: 50
+  threads: 1             # 1: on a shared, busy CPU two OpenMP threads spin-wait (7x the CPU per step measured)
+  device: auto
+  ema: 0.998              # validation and the exported models use an exponential moving average of G's weights
+validate:
+  every: 500
+  clips: 20
+checkpoint:
+  every: 500
+  keep: 3
+log:
+  every: 25
