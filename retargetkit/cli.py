@@ -30,7 +30,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
         for name, reg in sorted(registry.all_registered(kind).items()):
             dist, version = dist_of.get(reg.plugin, ("?", "?"))
             by_kind.setdefault(kind, []).append(
-                {"name": name, "plugin": reg.plugin, "distribution": dist, "version": version, "description": reg.description}
+                {"name": name, "plugin": reg.plugin, "distribution": dist, "version": version, "description": reg.description,
+                 "config_keys": list(reg.config.keys()) if reg.config is not None else None}
             )
     failed = [{"plugin": i.name, "distribution": i.distribution, "error": i.error} for i in infos if not i.loaded]
     problems = registry.problems()

@@ -198,3 +198,84 @@ def apply_overrides(data: Any, overrides: Sequence[str]) -> Any:
                 raise ConfigError(f"--set {item!r}: not a mapping")
             node[last] = value
     return data
+
+
+class PluginConfig:
+    """Base of a plugin's configuration class, registered with its factory:
+    ``register(name, factory, config=MyConfig)``; the core then calls
+    ``factory(MyConfig.parse(checker, context), context)``.
+
+    A subclass is a dataclass. :meth:`parse` is the one place where a stage's mapping is
+    checked: unknown keys are refused (``type`` and ``name`` name the stage), and each field
+    is read by its annotation (``str``, ``bool``, ``int``, ``float``, optionally ``| None``)
+    with the bounds and choices in its ``metadata`` (``minimum``, ``maximum``, ``choices``);
+    a field without a default is required. Errors carry the file and the key path. Checks
+    that span fields, and fields of other types, go in :meth:`check`; a class with a
+    structured schema of its own overrides :meth:`from_checker`.
+    """
+
+    #: keys every stage has besides its class's fields
+    COMMON_KEYS = ("type", "name")
+
+    #: the YAML keys where they are not the dataclass fields (a class with its own schema)
+    YAML_KEYS: tuple[str, ...] | None = None
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        import dataclasses
+
+        if cls.YAML_KEYS is not None:
+            return tuple(cls.YAML_KEYS)
+        return tuple(f.name for f in dataclasses.fields(cls)) if dataclasses.is_dataclass(cls) else ()
+
+    @classmethod
+    def parse(cls, c: "Checker", context: Any = None) -> "PluginConfig":
+        """The validated config from ``c`` (a :class:`Checker` on the stage's mapping)."""
+        c.mapping()
+        c.only(cls.COMMON_KEYS + cls.keys())
+        return cls.from_checker(c, context)
+
+    @classmethod
+    def from_checker(cls, c: "Checker", context: Any = None) -> "PluginConfig":
+        import dataclasses
+        import typing
+
+        hints = typing.get_type_hints(cls)
+        values: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else (
+                f.default_factory() if f.default_factory is not dataclasses.MISSING else ...)
+            values[f.name] = _read_field(c, f.name, hints.get(f.name, Any), default, f.metadata)
+        out = cls(**values)
+        out.check(c, context)
+        return out
+
+    def check(self, c: "Checker", context: Any = None) -> None:
+        """Cross-field checks (raise ``c.error(message, key)``); nothing by default."""
+
+    def to_dict(self) -> dict[str, Any]:
+        import dataclasses
+
+        return dataclasses.asdict(self)
+
+
+def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[str, Any]) -> Any:
+    import types
+    import typing
+
+    args = typing.get_args(hint)
+    optional = (typing.get_origin(hint) in (typing.Union, types.UnionType)) and type(None) in args
+    base = next((a for a in args if a is not type(None)), Any) if optional else hint
+    if optional and key in c.mapping() and c.mapping()[key] is None:
+        return None
+    if "choices" in meta:
+        return c.choice(key, tuple(meta["choices"]), default)
+    if base is bool:
+        return c.get(key, default, types=bool)
+    if base is int:
+        return c.integer(key, default, minimum=meta.get("minimum"))
+    if base is float:
+        return c.number(key, default, minimum=meta.get("minimum"), maximum=meta.get("maximum"))
+    if base is str:
+        return c.get(key, default, types=str)
+    return c.get(key, default)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import os
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Mapping
 
 from .errors import ConfigError, PluginConflictError, UnknownNameError
 
@@ -47,6 +47,7 @@ class Registration:
     plugin: str
     distribution: str
     description: str = ""
+    config: Any = None  #: the factory's :class:`~retargetkit.config.PluginConfig` class (None: the raw mapping)
 
     @property
     def builtin(self) -> bool:
@@ -129,9 +130,9 @@ def _collect(kind: str) -> dict[str, Registration]:
     for impl in hook.get_hookimpls():
         plugin = impl.plugin_name
 
-        def register(name: str, target: Any, description: str = "", *, _plugin: str = plugin) -> None:
+        def register(name: str, target: Any, description: str = "", *, config: Any = None, _plugin: str = plugin) -> None:
             found.setdefault(name, []).append(
-                Registration(kind, name, target, _plugin, dists.get(_plugin, "?"), description))
+                Registration(kind, name, target, _plugin, dists.get(_plugin, "?"), description, config))
 
         try:
             impl.function(register=register)
@@ -178,7 +179,15 @@ def problems() -> list[str]:
     return list(_problems)
 
 
-def build(kind: str, name: str, *args: Any, **kwargs: Any) -> Any:
-    """Call the registered factory of ``name``."""
-    factory: Callable[..., Any] = lookup(kind, name).target
-    return factory(*args, **kwargs)
+def build(kind: str, name: str, config: Mapping[str, Any] | None, context: Any) -> Any:
+    """Build ``name`` from a stage's mapping: its registered config class (if any) checks the mapping
+    (unknown keys, types, bounds, with the key path ``context.key`` in the file ``context.config_path``)
+    and the factory gets the parsed config; a factory registered without one gets the mapping."""
+    from .config import Checker
+
+    reg = lookup(kind, name)
+    if reg.config is None:
+        return reg.target(config, context)
+    path = getattr(context, "config_path", None)
+    c = Checker(dict(config or {}), str(path) if path else None, getattr(context, "key", ""))
+    return reg.target(reg.config.parse(c, context), context)

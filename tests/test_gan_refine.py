@@ -244,7 +244,7 @@ def test_shipped_model_chosen_by_input_profile(tmp_path, caplog):
     for name, profile in (("gan", "bandai"), ("gan_mocopi", "mocopi")):
         (tmp_path / "models" / f"{name}.safetensors").write_bytes(b"x")
         (tmp_path / "models" / f"{name}.json").write_text(json.dumps({"human_skeleton": {"profile": profile}}))
-    bundle = SimpleNamespace(root=tmp_path, extra={})
+    bundle = SimpleNamespace(root=tmp_path, plugin_section=lambda name: {})
     assert shipped_models(bundle) == {"bandai": tmp_path / "models" / "gan.safetensors",
                                       "mocopi": tmp_path / "models" / "gan_mocopi.safetensors"}
     assert default_checkpoint(bundle, SimpleNamespace(profile="mocopi")).name == "gan_mocopi.safetensors"

@@ -365,3 +365,65 @@ def test_a_hijacking_plugin_is_refused(plugin_venv, tmp_path):
     assert set(dupes) == {"retargetkit-plugin-dupe"} and "retargetkit-plugin-dummy" in dupes["retargetkit-plugin-dupe"]
     text = run_cli("plugins", python=plugin_venv, cwd=tmp_path).stdout
     assert "duplicate entry-point name 'dummy'" in text
+
+
+# -- one config mechanism: a PluginConfig class registered with each factory ---------------------
+def test_every_builtin_stage_registers_a_config_class():
+    from retargetkit import registry
+    from retargetkit.config import PluginConfig
+
+    for kind in ("source", "retargeter", "sink"):
+        for name, reg in registry.all_registered(kind).items():
+            if reg.builtin:
+                assert reg.config is not None and issubclass(reg.config, PluginConfig), (kind, name)
+
+
+def _parse(cls, mapping):
+    from retargetkit.config import Checker
+
+    return cls.parse(Checker(mapping, "p.yaml", "sinks[0]"))
+
+
+def test_plugin_config_checks_keys_types_bounds_in_one_place():
+    from dataclasses import dataclass, field
+
+    from retargetkit.config import PluginConfig
+    from retargetkit.errors import ConfigError
+
+    @dataclass
+    class Demo(PluginConfig):
+        path: str
+        rate: float = field(default=25.0, metadata={"minimum": 1.0})
+        mode: str = field(default="a", metadata={"choices": ("a", "b")})
+        count: int | None = None
+        on: bool = True
+
+    cfg = _parse(Demo, {"type": "demo", "path": "x", "rate": 30, "count": None})
+    assert (cfg.path, cfg.rate, cfg.mode, cfg.count, cfg.on) == ("x", 30.0, "a", None, True)
+    for mapping, key, message in [
+        ({"path": "x", "colour": 1}, "sinks[0].colour", "unknown key"),
+        ({}, "sinks[0].path", "missing required key"),
+        ({"path": 3}, "sinks[0].path", "expected str"),
+        ({"path": "x", "rate": 0.5}, "sinks[0].rate", "expected a number in"),
+        ({"path": "x", "mode": "c"}, "sinks[0].mode", "expected one of a, b"),
+        ({"path": "x", "on": "yes"}, "sinks[0].on", "expected bool"),
+        ({"path": "x", "count": 1.5}, "sinks[0].count", "expected an integer"),
+    ]:
+        with pytest.raises(ConfigError) as e:
+            _parse(Demo, mapping)
+        assert e.value.key == key and message in str(e.value) and e.value.path == "p.yaml"
+
+
+def test_plugins_json_lists_each_stage_config_keys(capsys):
+    import json as _json
+
+    from retargetkit.cli import main
+
+    assert main(["plugins", "--json"]) == 0
+    reg = _json.loads(capsys.readouterr().out)["registered"]
+    files = next(e for e in reg["sink"] if e["name"] == "files")
+    assert files["config_keys"] == ["dir", "bvh"]
+    mink = next(e for e in reg["retargeter"] if e["name"] == "mink")
+    assert "solver" in mink["config_keys"] and "weights" in mink["config_keys"]
+    placo = next(e for e in reg["retargeter"] if e["name"] == "placo")
+    assert "solver" not in placo["config_keys"]

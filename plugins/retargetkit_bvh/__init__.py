@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from dataclasses import dataclass, field
 
 from retargetkit.bvh import read_bvh
-from retargetkit.config import Checker, join_key
-from retargetkit.errors import ProfileError
+from retargetkit.config import PluginConfig, join_key
+from retargetkit.errors import ConfigError, ProfileError
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
 from retargetkit.motion import Motion
@@ -37,25 +37,29 @@ class BVHFileSource(MotionSource):
         return self._motion
 
 
-def build_bvh_source(config: Mapping[str, Any], context: BuildContext) -> BVHFileSource:
-    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "path", "profile", "start", "stop", "fps"))
-    path = c.get("path", types=str)
-    profile = c.get("profile", None, types=str)
+@dataclass
+class BVHSourceConfig(PluginConfig):
+    """``source: {type: bvh, path: clip.bvh, profile: bandai, start: 0, stop: null, fps: null}``."""
+
+    path: str
+    profile: str | None = None              # a profile name, a profile YAML, or None: detected
+    start: float = field(default=0.0, metadata={"minimum": 0.0})   # s
+    stop: float | None = field(default=None, metadata={"minimum": 0.0})
+    fps: float | None = field(default=None, metadata={"minimum": 1.0})  # resample to this rate
+
+
+def build_bvh_source(cfg: BVHSourceConfig, context: BuildContext) -> BVHFileSource:
+    profile = cfg.profile
     if profile is not None and is_profile_path(profile):  # a profile YAML next to the pipeline file
         profile = str(context.resolve(profile))
     try:
-        return BVHFileSource(
-            str(context.resolve(path)),
-            profile=profile,
-            start=c.number("start", 0.0, minimum=0.0),
-            stop=c.number("stop", None, minimum=0.0),
-            fps=c.number("fps", None, minimum=1.0),
-        )
+        return BVHFileSource(str(context.resolve(cfg.path)), profile=profile, start=cfg.start, stop=cfg.stop, fps=cfg.fps)
     except ProfileError as e:
-        raise c.error(f"{path}: {e}", join_key(c.key, "profile")) from None
+        raise ConfigError(f"{cfg.path}: {e}", str(context.config_path) if context.config_path else None,
+                          join_key(context.key, "profile")) from None
 
 
 @hookimpl
 def retargetkit_register_sources(register):
-    register("bvh", build_bvh_source, description="BVH motion file (profile: a name, a YAML path, or detected)")
+    register("bvh", build_bvh_source, description="BVH motion file (profile: a name, a YAML path, or detected)",
+             config=BVHSourceConfig)

@@ -19,12 +19,13 @@ import os
 import json
 import shutil
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
 from retargetkit.bvh import write_bvh
-from retargetkit.config import Checker
+from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
 from retargetkit.motion import Motion
@@ -162,12 +163,19 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def build_files_sink(config: Mapping[str, Any], context: BuildContext) -> FilesSink:
-    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "dir", "bvh"))
-    return FilesSink(Path(c.get("dir", "out", types=str)).expanduser(), bool(c.get("bvh", True, types=bool)))
+@dataclass
+class FilesSinkConfig(PluginConfig):
+    """``sinks: [{type: files, dir: out, bvh: true}]``."""
+
+    dir: str = "out"
+    bvh: bool = True     # also write motion.bvh (the robot's intermediate skeleton)
+
+
+def build_files_sink(cfg: FilesSinkConfig, context: BuildContext) -> FilesSink:
+    return FilesSink(Path(cfg.dir).expanduser(), cfg.bvh)
 
 
 @hookimpl
 def retargetkit_register_sinks(register):
-    register("files", build_files_sink, description="joints.csv, motion.bvh, metrics.json per retargeter")
+    register("files", build_files_sink, description="joints.csv, motion.bvh, metrics.json per retargeter",
+             config=FilesSinkConfig)

@@ -17,7 +17,9 @@ def build_gan_retargeter(config, context):
 
 @hookimpl
 def retargetkit_register_retargeters(register):
-    register("gan", build_gan_retargeter,
+    from .config import GANConfig
+
+    register("gan", build_gan_retargeter, config=GANConfig,
              description="CycleGAN of skeleton-aware networks (Yagi et al.), offline and streaming")
 
 

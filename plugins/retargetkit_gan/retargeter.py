@@ -59,13 +59,12 @@ from __future__ import annotations
 import logging
 
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
 from retargetkit import rotations as rot
-from retargetkit.config import Checker
 from retargetkit.context import BuildContext
 from retargetkit.errors import CheckpointError, ConfigError
 from retargetkit.motion import Motion
@@ -77,6 +76,7 @@ from retargetkit.trajectory import JointTrajectory
 from . import checkpoint as ckpt
 from .refine import RefineConfig, Refiner
 from .angles import limit_velocity
+from .config import STREAM_MODES, GANConfig
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
 from .inputs import HumanInput
@@ -84,7 +84,6 @@ from .model import GANSetup, ModelConfig, check_identity
 
 log = logging.getLogger("retargetkit.gan")
 SHIPPED_MODEL = ("models", "gan.safetensors")
-STREAM_MODES = ("fast", "reference")
 
 
 def shipped_models(robot: RobotBundle) -> dict[str, Path]:
@@ -337,13 +336,11 @@ class GANRetargeter(Retargeter):
                                info={**info, "beyond_limits_before_clamp": int(self._beyond)})
 
 
-def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext) -> GANRetargeter:
-    c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "checkpoint", "device", "stride", "threads", "stream", "velocity_scale", "refine", "stream_refine"))
+def build_gan_retargeter(cfg: GANConfig, context: BuildContext) -> GANRetargeter:
+    """Factory registered as retargeter ``gan`` (with :class:`GANConfig`)."""
     if context.robot is None or context.human is None:
         raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
-    path = c.get("checkpoint", None, types=str)
-    if path is None:
+    if cfg.checkpoint is None:
         p = default_checkpoint(context.robot, context.human)
         if p is None:
             raise CheckpointError(
@@ -351,18 +348,8 @@ def build_gan_retargeter(config: Mapping[str, Any] | None, context: BuildContext
                 f"({'/'.join(SHIPPED_MODEL)}); train one with 'retargetkit train' and set checkpoint:"
             )
     else:
-        p = context.resolve(path)
-    threads = c.get("threads", 1)
-    if threads:
-        torch.set_num_threads(int(threads))
-    device = c.choice("device", ("cpu", "auto", "cuda"), "cpu")
-    stride = int(c.number("stride", 32, minimum=1))
-    stream = c.choice("stream", STREAM_MODES, "fast")
-    vscale = float(c.number("velocity_scale", 0.95, minimum=0.0))
-    try:
-        refine = RefineConfig.from_mapping(c.get("refine", True, types=(bool, dict)))
-    except ConfigError as e:  # the key path inside refine:, prefixed with this retargeter's
-        raise c.error(e.reason, f"{context.key}.{e.key}" if context.key else e.key) from None
-    stream_refine = bool(c.get("stream_refine", True, types=bool))
-    return GANRetargeter(context.robot, context.human, p, device=device, stride=stride, stream=stream,
-                         velocity_scale=vscale, refine=refine, stream_refine=stream_refine)
+        p = context.resolve(cfg.checkpoint)
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    return GANRetargeter(context.robot, context.human, p, device=cfg.device, stride=int(cfg.stride), stream=cfg.stream,
+                         velocity_scale=float(cfg.velocity_scale), refine=cfg.refine, stream_refine=cfg.stream_refine)

@@ -6,25 +6,38 @@ Registered as retargeter ``mink``. Its configuration is documented in
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from dataclasses import dataclass
+from typing import ClassVar
 
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
+from retargetkit.ik.config import COMMON_KEYS, IKConfig
 
 
-def build_mink_retargeter(config: Mapping[str, Any] | None, context: BuildContext):
-    """Factory: validate ``config`` (key paths under ``context.key``) and build the retargeter."""
-    from retargetkit.ik.config import build_with_key, parse_ik_config, require_context
-    from .retargeter import available_solvers
+@dataclass
+class MinkConfig(IKConfig):
+    """The IK settings (:mod:`retargetkit.ik.config`) plus mink's QP ``solver``."""
 
-    cfg = parse_ik_config(config, context, extra_keys=("solver",), solvers=available_solvers())
-    robot, human = require_context(context, "mink")
+    YAML_KEYS: ClassVar[tuple[str, ...] | None] = COMMON_KEYS + ("solver",)
+
+    @classmethod
+    def solvers(cls) -> tuple[str, ...]:
+        from .retargeter import available_solvers
+
+        return available_solvers()
+
+
+def build_mink_retargeter(cfg: MinkConfig, context: BuildContext):
+    """Factory: the retargeter from its checked config."""
+    from retargetkit.ik.config import build_with_key, require_context
+
     from .retargeter import MinkRetargeter
 
+    robot, human = require_context(context, "mink")
     return build_with_key(lambda: MinkRetargeter(robot, human, cfg, fps=context.fps), context)
 
 
 @hookimpl
 def retargetkit_register_retargeters(register):
-    register("mink", build_mink_retargeter,
+    register("mink", build_mink_retargeter, config=MinkConfig,
              description="differential IK with mink on the MJCF model (position, torso, posture tasks; joint and velocity limits)")

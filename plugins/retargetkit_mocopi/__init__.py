@@ -17,9 +17,10 @@ from .protocol import ProtocolError
 
 @hookimpl
 def retargetkit_register_sources(register):
-    from .source import build_mocopi_source
+    from .source import MocopiSourceConfig, build_mocopi_source
 
-    register("mocopi", build_mocopi_source, description="Sony mocopi live UDP stream (allow-listed senders)")
+    register("mocopi", build_mocopi_source, config=MocopiSourceConfig,
+             description="Sony mocopi live UDP stream (allow-listed senders)")
 
 
 @hookimpl

@@ -23,11 +23,12 @@ import socket
 import threading
 import time
 from collections import deque
-from typing import Any, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Iterator, Sequence
 
-from retargetkit.config import Checker, join_key
+from retargetkit.config import Checker, PluginConfig, join_key
 from retargetkit.context import BuildContext
-from retargetkit.errors import ProfileError, RetargetkitError, SourceNotReady
+from retargetkit.errors import ConfigError, ProfileError, RetargetkitError, SourceNotReady
 from retargetkit.profiles import HumanProfile, get_profile
 from retargetkit.skeleton import Skeleton
 from retargetkit.source import LiveSource, SourceFrame
@@ -384,48 +385,63 @@ class MocopiSource(LiveSource):
             self._cond.notify_all()
 
 
-def build_mocopi_source(config: Mapping[str, Any], context: BuildContext) -> MocopiSource:
+@dataclass
+class MocopiSourceConfig(PluginConfig):
     """``{type: mocopi, bind: 127.0.0.1, port: 12351, allow: [127.0.0.1], timeout: 60}``
-    (``timeout``: seconds to wait for the device; default no limit)."""
-    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "bind", "port", "allow", "timeout", "profile", "fps", "queue"))
-    bind = c.get("bind", "127.0.0.1", types=str)
-    try:
-        ip = _parse_ipv4(bind, "bind")
-    except ValueError:
-        raise c.error(f"expected an IPv4 address such as 127.0.0.1 (mocopi needs an IPv4 literal), got {bind!r}",
-                      join_key(c.key, "bind")) from None
-    port = c.get("port", DEFAULT_PORT, types=int)
-    if not 0 <= port <= 65535:
-        raise c.error(f"expected a UDP port 0..65535, got {port}", join_key(c.key, "port"))
-    allow = c.get("allow", None, types=list)
-    if allow is None:
-        if not ip.is_loopback:
-            raise c.error("required when bind is not a loopback address: list the senders' IPv4 addresses "
-                          "(the mocopi stream is unauthenticated)", join_key(c.key, "allow"))
-        allow = [bind]
-    if not allow:
-        raise c.error("list at least one sender address", join_key(c.key, "allow"))
-    for i, a in enumerate(allow):
+    (``timeout``: seconds to wait for the device; default no limit). Binding beyond loopback
+    needs an allow-list: the mocopi stream is unauthenticated."""
+
+    bind: str = "127.0.0.1"
+    port: int = DEFAULT_PORT
+    allow: list | None = None
+    timeout: float | None = None
+    profile: str = PROFILE
+    fps: float = 50.0
+    queue: int = 256
+
+    @classmethod
+    def from_checker(cls, c: Checker, context: Any = None) -> "MocopiSourceConfig":
+        bind = c.get("bind", "127.0.0.1", types=str)
         try:
-            _parse_network(a)
-        except ValueError as e:
-            raise c.error(str(e), join_key(join_key(c.key, "allow"), i)) from None
-    timeout = c.get("timeout", None)
-    timeout = None if timeout is None else c.number("timeout", minimum=0.0)
-    fps = c.number("fps", 50.0, minimum=1.0)
-    queue = c.get("queue", 256, types=int)
-    if queue < 1:
-        raise c.error(f"expected a positive integer, got {queue}", join_key(c.key, "queue"))
-    profile = c.get("profile", PROFILE, types=str)
+            ip = _parse_ipv4(bind, "bind")
+        except ValueError:
+            raise c.error(f"expected an IPv4 address such as 127.0.0.1 (mocopi needs an IPv4 literal), got {bind!r}",
+                          join_key(c.key, "bind")) from None
+        port = c.get("port", DEFAULT_PORT, types=int)
+        if not 0 <= port <= 65535:
+            raise c.error(f"expected a UDP port 0..65535, got {port}", join_key(c.key, "port"))
+        allow = c.get("allow", None, types=list)
+        if allow is None:
+            if not ip.is_loopback:
+                raise c.error("required when bind is not a loopback address: list the senders' IPv4 addresses "
+                              "(the mocopi stream is unauthenticated)", join_key(c.key, "allow"))
+            allow = [bind]
+        if not allow:
+            raise c.error("list at least one sender address", join_key(c.key, "allow"))
+        for i, a in enumerate(allow):
+            try:
+                _parse_network(a)
+            except ValueError as e:
+                raise c.error(str(e), join_key(join_key(c.key, "allow"), i)) from None
+        timeout = c.get("timeout", None)
+        timeout = None if timeout is None else c.number("timeout", minimum=0.0)
+        queue = c.get("queue", 256, types=int)
+        if queue < 1:
+            raise c.error(f"expected a positive integer, got {queue}", join_key(c.key, "queue"))
+        return cls(bind, port, list(allow), timeout, c.get("profile", PROFILE, types=str), c.number("fps", 50.0, minimum=1.0), queue)
+
+
+def build_mocopi_source(cfg: MocopiSourceConfig, context: BuildContext) -> MocopiSource:
+    """Factory registered as source ``mocopi`` (with :class:`MocopiSourceConfig`)."""
+    path = str(context.config_path) if context.config_path else None
     try:
-        prof = get_profile(profile)
+        prof = get_profile(cfg.profile)
     except KeyError as e:
-        raise c.error(str(e), join_key(c.key, "profile")) from None
+        raise ConfigError(str(e), path, join_key(context.key, "profile")) from None
     try:
-        return MocopiSource(bind, port, allow, timeout=timeout, profile=prof, fps=fps, queue=queue)
+        return MocopiSource(cfg.bind, cfg.port, cfg.allow, timeout=cfg.timeout, profile=prof, fps=cfg.fps, queue=cfg.queue)
     except RetargetkitError as e:
-        raise c.error(str(e), join_key(c.key, "port")) from None
+        raise ConfigError(str(e), path, join_key(context.key, "port")) from None
 
 
-__all__ = ["MocopiSource", "FrameOrder", "build_mocopi_source", "STAT_KEYS"]
+__all__ = ["MocopiSource", "MocopiSourceConfig", "FrameOrder", "build_mocopi_source", "STAT_KEYS"]

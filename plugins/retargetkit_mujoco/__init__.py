@@ -40,7 +40,7 @@ from .config import MujocoSinkConfig, build_mujoco_sink, parse_config  # noqa: E
 
 @hookimpl
 def retargetkit_register_sinks(register):
-    register("mujoco", build_mujoco_sink,
+    register("mujoco", build_mujoco_sink, config=MujocoSinkConfig,
              description="MuJoCo: offscreen MP4 + contact sheet, physics tracking metrics, live simulation")
 
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
-from retargetkit.config import Checker
+from retargetkit.config import Checker, PluginConfig
 from retargetkit.context import BuildContext
 
-KEYS = ("type", "render", "contact_sheet", "frames", "width", "height", "fps", "mode", "command_rate",
+KEYS = ("render", "contact_sheet", "frames", "width", "height", "fps", "mode", "command_rate",
         "show_human", "viewer")
 MODES = ("kinematic", "physics", "both")
 #: Where ``render: true`` / ``contact_sheet: true`` put their files (``out/<retargeter>/...``).
@@ -20,12 +20,14 @@ MAX_DEFAULT_FPS = 30.0
 
 
 @dataclass(frozen=True)
-class MujocoSinkConfig:
-    """Parsed settings.
+class MujocoSinkConfig(PluginConfig):
+    """Parsed settings (the sink's registered config class; YAML keys :data:`KEYS`).
 
     ``video`` / ``sheet`` are template paths (None = not written); the file a
     retargeter gets is ``template.parent / <retargeter> / template.name``.
     """
+
+    YAML_KEYS: ClassVar[tuple[str, ...] | None] = KEYS
 
     video: Path | None = None
     sheet: Path | None = None
@@ -37,6 +39,27 @@ class MujocoSinkConfig:
     command_rate: float = 25.0
     show_human: bool = True
     viewer: bool = False
+
+    @classmethod
+    def from_checker(cls, c: Checker, context: Any = None) -> "MujocoSinkConfig":
+        context = context or BuildContext()
+        video = _path_or_flag(c, "render", DEFAULT_VIDEO, False, context, (".mp4",))
+        sheet = _path_or_flag(c, "contact_sheet", DEFAULT_SHEET, video is not None, context, (".png",))
+        if video is not None and c.get("contact_sheet", True) is True:
+            sheet = video.parent / DEFAULT_SHEET  # ``true`` (or the default): next to the video
+        fps = c.number("fps", None, minimum=0.1, maximum=240.0)
+        return cls(
+            video=video,
+            sheet=sheet,
+            frames=_int(c, "frames", 8, 1, 100),
+            width=_int(c, "width", 640, 16, 4096, even=True),
+            height=_int(c, "height", 480, 16, 4096, even=True),
+            fps=None if fps is None else float(fps),
+            mode=c.choice("mode", MODES, "both"),
+            command_rate=float(c.number("command_rate", 25.0, minimum=0.1, maximum=10000.0)),
+            show_human=c.get("show_human", True, types=bool),
+            viewer=c.get("viewer", False, types=bool),
+        )
 
     @property
     def kinematic(self) -> bool:
@@ -86,32 +109,14 @@ def _int(c: Checker, key: str, default: int, minimum: int, maximum: int, even: b
 
 
 def parse_config(config: Mapping[str, Any], context: BuildContext) -> MujocoSinkConfig:
-    """Validate the sink's mapping; unknown or ill-typed keys raise ConfigError with their key path."""
+    """Validate the sink's mapping as the registry does; unknown or ill-typed keys raise ConfigError
+    with their key path."""
     c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
-    c.mapping()
-    c.only(KEYS)
-    video = _path_or_flag(c, "render", DEFAULT_VIDEO, False, context, (".mp4",))
-    sheet = _path_or_flag(c, "contact_sheet", DEFAULT_SHEET, video is not None, context, (".png",))
-    if video is not None and c.get("contact_sheet", True) is True:
-        sheet = video.parent / DEFAULT_SHEET  # ``true`` (or the default): next to the video
-    fps = c.number("fps", None, minimum=0.1, maximum=240.0)
-    return MujocoSinkConfig(
-        video=video,
-        sheet=sheet,
-        frames=_int(c, "frames", 8, 1, 100),
-        width=_int(c, "width", 640, 16, 4096, even=True),
-        height=_int(c, "height", 480, 16, 4096, even=True),
-        fps=None if fps is None else float(fps),
-        mode=c.choice("mode", MODES, "both"),
-        command_rate=float(c.number("command_rate", 25.0, minimum=0.1, maximum=10000.0)),
-        show_human=c.get("show_human", True, types=bool),
-        viewer=c.get("viewer", False, types=bool),
-    )
+    return MujocoSinkConfig.parse(c, context)
 
 
-def build_mujoco_sink(config: Mapping[str, Any], context: BuildContext):
-    """Factory registered as sink ``mujoco``."""
-    cfg = parse_config(config, context)
+def build_mujoco_sink(cfg: MujocoSinkConfig, context: BuildContext):
+    """Factory registered as sink ``mujoco`` (with :class:`MujocoSinkConfig`)."""
     from .sink import MujocoSink  # imports mujoco: only when a pipeline uses the sink
 
     return MujocoSink(cfg, robot=context.robot)

@@ -6,17 +6,15 @@ Registered as retargeter ``placo``. Same configuration keys as ``mink``
 
 from __future__ import annotations
 
-from typing import Any, Mapping
-
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
+from retargetkit.ik.config import IKConfig
 
 
-def build_placo_retargeter(config: Mapping[str, Any] | None, context: BuildContext):
-    """Factory: validate ``config`` (key paths under ``context.key``) and build the retargeter."""
-    from retargetkit.ik.config import build_with_key, parse_ik_config, require_context
+def build_placo_retargeter(cfg: IKConfig, context: BuildContext):
+    """Factory: the retargeter from its checked config."""
+    from retargetkit.ik.config import build_with_key, require_context
 
-    cfg = parse_ik_config(config, context)
     robot, human = require_context(context, "placo")
     from .retargeter import PlacoRetargeter
 
@@ -25,5 +23,5 @@ def build_placo_retargeter(config: Mapping[str, Any] | None, context: BuildConte
 
 @hookimpl
 def retargetkit_register_retargeters(register):
-    register("placo", build_placo_retargeter,
+    register("placo", build_placo_retargeter, config=IKConfig,
              description="IK with placo's KinematicsSolver on a URDF exported from the MJCF (same tasks and limits as mink)")

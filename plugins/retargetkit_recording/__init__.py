@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from dataclasses import dataclass, field
 
-from retargetkit.config import Checker
+from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.errors import RetargetkitError
 from retargetkit.hookspecs import hookimpl
@@ -34,13 +34,20 @@ class RecordingSource(MotionSource):
         return self._motion
 
 
-def build_recording_source(config: Mapping[str, Any], context: BuildContext) -> RecordingSource:
-    c = Checker(dict(config), str(context.config_path) if context.config_path else None, context.key)
-    c.only(("type", "path", "profile", "fps"))
-    return RecordingSource(str(context.resolve(c.get("path", types=str))), c.get("profile", None),
-                           c.number("fps", None, minimum=1.0))
+@dataclass
+class RecordingSourceConfig(PluginConfig):
+    """``source: {type: recording, path: recordings/x.jsonl, profile: null, fps: null}``."""
+
+    path: str
+    profile: str | None = None   # default: the recording's own
+    fps: float | None = field(default=None, metadata={"minimum": 1.0})
+
+
+def build_recording_source(cfg: RecordingSourceConfig, context: BuildContext) -> RecordingSource:
+    return RecordingSource(str(context.resolve(cfg.path)), cfg.profile, cfg.fps)
 
 
 @hookimpl
 def retargetkit_register_sources(register):
-    register("recording", build_recording_source, description="replay a teleop recording (.jsonl)")
+    register("recording", build_recording_source, description="replay a teleop recording (.jsonl)",
+             config=RecordingSourceConfig)

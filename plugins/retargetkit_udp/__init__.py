@@ -17,9 +17,9 @@ from __future__ import annotations
 import json
 import socket
 import time
-from typing import Any, Mapping
+from dataclasses import dataclass
 
-from retargetkit.config import Checker
+from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError
 from retargetkit.hookspecs import hookimpl
@@ -69,14 +69,21 @@ class UDPCommandSink(RobotSink):
         return [f"udp://{self.address[0]}:{self.address[1]} ({self.sent} commands)"] if self.sent else []
 
 
-def build_udp_sink(config: Mapping[str, Any], context: BuildContext) -> UDPCommandSink:
+@dataclass
+class UDPSinkConfig(PluginConfig):
+    """``sinks: [{type: udp, to: 127.0.0.1:9870, retargeter: null}]``."""
+
+    to: str                        # HOST:PORT of the robot controller
+    retargeter: str | None = None  # send only this retargeter's commands (default: all)
+
+
+def build_udp_sink(cfg: UDPSinkConfig, context: BuildContext) -> UDPCommandSink:
     path = str(context.config_path) if context.config_path else None
-    c = Checker(dict(config), path, context.key)
-    c.only(("type", "to", "retargeter"))
-    host, port = parse_address(c.get("to", types=str), path, f"{context.key}.to")
-    return UDPCommandSink(host, port, c.get("retargeter", None))
+    host, port = parse_address(cfg.to, path, f"{context.key}.to")
+    return UDPCommandSink(host, port, cfg.retargeter)
 
 
 @hookimpl
 def retargetkit_register_sinks(register):
-    register("udp", build_udp_sink, description="JSON joint commands over UDP for a robot controller")
+    register("udp", build_udp_sink, description="JSON joint commands over UDP for a robot controller",
+             config=UDPSinkConfig)

@@ -46,9 +46,9 @@ The costs mean the same for both back ends: a task contributes
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
-from retargetkit.config import Checker
+from retargetkit.config import Checker, PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError
 from retargetkit.targets import HANDS, HEADINGS, SCALE_KEYS, SEGMENTS
@@ -77,7 +77,7 @@ POSITION_FRAMES = tuple(f for f in list(SEGMENTS) + list(HANDS) if f != "torso")
 
 DEFAULT_GAINS = {"position": 1.0, "orientation": 1.0, "posture": 1.0}
 
-COMMON_KEYS = ("type", "weights", "gains", "iterations", "first_frame_iterations", "first_frame_damping", "tolerance", "damping",
+COMMON_KEYS = ("weights", "gains", "iterations", "first_frame_iterations", "first_frame_damping", "tolerance", "damping",
                "velocity_scale", "limit_margin", "heading", "heading_tau", "head_target", "arm_tasks", "scale", "up", "forward",
                "self_collision", "collision_margin", "collision_distance", "offline_velocity")
 
@@ -85,8 +85,12 @@ _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 
 
 @dataclass
-class IKConfig:
-    """Validated IK retargeter settings (see the module docstring for the meaning)."""
+class IKConfig(PluginConfig):
+    """Validated IK retargeter settings (see the module docstring for the meaning); the config
+    class both IK back ends register. A back end with a choice of QP solvers subclasses it with
+    ``solver`` among ``YAML_KEYS`` and its :meth:`solvers`."""
+
+    YAML_KEYS: ClassVar[tuple[str, ...] | None] = COMMON_KEYS
 
     weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
     gains: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_GAINS))
@@ -118,6 +122,15 @@ class IKConfig:
             return self.first_frame_damping
         return self.damping
 
+    @classmethod
+    def solvers(cls) -> tuple[str, ...]:
+        """The ``solver`` values a back end offers (only where ``solver`` is one of its keys)."""
+        return (cls.solver,)
+
+    @classmethod
+    def from_checker(cls, c: Checker, context: Any = None) -> "IKConfig":
+        return _read_ik_config(c, cls())
+
     def position_weights(self) -> dict[str, float]:
         """Frame -> cost for the position tasks with a positive cost."""
         return {k: v for k, v in self.weights.items() if k not in SPECIAL_WEIGHTS and v > 0}
@@ -131,22 +144,15 @@ def _int(c: Checker, key: str, default: int, minimum: int, maximum: int) -> int:
 
 
 def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | None = None,
-                    extra_keys: tuple[str, ...] = (), solvers: tuple[str, ...] | None = None) -> IKConfig:
-    """Validate a retargeter config mapping; errors name the key path (``retargeters[0].weights.hed``).
-
-    Args:
-        config: the plugin's mapping (``type`` allowed and ignored).
-        context: gives the key prefix (``context.key``) and the file (``context.config_path``).
-        extra_keys: back-end specific top-level keys that are also allowed.
-        solvers: allowed values of ``solver`` when it is among ``extra_keys``.
-    """
+                    cls: type[IKConfig] = IKConfig) -> IKConfig:
+    """Validate a retargeter config mapping (as the registry does); errors name the key path
+    (``retargeters[0].weights.hed``) in ``context.config_path``."""
     context = context or BuildContext()
     path = str(context.config_path) if context.config_path else None
-    c = Checker({} if config is None else config, path, context.key)
-    c.mapping()
-    c.only(COMMON_KEYS + extra_keys)
-    out = IKConfig()
+    return cls.parse(Checker({} if config is None else config, path, context.key), context)
 
+
+def _read_ik_config(c: Checker, out: IKConfig) -> IKConfig:
     w = c.sub("weights", {})
     w.mapping()
     w.only(list(DEFAULT_WEIGHTS) + [f for f in POSITION_FRAMES if f not in DEFAULT_WEIGHTS])
@@ -187,8 +193,8 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     s.mapping()
     s.only(SCALE_KEYS + ("all",))
     out.scale = {k: s.number(k, minimum=1e-3, maximum=100.0) for k in s.mapping()}
-    if "solver" in extra_keys:
-        out.solver = c.choice("solver", solvers or (out.solver,), out.solver)
+    if "solver" in out.keys():
+        out.solver = c.choice("solver", out.solvers(), out.solver)
     return out
 
 
