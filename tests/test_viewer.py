@@ -560,3 +560,18 @@ def test_report_cycle_error_column_and_partial_outputs(run_dir, tmp_path):
     assert "gan.cycle_error_mm 12.35" in text and "no targets.csv / ee.csv" in text
     assert {"plot-joints-gan", "plot-joints-mink", "sheet-mink", "plot-error"} <= set(page.images)
     assert "sheet-gan" not in page.images
+
+
+@needs_chromium
+def test_compare_on_the_g1_bundle_renders(tmp_path):
+    """The compare viewer on a robot drafted by `robot init` (primitive geometry, no meshes)."""
+    out = tmp_path / "g1.html"
+    r = cli("compare", str(QUICKSTART), *short("--set", "robot=g1"), "--static", str(out))
+    assert r.returncode == 0, r.stderr
+    objects = {c["path"] for c in _commands(out) if c["type"] == "set_object"}
+    assert any("/robot_mink/bodies/left_wrist_yaw_link/" in p for p in objects)
+    with Chromium(out.as_uri()) as b:
+        assert b.wait_for("typeof retargetkit !== 'undefined' && retargetkit.ready === true")
+        fig = b.wait_for(FIGURES_JS)
+        assert sorted(fig["names"]) == ["floor", "human", "robot_mink", "robot_placo"]
+        assert fig["meshes"]["robot_mink"] == fig["meshes"]["robot_placo"] > 20

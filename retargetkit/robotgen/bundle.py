@@ -117,8 +117,8 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
     if not has_position_servos(model):
         had = model.nu
         n = add_position_actuators(spec, model)
-        notes.append(f"the model has no position servos ({had} other actuators): {n} position servos (kp 100, kv 10) "
-                     "for the physics mode instead (confirm the gains)")
+        notes.append(f"the model has no position servos ({had} other actuators): {n} position servos (kp 100, kv 10, "
+                     "armature 0.1) for the physics mode instead (confirm the gains)")
         model = _compile(spec, source)
     home_q = {j: neutral(model, j) for j in plan.upper_joints()}
     poses = []

@@ -241,15 +241,19 @@ def has_position_servos(model) -> bool:
                for a in range(model.nu))
 
 
-def add_position_actuators(spec, model, kp: float = 100.0, kv: float = 10.0) -> int:
+def add_position_actuators(spec, model, kp: float = 100.0, kv: float = 10.0, armature: float = 0.1) -> int:
     """Replace the joint actuators by a position servo per hinge (ctrlrange = the joint range;
-    force range = the joint's ``actuatorfrcrange`` where set), for the MuJoCo sink's physics mode.
-    Returns the number added."""
+    force range = the joint's ``actuatorfrcrange`` where set), for the MuJoCo sink's physics mode,
+    with at least ``armature`` on each hinge and the implicit-fast integrator. Returns the number added."""
     import mujoco
 
     for a in list(spec.actuators):
         if a.trntype == mujoco.mjtTrn.mjTRN_JOINT:
             spec.delete(a)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # stiff servos on light links
+    for j in spec.joints:
+        if j.type == mujoco.mjtJoint.mjJNT_HINGE and (j.armature or 0.0) < armature:
+            j.armature = armature  # the rotor inertia a geared servo adds; keeps kp stable at the 2 ms step
     n = 0
     for j in range(model.njnt):
         if int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE):

@@ -1,6 +1,8 @@
 <mujoco model="g1_mocap">
   <compiler angle="radian" meshdir="meshes"/>
 
+  <option integrator="implicitfast"/>
+
   <statistic extent="0.8" center="1 0.7 1"/>
 
   <visual>
@@ -92,14 +94,14 @@
       </body>
       <body name="waist_yaw_link">
         <inertial pos="0.003494 0.000233 0.018034" quat="0.289697 0.591001 -0.337795 0.672821" mass="0.214" diaginertia="0.000163531 0.000107714 0.000102205"/>
-        <joint name="waist_yaw_joint" range="-1.57 1.57" actuatorfrcrange="-88 88"/>
+        <joint name="waist_yaw_joint" range="-1.57 1.57" actuatorfrcrange="-88 88" armature="0.1"/>
         <geom size="0.0701505 0.0220891" pos="-0.00198175 0 0.022" quat="0.0449034 0 0.998991 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
         <body name="waist_roll_link" pos="-0.0039635 0 0.044">
           <inertial pos="0 2.3e-05 0" quat="0.5 0.5 -0.5 0.5" mass="0.086" diaginertia="8.245e-06 7.079e-06 6.339e-06"/>
-          <joint name="waist_roll_joint" range="-0.52 0.52" actuatorfrcrange="-50 50" axis="1 0 0"/>
+          <joint name="waist_roll_joint" range="-0.52 0.52" actuatorfrcrange="-50 50" armature="0.1" axis="1 0 0"/>
           <body name="torso_link">
             <inertial pos="0.00203158 0.000339683 0.184568" quat="0.999803 -6.03319e-05 0.0198256 0.00131986" mass="7.818" diaginertia="0.121847 0.109825 0.0273735"/>
-            <joint name="waist_pitch_joint" range="-0.52 0.52" actuatorfrcrange="-50 50" axis="0 1 0"/>
+            <joint name="waist_pitch_joint" range="-0.52 0.52" actuatorfrcrange="-50 50" armature="0.1" axis="0 1 0"/>
             <geom size="0.0420903 0.100215" pos="0.0039563 5e-06 0.24778" quat="0.707107 -0.707107 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
             <geom size="0.0701505 0.123906" pos="0.001978 2.5e-06 0.12389" quat="0.00798213 0.00126386 -0.999967 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
             <geom size="0.0636824" pos="0 0 0.4" rgba="0.7 0.7 0.75 1"/>
@@ -112,31 +114,31 @@
             <body name="imu_in_torso" pos="-0.03959 -0.00224 0.14792"/>
             <body name="left_shoulder_pitch_link" pos="0.0039563 0.10022 0.24778" quat="0.990264 0.139201 1.38722e-05 -9.86868e-05">
               <inertial pos="0 0.035892 -0.011628" quat="0.654152 0.0130458 -0.326267 0.68225" mass="0.718" diaginertia="0.000465864 0.000432842 0.000406394"/>
-              <joint name="left_shoulder_pitch_joint" range="-3.0892 1.149" actuatorfrcrange="-25 25" axis="0 1 0"/>
+              <joint name="left_shoulder_pitch_joint" range="-3.0892 1.149" actuatorfrcrange="-25 25" armature="0.1" axis="0 1 0"/>
               <geom size="0.03 0.025" pos="0 0.04 -0.01" quat="0.707107 0 0.707107 0" type="cylinder" rgba="0.7 0.7 0.7 1"/>
               <body name="left_shoulder_roll_link" pos="0 0.038 -0.013831" quat="0.990268 -0.139172 0 0">
                 <inertial pos="-0.000227 0.00727 -0.063243" quat="0.701256 -0.0196223 -0.00710317 0.712604" mass="0.643" diaginertia="0.000691311 0.000618011 0.000388977"/>
-                <joint name="left_shoulder_roll_joint" range="-0.6 2.2515" actuatorfrcrange="-25 25" axis="1 0 0"/>
+                <joint name="left_shoulder_roll_joint" range="-0.6 2.2515" actuatorfrcrange="-25 25" armature="0.1" axis="1 0 0"/>
                 <geom size="0.03 0.015" pos="-0.004 0.006 -0.053" type="cylinder" rgba="0.7 0.7 0.7 1"/>
                 <body name="left_shoulder_yaw_link" pos="0 0.00624 -0.1032">
                   <inertial pos="0.010773 -0.002949 -0.072009" quat="0.716879 -0.0964829 -0.0679942 0.687134" mass="0.734" diaginertia="0.00106187 0.00103217 0.000400661"/>
-                  <joint name="left_shoulder_yaw_joint" range="-1.4 2" actuatorfrcrange="-25 25"/>
+                  <joint name="left_shoulder_yaw_joint" range="-1.4 2" actuatorfrcrange="-25 25" armature="0.1"/>
                   <geom size="0.0254729 0.0410251" pos="0.0078915 0 -0.040259" quat="0.99532 0 -0.096631 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                   <body name="left_elbow_link" pos="0.015783 0 -0.080518">
                     <inertial pos="0.064956 0.004454 -0.010062" quat="0.541765 0.636132 0.388821 0.388129" mass="0.6" diaginertia="0.000443035 0.000421612 0.000259353"/>
-                    <joint name="left_elbow_joint" range="-1.0472 1.7" actuatorfrcrange="-25 25" axis="0 1 0"/>
+                    <joint name="left_elbow_joint" range="-1.0472 1.7" actuatorfrcrange="-25 25" armature="0.1" axis="0 1 0"/>
                     <geom size="0.0254729 0.0502582" pos="0.05 0.000943955 -0.005" quat="0.741447 0.0126658 -0.670892 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                     <body name="left_wrist_roll_link" pos="0.1 0.00188791 -0.01">
                       <inertial pos="0.0171394 0.000537591 4.8864e-07" quat="0.575338 0.411667 -0.574906 0.411094" mass="0.085445" diaginertia="5.48211e-05 4.96646e-05 3.57798e-05"/>
-                      <joint name="left_wrist_roll_joint" range="-1.97222 1.97222" actuatorfrcrange="-25 25" axis="1 0 0"/>
+                      <joint name="left_wrist_roll_joint" range="-1.97222 1.97222" actuatorfrcrange="-25 25" armature="0.1" axis="1 0 0"/>
                       <geom size="0.0254729 0.019" pos="0.019 0 0" quat="0.707107 0 -0.707107 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                       <body name="left_wrist_pitch_link" pos="0.038 0 0">
                         <inertial pos="0.0229999 -0.00111685 -0.00111658" quat="0.249998 0.661363 0.293036 0.643608" mass="0.48405" diaginertia="0.000430353 0.000429873 0.000164648"/>
-                        <joint name="left_wrist_pitch_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5" axis="0 1 0"/>
+                        <joint name="left_wrist_pitch_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5" armature="0.1" axis="0 1 0"/>
                         <geom size="0.0254729 0.023" pos="0.023 0 0" quat="0.707107 0 -0.707107 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                         <body name="left_wrist_yaw_link" pos="0.046 0 0">
                           <inertial pos="0.0708244 0.000191745 0.00161742" quat="0.510571 0.526295 0.468078 0.493188" mass="0.254576" diaginertia="0.000646113 0.000559993 0.000147566"/>
-                          <joint name="left_wrist_yaw_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5"/>
+                          <joint name="left_wrist_yaw_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5" armature="0.1"/>
                           <geom size="0.0222888 0.023" pos="0.023 0 0" quat="0.707107 0 -0.707107 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                           <body name="left_rubber_hand" pos="0.0415 0.003 0"/>
                         </body>
@@ -148,31 +150,31 @@
             </body>
             <body name="right_shoulder_pitch_link" pos="0.0039563 -0.10021 0.24778" quat="0.990264 -0.139201 1.38722e-05 9.86868e-05">
               <inertial pos="0 -0.035892 -0.011628" quat="0.68225 -0.326267 0.0130458 0.654152" mass="0.718" diaginertia="0.000465864 0.000432842 0.000406394"/>
-              <joint name="right_shoulder_pitch_joint" range="-3.0892 1.149" actuatorfrcrange="-25 25" axis="0 1 0"/>
+              <joint name="right_shoulder_pitch_joint" range="-3.0892 1.149" actuatorfrcrange="-25 25" armature="0.1" axis="0 1 0"/>
               <geom size="0.03 0.025" pos="0 -0.04 -0.01" quat="0.707107 0 0.707107 0" type="cylinder" rgba="0.7 0.7 0.7 1"/>
               <body name="right_shoulder_roll_link" pos="0 -0.038 -0.013831" quat="0.990268 0.139172 0 0">
                 <inertial pos="-0.000227 -0.00727 -0.063243" quat="0.712604 -0.00710317 -0.0196223 0.701256" mass="0.643" diaginertia="0.000691311 0.000618011 0.000388977"/>
-                <joint name="right_shoulder_roll_joint" range="-2.2515 0.6" actuatorfrcrange="-25 25" axis="1 0 0"/>
+                <joint name="right_shoulder_roll_joint" range="-2.2515 0.6" actuatorfrcrange="-25 25" armature="0.1" axis="1 0 0"/>
                 <geom size="0.03 0.015" pos="-0.004 -0.006 -0.053" type="cylinder" rgba="0.7 0.7 0.7 1"/>
                 <body name="right_shoulder_yaw_link" pos="0 -0.00624 -0.1032">
                   <inertial pos="0.010773 0.002949 -0.072009" quat="0.687134 -0.0679942 -0.0964829 0.716879" mass="0.734" diaginertia="0.00106187 0.00103217 0.000400661"/>
-                  <joint name="right_shoulder_yaw_joint" range="-2 1.4" actuatorfrcrange="-25 25"/>
+                  <joint name="right_shoulder_yaw_joint" range="-2 1.4" actuatorfrcrange="-25 25" armature="0.1"/>
                   <geom size="0.0254729 0.0410251" pos="0.0078915 0 -0.040259" quat="0.99532 0 -0.096631 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                   <body name="right_elbow_link" pos="0.015783 0 -0.080518">
                     <inertial pos="0.064956 -0.004454 -0.010062" quat="0.388129 0.388821 0.636132 0.541765" mass="0.6" diaginertia="0.000443035 0.000421612 0.000259353"/>
-                    <joint name="right_elbow_joint" range="-1.0472 1.7" actuatorfrcrange="-25 25" axis="0 1 0"/>
+                    <joint name="right_elbow_joint" range="-1.0472 1.7" actuatorfrcrange="-25 25" armature="0.1" axis="0 1 0"/>
                     <geom size="0.0254729 0.0502582" pos="0.05 -0.000943955 -0.005" quat="0.741447 -0.0126658 -0.670892 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                     <body name="right_wrist_roll_link" pos="0.1 -0.00188791 -0.01">
                       <inertial pos="0.0171394 -0.000537591 4.8864e-07" quat="0.411667 0.575338 -0.411094 0.574906" mass="0.085445" diaginertia="5.48211e-05 4.96646e-05 3.57798e-05"/>
-                      <joint name="right_wrist_roll_joint" range="-1.97222 1.97222" actuatorfrcrange="-25 25" axis="1 0 0"/>
+                      <joint name="right_wrist_roll_joint" range="-1.97222 1.97222" actuatorfrcrange="-25 25" armature="0.1" axis="1 0 0"/>
                       <geom size="0.0254729 0.019" pos="0.019 0 0" quat="0.707107 0 -0.707107 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                       <body name="right_wrist_pitch_link" pos="0.038 0 0">
                         <inertial pos="0.0229999 0.00111685 -0.00111658" quat="0.643608 0.293036 0.661363 0.249998" mass="0.48405" diaginertia="0.000430353 0.000429873 0.000164648"/>
-                        <joint name="right_wrist_pitch_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5" axis="0 1 0"/>
+                        <joint name="right_wrist_pitch_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5" armature="0.1" axis="0 1 0"/>
                         <geom size="0.0254729 0.023" pos="0.023 0 0" quat="0.707107 0 -0.707107 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                         <body name="right_wrist_yaw_link" pos="0.046 0 0">
                           <inertial pos="0.0708244 -0.000191745 0.00161742" quat="0.493188 0.468078 0.526295 0.510571" mass="0.254576" diaginertia="0.000646113 0.000559993 0.000147566"/>
-                          <joint name="right_wrist_yaw_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5"/>
+                          <joint name="right_wrist_yaw_joint" range="-1.61443 1.61443" actuatorfrcrange="-5 5" armature="0.1"/>
                           <geom size="0.0222888 0.023" pos="0.023 0 0" quat="0.707107 0 -0.707107 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
                           <body name="right_rubber_hand" pos="0.0415 -0.003 0"/>
                         </body>
