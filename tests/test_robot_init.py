@@ -180,3 +180,44 @@ def test_init_refuses_a_model_without_a_humanoid_tree(tmp_path):
     (tmp_path / "m.xml").write_text('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
     with pytest.raises(RobotInitError, match="one robot body tree"):
         draft_bundle(tmp_path / "m.xml", "x")
+
+
+def test_keyframes_tendons_contact_pairs_and_gear_drives_of_frozen_parts(tmp_path):
+    """Menagerie-style models (Booster T1, Apollo, ToddlerBot) carry keyframes sized for the floating
+    base, tendons and equalities over leg joints, contact pairs naming mesh geoms and gear-drive side
+    branches at the shoulder; none of that may stop `robot init`."""
+    h = Humanoid(missing_mesh=True)
+    xml = h.xml()
+    import mujoco
+
+    n_qpos = mujoco.MjModel.from_xml_string(xml.replace('<geom type="mesh" mesh="pelvis_mesh"/>', "").replace(
+        '<asset><mesh name="pelvis_mesh" file="missing_pelvis.stl"/></asset>', "")).nq
+    # a gear drive beside the shoulder roll (one hinge, coupled to it by an equality), a mesh geom named
+    # by a contact pair, a tendon and an equality over the knees, a keyframe
+    xml = xml.replace('<joint name="left_shoulder_roll_joint"',
+                      '<body name="left_roll_drive" pos="0 0.02 0"><inertial pos="0 0 0" mass="0.1" diaginertia="1e-4 1e-4 1e-4"/>'
+                      '<joint name="left_roll_drive_joint" axis="1 0 0"/></body><joint name="left_shoulder_roll_joint"', 1)
+    xml = xml.replace('<geom type="mesh" mesh="pelvis_mesh"/>', '<geom name="pelvis_mesh_geom" type="mesh" mesh="pelvis_mesh"/>')
+    extra = (f'<contact><pair geom1="pelvis_mesh_geom" geom2="pelvis_mesh_geom"/></contact>'
+             '<tendon><fixed name="knees"><joint joint="left_knee_joint" coef="1"/><joint joint="right_knee_joint" coef="-1"/></fixed></tendon>'
+             '<equality><joint joint1="left_roll_drive_joint" joint2="left_shoulder_roll_joint"/><tendon tendon1="knees"/></equality>'
+             f'<actuator><motor name="knee_act" tendon="knees"/></actuator>'
+             f'<keyframe><key name="stand" qpos="{" ".join(["0"] * (n_qpos + 1))}"/></keyframe></mujoco>')
+    xml = xml[: xml.rindex("</mujoco>")] + extra
+    (tmp_path / "m.xml").write_text(xml)
+    draft = draft_bundle(tmp_path / "m.xml", "menagerie_like")
+    assert any("keyframes dropped" in n for n in draft.notes)
+    driven = [j["robot_joint"] for j in draft.robot_yaml["intermediate_skeleton"]["joints"] if "robot_joint" in j]
+    assert "left_roll_drive_joint" not in driven and len(driven) == h.waist + h.head + 2 * h.arm_dof
+    write_bundle(draft, tmp_path / "b")
+    assert check_robot_bundle(tmp_path / "b", retargeters=("mink",), seconds=2.0, strict=False).ok
+
+
+def test_home_and_tpose_stay_inside_limits_that_rounding_would_leave(tmp_path):
+    """TALOS: a joint range starting at 0.00872665 rad; 4-decimal rounding gave 0.0087 (outside)."""
+    xml = Humanoid(legs=False).xml().replace('name="left_elbow_joint" axis="0.000000 1.000000 0.000000" range="-0.2 2.5"',
+                                             'name="left_elbow_joint" axis="0.000000 1.000000 0.000000" range="0.00872665 2.5"')
+    assert "0.00872665" in xml
+    (tmp_path / "m.xml").write_text(xml)
+    write_bundle(draft_bundle(tmp_path / "m.xml", "r"), tmp_path / "b")
+    assert check_robot_bundle(tmp_path / "b", retargeters=(), strict=False).ok

@@ -57,6 +57,7 @@ class RefineConfig:
     limb: float = 2.0
     limb_head: float = 6.0   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
     collision: float = 2000.0
+    collision_ramp: float = 0.0  # offline: the collision weight grows linearly from 0 over this share of the steps
     smooth: float = 0.05
     prior: float = 0.0
     margin: float = 0.01     # m kept between the robot's geoms
@@ -148,7 +149,8 @@ class Refiner:
                 d = ((self.robot_limb(eq) - limb_h).pow(2).sum(-1) * self.ee_weight).mean(-1)
                 terms["limb"] = c.limb * (d * mask).sum() / msum
             if self.collision is not None:
-                terms["collision"] = c.collision * self.collision.cost(q[:T])
+                ramp = min(1.0, it / (c.collision_ramp * c.steps)) if c.collision_ramp > 0 else 1.0
+                terms["collision"] = c.collision * ramp * self.collision.cost(q[:T])
             if c.smooth > 0 and T > 1:
                 terms["smooth"] = c.smooth * (q[1:T] - q[:T - 1]).pow(2).sum(-1).mean()
             if c.prior > 0:

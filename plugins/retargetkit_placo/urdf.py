@@ -14,7 +14,7 @@ have already been resolved by MuJoCo:
 * the world is the root link ``world_root`` (placo's floating base is masked,
   so it stays at the MuJoCo world origin);
 * every bundle frame becomes a fixed child link (``<frame>``, or
-  ``rk_frame_<frame>`` if a body already has that name) at its offset.
+  ``rk_frame_<frame>`` if a body or joint already has that name) at its offset.
 
 Joint limits and velocities are the bundle's. Visual geometry is not
 exported; with ``collision_bodies`` the collidable primitive geoms of those
@@ -63,11 +63,13 @@ def _origin(pos, rot: np.ndarray | None = None) -> str:
     return f'<origin xyz="{_fmt(pos)}" rpy="{_fmt(rpy)}"/>'
 
 
-def frame_link_names(bundle: RobotBundle, body_names: set[str]) -> dict[str, str]:
-    """Bundle frame -> URDF link name (the frame's name unless a body already uses it)."""
+def frame_link_names(bundle: RobotBundle, taken: set[str]) -> dict[str, str]:
+    """Bundle frame -> URDF link name: the frame's name unless a body or joint already uses it
+    (pinocchio looks frames up by name across links and joints: Unitree H1 has a joint
+    ``left_elbow``)."""
     out = {}
     for name in bundle.frames:
-        link = name if name not in body_names and name != ROOT_LINK else f"rk_frame_{name}"
+        link = name if name not in taken and name != ROOT_LINK else f"rk_frame_{name}"
         out[name] = link
     return out
 
@@ -188,7 +190,8 @@ def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None,
         if prev_link != bname:
             link(bname, b)
             joint(f"{bname}__anchor", "fixed", prev_link, bname, -prev_anchor)
-    frames = frame_link_names(bundle, set(body_names))
+    joint_names = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)}
+    frames = frame_link_names(bundle, set(body_names) | joint_names)
     for fname, lname in frames.items():
         f = bundle.frames[fname]
         link(lname)

@@ -23,7 +23,7 @@ import yaml
 
 from ..errors import ConfigError
 from .model import add_position_actuators, add_primitive_geometry, has_position_servos, exclude_touching_pairs, freeze_joints, load_model, robot_bodies_with_collision
-from .skeleton import GeneratedSkeleton, intermediate_skeleton, neutral, solve_tpose, vertical_extent
+from .skeleton import GeneratedSkeleton, intermediate_skeleton, neutral, round_in_range, solve_tpose, vertical_extent
 from .tree import BodyPlan, ModelTreeError, plan_upper_body
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -94,7 +94,7 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
         raise RobotInitError(str(e), str(source)) from None
     frozen = [model.joint(j).name for j in plan.frozen]
     if frozen:
-        freeze_joints(spec, frozen)
+        freeze_joints(spec, frozen, model)
         notes.append(f"{len(frozen)} joints outside the upper body's hinges frozen at 0 (legs stand straight): {', '.join(frozen)}")
         model = _compile(spec, source)
         plan = plan_upper_body(model)
@@ -143,7 +143,7 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
         notes.append(f"velocity limits: {len(from_model)} of {len(joints)} from the model, the others {DEFAULT_VELOCITY} rad/s (confirm)")
     licence, licence_files = _licence(source)
     ee = {"head": "head", "left_hand": "left_hand", "right_hand": "right_hand"}
-    home = {jname(j): round(v, 4) for j, v in home_q.items() if v != 0}
+    home = {jname(j): round_in_range(model, j, v) for j, v in home_q.items() if v != 0}
     data = {
         "name": name,
         "model": f"{name}.xml",

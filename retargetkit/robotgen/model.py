@@ -62,6 +62,10 @@ def load_model(path: Path) -> LoadedModel:
     if missing:
         names = {m.name for m in missing}
         dropped = [g for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH and g.meshname in names]
+        gone = {g.name for g in dropped if g.name}
+        for pair in list(spec.pairs):  # explicit contact pairs naming a dropped geom
+            if pair.geomname1 in gone or pair.geomname2 in gone:
+                spec.delete(pair)
         for g in dropped:
             spec.delete(g)
         for m in missing:
@@ -73,12 +77,37 @@ def load_model(path: Path) -> LoadedModel:
         spec.delete(j)
     if free:
         out.notes.append(f"floating base {', '.join(j.name or '(unnamed)' for j in free)} made fixed")
+    keys = list(spec.keys)
+    for k in keys:  # their qpos no longer matches the joints
+        spec.delete(k)
+    if keys and (free or missing):
+        out.notes.append(f"{len(keys)} keyframes dropped ({', '.join(k.name or '(unnamed)' for k in keys)})")
     return out
 
 
-def freeze_joints(spec, names: list[str]) -> None:
-    """Remove hinges (their bodies stay at q = 0) and whatever refers to them."""
+def freeze_joints(spec, names: list[str], model=None) -> None:
+    """Remove joints (their bodies stay at q = 0) and whatever refers to them: actuators,
+    sensors, equalities, keyframes and (given the compiled ``model``) tendons over them."""
+    import mujoco
+
     names = set(names)
+    if model is not None and model.ntendon:
+        tendons = list(spec.tendons)
+        gone_tendons = set()
+        for t in range(model.ntendon):
+            adr, num = int(model.tendon_adr[t]), int(model.tendon_num[t])
+            for w in range(adr, adr + num):
+                if int(model.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT) and model.joint(int(model.wrap_objid[w])).name in names:
+                    gone_tendons.add(t)
+        for t in sorted(gone_tendons):
+            tname = tendons[t].name
+            for a in list(spec.actuators):
+                if a.trntype == mujoco.mjtTrn.mjTRN_TENDON and tname and a.target == tname:
+                    spec.delete(a)
+            for e in list(spec.equalities):
+                if e.type == mujoco.mjtEq.mjEQ_TENDON and tname and tname in (e.name1, e.name2):
+                    spec.delete(e)
+            spec.delete(tendons[t])
     for a in list(spec.actuators):
         if a.target in names:
             spec.delete(a)

@@ -31,7 +31,8 @@ from .tree import BodyPlan, Chain
 AXES_FROM_ROBOT = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 LATERAL = {"left": np.array([0.0, 1.0, 0.0]), "right": np.array([0.0, -1.0, 0.0])}
 GRID = (0.0, np.pi / 2, -np.pi / 2, np.pi)
-TOLERANCE = 0.02  # grid poses within this x arm length (rms) of the straightest count as straight
+TOLERANCE = 0.05  # grid poses within this x arm length (rms) of the straightest count as straight (a wrist
+                  # hinge offset from the forearm's line, as Torobo's, is not a reason to turn the wrist)
 
 
 class Pose:
@@ -71,6 +72,16 @@ def neutral(model, joint: int) -> float:
     return float(np.clip(0.0, lo, hi))
 
 
+def round_in_range(model, joint: int, v: float, digits: int = 4) -> float:
+    """``v`` rounded to ``digits`` decimals, with more digits where the rounding would leave the
+    hinge's range (a limit at 0.00872665 rad stays inside)."""
+    for d in (digits, digits + 2, 12):
+        r = round(float(v), d)
+        if _in_range(model, joint, r) or not _in_range(model, joint, v):
+            return r
+    return float(v)
+
+
 def _in_range(model, joint: int, v: float) -> bool:
     return not model.jnt_limited[joint] or model.jnt_range[joint][0] - 1e-9 <= v <= model.jnt_range[joint][1] + 1e-9
 
@@ -95,10 +106,9 @@ def elbow_index(pose: Pose, arm: Chain, q: dict[int, float]) -> int:
 
 def _arm_score(pose: Pose, arm: Chain, lateral: np.ndarray) -> float:
     """Mean squared distance (m^2) of the arm's anchors from the straight line out sideways from
-    the shoulder (behind the shoulder counts in full). The last hinge's anchor is left out of
-    arms of 5 or more hinges: there it often sits off the forearm's line, in the hand."""
+    the shoulder (behind the shoulder counts in full)."""
     s = pose.anchor(arm.joints[0])
-    points = arm.joints[1:-1] if len(arm.joints) >= 5 else arm.joints[1:]
+    points = arm.joints[1:]
     total = 0.0
     for j in points:
         v = pose.anchor(j) - s
@@ -114,7 +124,7 @@ def _grid(model, joint: int) -> list[float]:
     lo, hi = model.jnt_range[joint]
     out: list[float] = []
     for v in GRID:
-        c = round(float(np.clip(v, lo, hi)), 4)
+        c = round_in_range(model, joint, float(np.clip(v, lo, hi)))
         if c not in out:
             out.append(c)
     return out
@@ -166,10 +176,9 @@ def _refine_shoulder(pose: Pose, arm: Chain, q: dict[int, float]) -> dict[int, f
             break
     out = {}
     for j, v in zip(names, x):
-        v = round(float(v), 4)
         if pose.m.jnt_limited[j]:
             v = float(np.clip(v, *pose.m.jnt_range[j]))
-        out[j] = v
+        out[j] = round_in_range(pose.m, j, v)
     return out
 
 
@@ -322,7 +331,7 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
     block = {
         "units": "cm",
         "axes_from_robot": AXES_FROM_ROBOT.astype(int).tolist(),
-        "tpose": {jname(j): round(float(v), 4) for j, v in tpose.items()},
+        "tpose": {jname(j): round_in_range(model, j, v) for j, v in tpose.items()},
         "joints": out_joints,
         "roles": roles,
     }

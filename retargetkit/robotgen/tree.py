@@ -105,7 +105,9 @@ class KinematicTree:
         return out
 
     def follow_chain(self, body: int) -> Chain:
-        """Hinges from ``body`` down while exactly one child carries hinges (stops at a hand with fingers)."""
+        """Hinges from ``body`` down, through the one child that carries a chain of hinges. Side
+        branches of a single hinge (a gear drive, a one-joint gripper) are left for freezing; it
+        stops where several children carry chains (a hand with fingers) or none does."""
         joints, bodies = [], []
         b = body
         while True:
@@ -113,9 +115,13 @@ class KinematicTree:
                 joints.append(j)
                 bodies.append(b)
             moving = [c for c in self.children[b] if self.subtree_hinges(c) > 0]
-            if len(moving) != 1:
+            chains = [c for c in moving if self.depth_hinges(c) >= 2]
+            if len(moving) == 1:
+                b = moving[0]
+            elif len(chains) == 1:
+                b = chains[0]
+            else:
                 return Chain(joints, bodies)
-            b = moving[0]
 
 
 def _mirrored_pairs(tree: KinematicTree) -> list[tuple[int, int, int]]:
@@ -175,9 +181,13 @@ def plan_upper_body(model) -> BodyPlan:
     if path[0] != base:
         raise ModelTreeError("the arms are not below the robot's base body")
     waist = Chain([j for b in path for j in tree.hinges[b]], [b for b in path for _ in tree.hinges[b]])
-    # the head: the chest body's other children
-    others = [c for c in tree.children[chest] if c not in (left, right)]
-    moving = sorted((c for c in others if tree.subtree_hinges(c) > 0), key=lambda c: -tree.pos(c)[2])
+    # the head: the chest body's other children that go up (a waist below the arms' body, towards
+    # the legs, as where the tree is rooted at the torso, is frozen with the legs)
+    z_chest = float(tree.pos(chest)[2])
+    reach = float(np.linalg.norm(tree.pos(arms["left"].end_body) - tree.pos(arms["left"].bodies[0])))
+    up = lambda c: max(float(tree.pos(b)[2]) for b in tree.subtree(c)) > z_chest + 0.1 * reach
+    others = [c for c in tree.children[chest] if c not in (left, right) and up(c)]
+    moving = sorted((c for c in others if tree.subtree_hinges(c) > 0), key=lambda c: (-tree.depth_hinges(c), -tree.pos(c)[2]))
     head = tree.follow_chain(moving[0]) if moving else Chain([], [])
     head_body = None
     if not head.joints:
