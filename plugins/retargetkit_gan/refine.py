@@ -17,7 +17,11 @@ limb       limb-relative end-effector consistency: each robot end effector from 
            limb base, / limb length, vs the human's (the trainer's ``limb`` term)
 collision  squared shortfall (m) of every near geom pair's distance below ``margin``
            (:mod:`.collision`: MuJoCo's exact distances, moved with ``q`` through
-           differentiable FK of the bundle's MJCF), summed over pairs
+           differentiable FK of the bundle's MJCF), summed over pairs; offline its
+           weight grows from 0 over the first ``collision_ramp`` share of the steps, so
+           the limb term places the arm first and the collision term then moves it the
+           least way out (at full weight from the start it pushed a hanging arm into a
+           twist: chair.bvh's left hand 13 cm off instead of 5)
 smooth     squared joint change per frame (rad)
 prior      squared distance to the network's own angles (rad)
 =========  =========================================================================
@@ -57,7 +61,7 @@ class RefineConfig:
     limb: float = 2.0
     limb_head: float = 6.0   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
     collision: float = 2000.0
-    collision_ramp: float = 0.0  # offline: the collision weight grows linearly from 0 over this share of the steps
+    collision_ramp: float = 0.8  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
     smooth: float = 0.05
     prior: float = 0.0
     margin: float = 0.01     # m kept between the robot's geoms
