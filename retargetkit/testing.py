@@ -278,20 +278,13 @@ def check_retargeter(retargeter: str | Callable[..., Any], robot: RobotBundle | 
     factory (or ``retargeter(config, context)``); ``retarget`` (with and without ``progress``) and
     ``step`` give finite joint values within the ranges, in the robot's joint order; ``reset``
     restarts; a non-finite input frame gives a finite command; the hands follow the human."""
-    from . import registry
-    from .context import BuildContext
     from .retargeter import Retargeter
 
-    bundle = _bundle(robot)
-    name = retargeter if isinstance(retargeter, str) else getattr(retargeter, "__name__", "retargeter")
-    report = ContractReport(f"retargeter {name} on {bundle.name}")
-    motion = clip if clip is not None else demo_motion(seconds)
-    cfg = dict(config or {"type": name})
-    ctx = BuildContext(robot=bundle, human=motion.skeleton, fps=motion.fps, key="retargeter")
+    bundle, report, motion, make = _subject("retargeter", retargeter, robot, config, clip, seconds)
     built: dict[str, Any] = {}
 
     def build() -> str:
-        rt = registry.build("retargeter", name, cfg, ctx) if isinstance(retargeter, str) else retargeter(cfg, ctx)
+        rt = make()
         assert isinstance(rt, Retargeter), f"the factory returned {type(rt).__name__}, not a Retargeter"
         built["rt"] = rt
         return type(rt).__name__
@@ -360,6 +353,22 @@ def check_retargeter(retargeter: str | Callable[..., Any], robot: RobotBundle | 
     report.run("a NaN input frame gives a finite command", nonfinite)
     report.run("hands follow the human (limb-relative)", follows)
     return report.raise_for_failures() if strict else report
+
+
+def _subject(kind: str, plugin: str | Callable[..., Any], robot: RobotBundle | str | Path, config: Mapping[str, Any] | None,
+             clip: Motion | None, seconds: float):
+    """The bundle, an empty report, the clip and a maker of the plugin under test: through its
+    registered factory (and config class) for a name, else ``plugin(config, context)``."""
+    from . import registry
+    from .context import BuildContext
+
+    bundle = _bundle(robot)
+    name = plugin if isinstance(plugin, str) else getattr(plugin, "__name__", kind)
+    motion = clip if clip is not None else demo_motion(seconds)
+    cfg = dict(config or {"type": name})
+    ctx = BuildContext(robot=bundle, human=motion.skeleton, fps=motion.fps, key=kind)
+    make = (lambda: registry.build(kind, name, cfg, ctx)) if isinstance(plugin, str) else (lambda: plugin(cfg, ctx))
+    return bundle, ContractReport(f"{kind} {name} on {bundle.name}"), motion, make
 
 
 def _arm_reach_cm(bundle: RobotBundle) -> float:
@@ -467,21 +476,14 @@ def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, 
     it takes ``open``, an offline ``write_result`` (the IK's result on ``clip``), live ``send``
     commands and ``close``; ``outputs()`` lists paths that exist; ``close(error)`` after a failure
     leaves no finished-looking result behind and raises nothing."""
-    from . import registry
-    from .context import BuildContext
     from .metrics import evaluate
     from .sink import RetargetResult, RobotSink
     from .trajectory import JointCommand
 
-    bundle = _bundle(robot)
-    name = sink if isinstance(sink, str) else getattr(sink, "__name__", "sink")
-    report = ContractReport(f"sink {name} on {bundle.name}")
-    motion = clip if clip is not None else demo_motion(seconds)
-    cfg = dict(config or {"type": name})
-    ctx = BuildContext(robot=bundle, human=motion.skeleton, fps=motion.fps, key="sink")
+    bundle, report, motion, build = _subject("sink", sink, robot, config, clip, seconds)
 
     def make() -> RobotSink:
-        s = registry.build("sink", name, cfg, ctx) if isinstance(sink, str) else sink(cfg, ctx)
+        s = build()
         assert isinstance(s, RobotSink), f"the factory returned {type(s).__name__}, not a RobotSink"
         return s
 

@@ -10,9 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from retargetkit import rotations as rot
 from retargetkit.errors import RobotBundleError
-from retargetkit.fk import forward_kinematics
 from retargetkit.robot import load_robot_bundle
 
 REPO = Path(__file__).resolve().parents[1]
@@ -188,65 +186,14 @@ def test_intermediate_skeleton_shape(bundle):
     assert sk.roles["pelvis"] == "Root" and sk.roles["chest"] == "Chest"
 
 
-def test_intermediate_skeleton_fk_matches_the_robot(bundle):
-    inter = bundle.intermediate
-    sk = inter.skeleton
-    names = list(bundle.joint_names)
-    M = inter.axes_from_robot
-    kin = bundle.kinematics
-    body_of = {n: kin.model.body(kin.model.jnt_bodyid[kin.model.joint(n).id]).name for n in names}
+def test_torobo_passes_the_bundle_contract(bundle):
+    """Skeleton FK vs the MJCF (1 mm over 100 random poses), the model's own axes at the T-pose,
+    the q <-> rotation round trip, the T-pose and rest collisions: retargetkit.testing's suite,
+    the same a third party's bundle runs (the IK retargeters on it are tested in test_ik.py)."""
+    from retargetkit.testing import check_robot_bundle
 
-    tpose = bundle.q_from_mapping(inter.tpose)
-    rest = kin.body_positions(tpose)
-    root_shift = sk.offsets[0] - 100.0 * M @ rest[bundle.base_body]  # constant root offset (cm)
-
-    qs = random_q(bundle, 100, seed=2)
-    pos, _ = forward_kinematics(sk.parents, sk.offsets, inter.rotations_from_q(qs, names))
-    # end joints are rigidly attached to the body their parent joint moves
-    rest_pos, _ = forward_kinematics(sk.parents, sk.offsets, rot.identity((sk.n_joints,)))
-    kin.set_q(tpose)
-    ee_local = {}
-    for ee in sk.end_effectors.values():
-        j = sk.index(ee)
-        b = body_of[inter.robot_joint[sk.parents[j]]]
-        world = M.T @ ((rest_pos[j] - root_shift) / 100.0)
-        R = kin.data.xmat[kin.body_id(b)].reshape(3, 3)
-        ee_local[ee] = (b, R.T @ (world - kin.data.xpos[kin.body_id(b)]))
-    worst = 0.0
-    for t, q in enumerate(qs):
-        kin.set_q(q)
-        for j in inter.actuated:
-            b = kin.body_id(body_of[inter.robot_joint[j]])
-            expect = 100.0 * M @ kin.data.xpos[b] + root_shift
-            worst = max(worst, float(np.linalg.norm(pos[t, j] - expect)))
-        for ee, (b, local) in ee_local.items():
-            bid = kin.body_id(b)
-            world = kin.data.xpos[bid] + kin.data.xmat[bid].reshape(3, 3) @ local
-            worst = max(worst, float(np.linalg.norm(pos[t, sk.index(ee)] - (100.0 * M @ world + root_shift))))
-    assert worst < 0.1, f"max skeleton/robot joint distance {worst * 10:.4f} mm"
-
-
-def test_q_rotations_round_trip(bundle):
-    inter = bundle.intermediate
-    names = list(bundle.joint_names)
-    tpose = bundle.q_from_mapping(inter.tpose)
-    lo = np.maximum(bundle.joint_ranges[:, 0], tpose - np.pi + 1e-3)
-    hi = np.minimum(bundle.joint_ranges[:, 1], tpose + np.pi - 1e-3)
-    qs = np.random.default_rng(3).uniform(lo, hi, size=(100, len(names)))
-    back = inter.q_from_rotations(inter.rotations_from_q(qs, names), names)
-    np.testing.assert_allclose(back, qs, atol=1e-9)
-    # the mapping form gives the same rotations
-    np.testing.assert_allclose(inter.rotations_from_q(dict(zip(names, qs[0]))), inter.rotations_from_q(qs[0], names))
-
-
-def test_axes_are_the_robot_joint_axes_at_the_tpose(bundle):
-    inter = bundle.intermediate
-    kin = bundle.kinematics
-    kin.set_q(bundle.q_from_mapping(inter.tpose))
-    for j in inter.actuated:
-        jid = kin.model.joint(inter.robot_joint[j]).id
-        z = kin.data.xmat[kin.model.jnt_bodyid[jid]].reshape(3, 3)[:, 2]
-        np.testing.assert_allclose(inter.axis[j], inter.axes_from_robot @ z, atol=1e-5)
+    report = check_robot_bundle(bundle, retargeters=())
+    assert report.numbers["fk_error_mm"] < 0.01
 
 
 # -- loader validation ---------------------------------------------------------------------------
