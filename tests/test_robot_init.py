@@ -64,11 +64,14 @@ def g1_source() -> Path:
 
 
 def test_shipped_g1_bundle_is_what_robot_init_makes(g1_source, tmp_path):
-    """Unedited: regenerating from the shared description gives the shipped files byte for byte."""
+    """Unedited: regenerating from the shared description gives the shipped files byte for byte
+    (pyproject.toml but for the licence line added with the trained model, models/ itself)."""
     write_bundle(draft_bundle(g1_source, "g1"), tmp_path / "g1")
-    for rel in ("pyproject.toml", "retargetkit_robot_g1/robot.yaml", "retargetkit_robot_g1/g1.xml",
+    for rel in ("retargetkit_robot_g1/robot.yaml", "retargetkit_robot_g1/g1.xml",
                 "retargetkit_robot_g1/__init__.py", "retargetkit_robot_g1/LICENSE"):
         assert (tmp_path / "g1" / rel).read_text() == (G1_DIR / rel).read_text(), rel
+    shipped = [ln for ln in (G1_DIR / "pyproject.toml").read_text().splitlines() if not ln.startswith("license = ")]
+    assert (tmp_path / "g1" / "pyproject.toml").read_text().splitlines() == shipped
 
 
 def test_g1_bundle_passes_the_contract_suite():
