@@ -427,3 +427,14 @@ def test_plugins_json_lists_each_stage_config_keys(capsys):
     assert "solver" in mink["config_keys"] and "weights" in mink["config_keys"]
     placo = next(e for e in reg["retargeter"] if e["name"] == "placo")
     assert "solver" not in placo["config_keys"]
+
+
+def test_every_yaml_command_takes_set_overrides(tmp_path, capsys):
+    """run, eval, batch, train and robot-data share one --set parser (retargetkit.config.apply_overrides)."""
+    from retargetkit.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    assert main(["robot-data", str(root / "examples/gan/g1/robot_data.yaml"), "--set", "random.clips=x",
+                 "--out", str(tmp_path / "rd")]) == 2
+    err = capsys.readouterr().err
+    assert "random.clips: expected a number, got 'x'" in err and len(err.strip().splitlines()) == 1

@@ -224,3 +224,26 @@ def test_home_and_tpose_stay_inside_limits_that_rounding_would_leave(tmp_path):
     (tmp_path / "m.xml").write_text(xml)
     write_bundle(draft_bundle(tmp_path / "m.xml", "r"), tmp_path / "b")
     assert check_robot_bundle(tmp_path / "b", retargeters=(), strict=False).ok
+
+
+def test_meshes_that_exist_are_kept_for_the_viewer(tmp_path):
+    """A description with its mesh files: they travel into the bundle's meshes/ and the model loads there."""
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "torso.obj").write_text(
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+    xml = Humanoid().xml().replace("<worldbody>", '<asset><mesh name="torso_mesh" file="torso.obj"/></asset><worldbody>', 1)
+    xml = xml.replace('<compiler angle="radian"/>', '<compiler angle="radian" meshdir="meshes"/>')
+    xml = xml.replace('<body name="torso_link"', '<body name="torso_link"', 1)
+    i = xml.index('<body name="torso_link"')
+    j = xml.index(">", i) + 1
+    xml = xml[:j] + '<geom type="mesh" mesh="torso_mesh" contype="0" conaffinity="0" group="1"/>' + xml[j:]
+    (tmp_path / "m.xml").write_text(xml)
+    draft = draft_bundle(tmp_path / "m.xml", "meshy")
+    assert not any("mesh files are missing" in n for n in draft.notes)
+    out = write_bundle(draft, tmp_path / "b")
+    assert (out / "retargetkit_robot_meshy" / "meshes" / "torso.obj").is_file()
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(out / "retargetkit_robot_meshy" / "meshy.xml"))
+    assert m.nmesh == 1
+    assert check_robot_bundle(out, retargeters=(), strict=False).ok

@@ -39,11 +39,11 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from retargetkit.config import Checker, load_yaml
+from retargetkit.config import Checker, apply_overrides, load_yaml
 from retargetkit.errors import ConfigError
 from retargetkit.trajectory import JointTrajectory
 
@@ -117,8 +117,9 @@ def load_robot_clips(root: str | Path, robot) -> tuple[list[np.ndarray], list[st
     return clips, names
 
 
-def parse_config(path: str | Path) -> dict:
-    data = load_yaml(path)
+def parse_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
+    """Read and check a robot-data YAML, after ``--set`` ``overrides`` (the one parser every YAML command uses)."""
+    data = apply_overrides(load_yaml(path), overrides)
     c = Checker(data, str(path))
     c.mapping()
     c.only(("robot", "out", "human_dir", "profile", "split", "ik", "random"))
