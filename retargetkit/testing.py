@@ -410,7 +410,7 @@ def check_live_source(make_source: Callable[[], Any], feed: Callable[[Any, Motio
     src = state["src"]
 
     def skeleton() -> str:
-        feed(src if state["raw"] is src else state["raw"], motion.slice(0, 1))
+        feed(state["raw"], motion.slice(0, 1))
         sk = src.wait_for_skeleton(timeout)
         missing = [r for r in REQUIRED_ROLES if not sk.has_role(r)]
         assert not missing, f"the skeleton lacks roles {missing}"
@@ -425,7 +425,7 @@ def check_live_source(make_source: Callable[[], Any], feed: Callable[[Any, Motio
         feed(state["raw"], motion)
         while time.monotonic() < t_end:
             got += src.drain()
-            if len([f for f in got if f.seq is not None]) >= motion.n_frames:
+            if len(got) >= motion.n_frames:
                 break
             time.sleep(0.01)
         fresh = got[-motion.n_frames:]

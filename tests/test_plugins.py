@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-import site
 import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -15,7 +12,8 @@ import pytest
 from retargetkit import registry
 from retargetkit.plugins import plugin_infos
 
-from conftest import REPO, run_cli
+from conftest import run_cli
+from venvs import chained_venv, write_distribution
 
 SIMPLE_BVH = """HIERARCHY
 ROOT Hips
@@ -234,13 +232,6 @@ DUPE_PYPROJECT = DUMMY_PYPROJECT.replace('name = "retargetkit-plugin-dummy"', 'n
     'packages = ["retargetkit_plugin_dummy"]', 'packages = ["retargetkit_plugin_dupe"]')
 
 
-def _write_distribution(root: Path, pyproject: str, package: str, module: str) -> Path:
-    (root / package).mkdir(parents=True)
-    (root / "pyproject.toml").write_text(pyproject)
-    (root / package / "__init__.py").write_text(module)
-    return root
-
-
 @pytest.fixture(scope="module")
 def plugin_venv(tmp_path_factory):
     """A venv (``--system-site-packages``) that also sees this project's venv, with three
@@ -249,27 +240,16 @@ def plugin_venv(tmp_path_factory):
     ``bvh`` source, two that both register a retargeter ``twin``, and one whose
     entry-point name is already ``dummy``'s."""
     tmp = tmp_path_factory.mktemp("plugin_venv")
-    venv = tmp / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
-                   check=True, capture_output=True, timeout=120)
-    python = venv / "bin" / "python"
-    site_dir = Path(subprocess.run(
-        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        check=True, capture_output=True, text=True).stdout.strip())
-    # the project's own venv is not a system site: chain it (its .pth files too, for the
-    # editable install of retargetkit itself) so that retargetkit, pip and setuptools import
-    parent_sites = [p for p in site.getsitepackages() if Path(p).is_dir()]
-    (site_dir / "_parent_venv.pth").write_text(
-        "".join(f"import site; site.addsitedir({p!r})\n" for p in parent_sites))
+    python = chained_venv(tmp / "venv")
     dists = {
-        "dummy": _write_distribution(tmp / "dummy", DUMMY_PYPROJECT, "retargetkit_plugin_dummy", DUMMY_MODULE),
-        "broken": _write_distribution(tmp / "broken", BROKEN_PYPROJECT, "retargetkit_plugin_broken", BROKEN_MODULE),
-        "typo": _write_distribution(tmp / "typo", TYPO_PYPROJECT, "retargetkit_plugin_typo", TYPO_MODULE),
-        "aaa": _write_distribution(tmp / "aaa", HIJACK_PYPROJECT, "retargetkit_plugin_aaa", HIJACK_MODULE),
-        "dupe": _write_distribution(tmp / "dupe", DUPE_PYPROJECT, "retargetkit_plugin_dupe", DUMMY_MODULE),
+        "dummy": write_distribution(tmp / "dummy", DUMMY_PYPROJECT, "retargetkit_plugin_dummy", DUMMY_MODULE),
+        "broken": write_distribution(tmp / "broken", BROKEN_PYPROJECT, "retargetkit_plugin_broken", BROKEN_MODULE),
+        "typo": write_distribution(tmp / "typo", TYPO_PYPROJECT, "retargetkit_plugin_typo", TYPO_MODULE),
+        "aaa": write_distribution(tmp / "aaa", HIJACK_PYPROJECT, "retargetkit_plugin_aaa", HIJACK_MODULE),
+        "dupe": write_distribution(tmp / "dupe", DUPE_PYPROJECT, "retargetkit_plugin_dupe", DUMMY_MODULE),
     }
     for twin in ("twin1", "twin2"):
-        dists[twin] = _write_distribution(tmp / twin, DUMMY_PYPROJECT.replace("dummy", twin),
+        dists[twin] = write_distribution(tmp / twin, DUMMY_PYPROJECT.replace("dummy", twin),
                                           f"retargetkit_plugin_{twin}", TWIN_MODULE)
     for src in dists.values():
         proc = subprocess.run(
@@ -415,12 +395,10 @@ def test_plugin_config_checks_keys_types_bounds_in_one_place():
 
 
 def test_plugins_json_lists_each_stage_config_keys(capsys):
-    import json as _json
-
     from retargetkit.cli import main
 
     assert main(["plugins", "--json"]) == 0
-    reg = _json.loads(capsys.readouterr().out)["registered"]
+    reg = json.loads(capsys.readouterr().out)["registered"]
     files = next(e for e in reg["sink"] if e["name"] == "files")
     assert files["config_keys"] == ["dir", "bvh"]
     mink = next(e for e in reg["retargeter"] if e["name"] == "mink")

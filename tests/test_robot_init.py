@@ -247,3 +247,16 @@ def test_meshes_that_exist_are_kept_for_the_viewer(tmp_path):
     m = mujoco.MjModel.from_xml_path(str(out / "retargetkit_robot_meshy" / "meshy.xml"))
     assert m.nmesh == 1
     assert check_robot_bundle(out, retargeters=(), strict=False).ok
+
+
+def test_cli_init_bad_files_and_out_folders_are_one_line(tmp_path, capsys):
+    (tmp_path / "garbled.xml").write_text("not xml at all")
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "m.xml").write_text(Humanoid().xml())
+    for args, message in [
+        ([str(tmp_path / "garbled.xml"), "--name", "x", "--out", str(tmp_path / "o1")], "cannot read the model: XML parse error"),
+        ([str(tmp_path / "m.xml"), "--name", "x", "--out", str(tmp_path / "a_file")], "is a file, expected a folder"),
+    ]:
+        assert main(["robot", "init", *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err

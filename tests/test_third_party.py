@@ -10,15 +10,14 @@ from __future__ import annotations
 
 import json
 import os
-import site
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import pytest
 
 from synthetic_robots import Humanoid
+from venvs import chained_venv, write_distribution
 
 from retargetkit.robotgen.bundle import draft_bundle, write_bundle
 
@@ -83,24 +82,17 @@ def test_the_retargeter_on_torobo():
 
 
 @pytest.fixture(scope="module")
-def fresh_venv(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("third_party")
-    venv = root / "venv"
-    subprocess.run([sys._base_executable if hasattr(sys, "_base_executable") else sys.executable, "-m", "venv",
-                    "--without-pip", str(venv)], check=True)
-    purelib = next(venv.glob("lib/python*/site-packages"))
-    here = site.getsitepackages()[0]
-    (purelib / "_retargetkit_env.pth").write_text(f"import site; site.addsitedir({here!r})\n")
-    return venv
+def fresh_python(tmp_path_factory) -> Path:
+    return chained_venv(tmp_path_factory.mktemp("third_party") / "venv")
 
 
-def _run(venv: Path, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def _run(python: Path, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["PIP_NO_INDEX"] = "1"
-    return subprocess.run([str(venv / "bin" / "python"), *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=900)
+    return subprocess.run([str(python), *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=900)
 
 
-def test_third_party_robot_and_retargeter_pass_in_a_fresh_venv(fresh_venv, tmp_path):
+def test_third_party_robot_and_retargeter_pass_in_a_fresh_venv(fresh_python, tmp_path):
     from retargetkit import registry
 
     # the robot: drafted by robot init from the third party's MJCF
@@ -108,10 +100,7 @@ def test_third_party_robot_and_retargeter_pass_in_a_fresh_venv(fresh_venv, tmp_p
     src.write_text(Humanoid(arm_dof=6, waist=1, head=1, scale=0.8).xml())
     robot_pkg = write_bundle(draft_bundle(src, "acmebot"), tmp_path / "retargetkit-robot-acmebot")
     # the retargeter: its own distribution with an entry point
-    rt_pkg = tmp_path / "acme-retargeter"
-    (rt_pkg / "acme_retargeter").mkdir(parents=True)
-    (rt_pkg / "acme_retargeter" / "__init__.py").write_text(textwrap.dedent(RETARGETER_PY))
-    (rt_pkg / "pyproject.toml").write_text(textwrap.dedent('''
+    rt_pkg = write_distribution(tmp_path / "acme-retargeter", textwrap.dedent('''
         [build-system]
         requires = ["setuptools>=61"]
         build-backend = "setuptools.build_meta"
@@ -123,16 +112,16 @@ def test_third_party_robot_and_retargeter_pass_in_a_fresh_venv(fresh_venv, tmp_p
         acme = "acme_retargeter"
         [tool.setuptools]
         packages = ["acme_retargeter"]
-    '''))
-    r = _run(fresh_venv, "-m", "pip", "install", "--no-deps", "--no-build-isolation", "-q", str(robot_pkg), str(rt_pkg))
+    '''), "acme_retargeter", textwrap.dedent(RETARGETER_PY))
+    r = _run(fresh_python, "-m", "pip", "install", "--no-deps", "--no-build-isolation", "-q", str(robot_pkg), str(rt_pkg))
     assert r.returncode == 0, r.stderr[-2000:]
     # found through entry points in the fresh venv, not here
     assert "acmebot" not in registry.all_registered("robot") and "smoothed_ik" not in registry.all_registered("retargeter")
-    r = _run(fresh_venv, "-m", "retargetkit.cli", "robots", "--json")
+    r = _run(fresh_python, "-m", "retargetkit.cli", "robots", "--json")
     assert r.returncode == 0, r.stderr[-2000:]
     rows = {row["name"]: row for row in json.loads(r.stdout)["robots"]}
     assert rows["acmebot"]["distribution"] == "retargetkit-robot-acmebot" and rows["acmebot"]["error"] is None
     (tmp_path / "test_acme.py").write_text(textwrap.dedent(TEST_PY))
-    r = _run(fresh_venv, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_acme.py", cwd=tmp_path)
+    r = _run(fresh_python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_acme.py", cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     assert "3 passed" in r.stdout

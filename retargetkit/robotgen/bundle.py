@@ -49,11 +49,16 @@ class DraftedBundle:
     licence_files: list[Path] = field(default_factory=list)
 
 
+def _one_line(e: BaseException) -> str:
+    """MuJoCo's multi-line parse and compile messages, on one line."""
+    return " ".join(str(e).split())[:400]
+
+
 def _compile(spec, source: Path):
     try:
         return spec.compile()
     except Exception as e:  # mujoco raises ValueError with a multi-line message
-        raise RobotInitError(f"MuJoCo cannot compile the model: {str(e).splitlines()[0]}", str(source)) from None
+        raise RobotInitError(f"MuJoCo cannot compile the model: {_one_line(e)}", str(source)) from None
 
 
 def _licence(source: Path) -> tuple[str, list[Path]]:
@@ -84,7 +89,7 @@ def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
     try:
         loaded = load_model(source)
     except Exception as e:
-        raise RobotInitError(f"cannot read the model: {str(e).splitlines()[0]}", str(source)) from None
+        raise RobotInitError(f"cannot read the model: {_one_line(e)}", str(source)) from None
     spec = loaded.spec
     notes = list(loaded.notes)
     model = _compile(spec, source)
@@ -265,8 +270,17 @@ def retargetkit_register_robots(register):
 def write_bundle(draft: DraftedBundle, out: str | Path, force: bool = False) -> Path:
     """Write the package folder; refuses to overwrite a non-empty folder unless ``force``."""
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise RobotInitError(f"{out} is a file, expected a folder to write the package into", key="--out")
     if out.exists() and any(out.iterdir()) and not force:
         raise RobotInitError(f"output folder {out} is not empty (use --force to overwrite)", key="--out")
+    try:
+        return _write(draft, out)
+    except OSError as e:
+        raise RobotInitError(f"cannot write the package: {e.strerror or e} ({e.filename or out})", key="--out") from None
+
+
+def _write(draft: DraftedBundle, out: Path) -> Path:
     pkg_name = f"retargetkit_robot_{draft.name}"
     pkg = out / pkg_name
     pkg.mkdir(parents=True, exist_ok=True)

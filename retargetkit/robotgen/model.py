@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .tree import BodyPlan
+from .tree import BodyPlan, KinematicTree
 
 
 @dataclass
@@ -154,24 +154,11 @@ def add_primitive_geometry(spec, model, plan: BodyPlan, points: dict[str, np.nda
     """
     import mujoco
 
-    d = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, d)
+    tree = KinematicTree(model)
+    d = tree.data  # at q = 0
     has = robot_bodies_with_collision(model)
-    children: dict[int, list[int]] = {b: [] for b in range(model.nbody)}
-    for b in range(1, model.nbody):
-        children[int(model.body_parentid[b])].append(b)
-
-    def subtree(b):
-        out, st = [], [b]
-        while st:
-            x = st.pop()
-            out.append(x)
-            st.extend(children[x])
-        return out
-
-    mass = lambda b: float(sum(model.body_mass[x] for x in subtree(b)))
-    arm_bodies = {b for s in plan.arms.values() for b in subtree(s.bodies[0])}
-    leg_bodies = {b for s in plan.legs.values() for b in subtree(s.bodies[0])} if plan.legs else set()
+    arm_bodies = {b for s in plan.arms.values() for b in tree.subtree(s.bodies[0])}
+    leg_bodies = {b for s in plan.legs.values() for b in tree.subtree(s.bodies[0])}
     L = float(np.linalg.norm(points["left_hand"] - points["left_shoulder"]))
     w = 0.5 * float(np.linalg.norm(points["left_shoulder"] - points["right_shoulder"]))
     size = PrimitiveSizes.for_robot(L, w)
@@ -209,7 +196,7 @@ def add_primitive_geometry(spec, model, plan: BodyPlan, points: dict[str, np.nda
             capsule(b, points["head"], points["head"], size.head)
         if b in hand_ends:
             capsule(b, d.xpos[b], hand_ends[b], size.hand)
-        kids = [c for c in children[b] if mass(c) > 0]
+        kids = [c for c in tree.children[b] if tree.subtree_mass(c) > 0]
         if b == plan.base_body and len(leg_roots) == 2:
             l, rr = sorted(leg_roots)
             capsule(b, d.xpos[l], d.xpos[rr], size.leg)

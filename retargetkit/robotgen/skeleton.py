@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tree import BodyPlan, Chain
+from .tree import BodyPlan, Chain, KinematicTree
 
 AXES_FROM_ROBOT = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 LATERAL = {"left": np.array([0.0, 1.0, 0.0]), "right": np.array([0.0, -1.0, 0.0])}
@@ -196,7 +196,6 @@ class GeneratedSkeleton:
 
     block: dict                  # the ``intermediate_skeleton`` mapping of robot.yaml
     frames: dict[str, dict]      # robot.yaml ``frames``: name -> {body, pos}
-    height: float                # m, see :func:`top_height`
     notes: list[str]             # what a person should confirm
 
 
@@ -276,8 +275,7 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         last, names = add_chain(arm, chest)
         arm_names[side] = names
         anchors = [pose.anchor(j) for j in arm.joints]
-        k_elbow = elbow_index(pose, arm, tpose)
-        pose.set(tpose)
+        k_elbow = elbow_index(pose, arm, tpose)  # leaves the pose at the T-pose
         k_wrist = _wrist_index(pose, arm, k_elbow)
         elbows[side], wrists[side] = k_elbow, k_wrist
         upper = float(np.linalg.norm(anchors[k_elbow] - anchors[0]))
@@ -312,7 +310,6 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         if j["ee"] is not None:
             item["end_effector"] = j["ee"]
         out_joints.append(item)
-    pose.set(tpose)
     roles = {"pelvis": root, "chest": chest}
     if waist_names:
         roles["spine"] = waist_names[0]
@@ -335,8 +332,7 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         "joints": out_joints,
         "roles": roles,
     }
-    # frames: bodies plus offsets in the body frame
-    pose.set(tpose)
+    # frames: bodies plus offsets in the body frame (the pose is still the T-pose)
 
     def local(body: int, p: np.ndarray) -> list[float]:
         return _fmt(pose.body_rot(body).T @ (p - pose.body_pos(body)), 6)
@@ -355,7 +351,7 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
     for f in frames.values():
         if "pos" in f and not any(f["pos"]):
             del f["pos"]
-    return GeneratedSkeleton(block, frames, 0.0, notes)
+    return GeneratedSkeleton(block, frames, notes)
 
 
 def _wrist_index(pose: Pose, arm: Chain, k_elbow: int) -> int | None:
@@ -378,14 +374,7 @@ def _wrist_index(pose: Pose, arm: Chain, k_elbow: int) -> int | None:
 def _far_end(model, pose: Pose, body: int, start: np.ndarray, direction: np.ndarray, upper: float) -> np.ndarray:
     """The point of ``body``'s subtree (body origins, geom centres and capsule ends) farthest along
     ``direction`` from ``start``; without any beyond 1 cm, ``start + upper * direction``."""
-    children: dict[int, list[int]] = {}
-    for b in range(1, model.nbody):
-        children.setdefault(int(model.body_parentid[b]), []).append(b)
-    sub, stack = [], [body]
-    while stack:
-        b = stack.pop()
-        sub.append(b)
-        stack.extend(children.get(b, []))
+    sub = KinematicTree(model).subtree(body)
     pts = [pose.body_pos(b) for b in sub if b != body]
     for g in range(model.ngeom):
         if int(model.geom_bodyid[g]) in sub:

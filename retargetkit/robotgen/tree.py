@@ -67,6 +67,7 @@ class KinematicTree:
         self.children: dict[int, list[int]] = {b: [] for b in range(model.nbody)}
         for b in range(1, model.nbody):
             self.children[int(model.body_parentid[b])].append(b)
+        self._depth: dict[int, int] = {}
         hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
         self.hinges: dict[int, list[int]] = {b: [] for b in range(model.nbody)}
         for j in range(model.njnt):
@@ -83,6 +84,7 @@ class KinematicTree:
         return self.data.xpos[body].copy()
 
     def subtree(self, body: int) -> list[int]:
+        """``body`` and every body below it."""
         out, stack = [], [body]
         while stack:
             b = stack.pop()
@@ -93,10 +95,15 @@ class KinematicTree:
     def subtree_hinges(self, body: int) -> int:
         return sum(len(self.hinges[b]) for b in self.subtree(body))
 
+    def subtree_mass(self, body: int) -> float:
+        return float(sum(self.m.body_mass[b] for b in self.subtree(body)))
+
     def depth_hinges(self, body: int) -> int:
         """Most hinges on one path from ``body`` down."""
-        below = [self.depth_hinges(c) for c in self.children[body]]
-        return len(self.hinges[body]) + (max(below) if below else 0)
+        if body not in self._depth:
+            below = [self.depth_hinges(c) for c in self.children[body]]
+            self._depth[body] = len(self.hinges[body]) + (max(below) if below else 0)
+        return self._depth[body]
 
     def path_to_root(self, body: int) -> list[int]:
         out = [body]
