@@ -36,7 +36,7 @@ def main() -> int:
     if not src.is_dir():
         print(f"skipped: {src} is absent (the shared data)", file=sys.stderr)
         return 0
-    from retargetkit.splits import spread
+    from retargetkit.evaluation.splits import spread
 
     files = spread(sorted(p.name for p in src.glob("*.bvh")), args.clips)
     tmp = Path(tempfile.mkdtemp(prefix="rk-batch-"))

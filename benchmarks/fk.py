@@ -42,7 +42,7 @@ def load_case(frames: int = 4096, seed: int = 0):
     """``(source, parents, translations (T, J, 3), rotations (T, J, 4))``."""
     if CHAIR.is_file():
         sys.path.insert(0, str(REPO))
-        from retargetkit.bvh import read_bvh
+        from retargetkit.formats.bvh import read_bvh
 
         m = read_bvh(CHAIR)
         parents = list(m.skeleton.parents)
@@ -75,7 +75,7 @@ def _time(fn, batch: int, min_time: float, repeat: int = 1) -> float:
 
 
 def run(min_time: float = 0.5, repeat: int = 1) -> dict:
-    from retargetkit.fk import forward_kinematics, forward_kinematics_torch
+    from retargetkit.kinematics.fk import forward_kinematics, forward_kinematics_torch
 
     import torch
 

@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def spread(names: list[str], fraction: float) -> list[str]:
     """``round(fraction * len)`` names (at least one) spread evenly over the sorted list."""
-    from retargetkit.evaluation import spread as spread_n
+    from retargetkit.evaluation.runner import spread as spread_n
 
     return spread_n(names, max(1, round(fraction * len(names))))
 

@@ -39,10 +39,10 @@ def main() -> int:
 
     torch.set_num_threads(1)
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.robots.bundle import get_robot
     from retargetkit_gan.evaluate import SPLIT, clip_features, window_cycle_errors_mm
     from retargetkit_gan.retargeter import default_checkpoint
 

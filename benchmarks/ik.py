@@ -69,8 +69,8 @@ def cpu_model() -> str:
 
 
 def load_clips(clips):
-    from retargetkit.bvh import read_bvh
-    from retargetkit.profiles import with_profile
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
 
     out = []
     for rel in clips:
@@ -83,7 +83,7 @@ def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
     from retargetkit import registry
     from retargetkit.context import BuildContext
 
-    from retargetkit.metrics import end_effector_errors_cm
+    from retargetkit.evaluation.metrics import end_effector_errors_cm
 
     steady, steady_cpu, first, walls, frames, per_clip, live = [], [], [], 0.0, 0, [], []
     for rel, motion in motions:
@@ -146,7 +146,7 @@ def main(argv=None) -> int:
     if args.pin is not None:
         os.sched_setaffinity(0, {args.pin})
     sys.path.insert(0, str(REPO))
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     try:
         robot = get_robot("torobo")

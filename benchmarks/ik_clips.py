@@ -37,12 +37,12 @@ def pick_clips(n: int) -> list[Path]:
 
 def evaluate_clip(path: Path, names: tuple[str, ...]) -> dict:
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
-    from retargetkit.metrics import evaluate
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.evaluation.metrics import evaluate
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.robots.bundle import get_robot
+    from retargetkit.retargeting.targets import TargetBuilder
 
     robot = get_robot("torobo")
     motion = read_bvh(path)

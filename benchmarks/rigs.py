@@ -29,8 +29,8 @@ SHARED = ROOT.parent / "shared" / "data" / "human"
 
 
 def evaluate(robot, motion, retargeter_factory) -> dict:
-    from retargetkit.evaluation import evaluate_clip
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.evaluation.runner import evaluate_clip
+    from retargetkit.retargeting.targets import TargetBuilder
 
     builder = TargetBuilder(robot, motion.skeleton)
     row = evaluate_clip(robot, retargeter_factory(motion), motion, builder.build(motion), builder.human_world(motion))
@@ -48,13 +48,13 @@ def main() -> int:
         print(f"skipped: {SHARED / 'external'} is absent (the shared data)", file=sys.stderr)
         return 0
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
     from retargetkit.errors import RetargetkitError
-    from retargetkit.profiles import profile_motion
-    from retargetkit.rigs import detect_axes_and_units, match_rig, sample_positions
-    from retargetkit.robot import get_robot
-    from retargetkit.splits import spread
+    from retargetkit.humans.profiles import profile_motion
+    from retargetkit.humans.rigs import detect_axes_and_units, match_rig, sample_positions
+    from retargetkit.robots.bundle import get_robot
+    from retargetkit.evaluation.splits import spread
 
     robot = get_robot("torobo")
 

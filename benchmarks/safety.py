@@ -29,8 +29,8 @@ HANDS_IN_TORSO = [0.0, 0.0, 0.0, 1.353, -0.022, -1.5, 1.967, 1.553, 0.465, 1.009
 
 
 def run(robot, targets: np.ndarray, collision: bool) -> dict:
-    from retargetkit.metrics import self_collisions
-    from retargetkit.safety import SafetyConfig, SafetyFilter
+    from retargetkit.evaluation.metrics import self_collisions
+    from retargetkit.live.safety import SafetyConfig, SafetyFilter
     from retargetkit.trajectory import JointTrajectory
 
     f = SafetyFilter(robot, SafetyConfig(self_collision=collision))
@@ -51,10 +51,10 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.robots.bundle import get_robot
 
     robot = get_robot("torobo")
     motion = read_bvh(ROOT / "retargetkit" / "data" / "demo.bvh")

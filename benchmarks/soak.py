@@ -42,12 +42,12 @@ def main() -> int:
     args = ap.parse_args()
 
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
-    from retargetkit.safety import SafetyConfig, SafetyFilter
-    from retargetkit.teleop import TeleopLoop
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.robots.bundle import get_robot
+    from retargetkit.live.safety import SafetyConfig, SafetyFilter
+    from retargetkit.live.teleop import TeleopLoop
     from retargetkit_mocopi.sender import MocopiReplay, MocopiSender, stream
     from retargetkit_mocopi.source import MocopiSource
 

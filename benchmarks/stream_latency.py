@@ -51,10 +51,10 @@ def main() -> int:
 
     torch.set_num_threads(1)
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.robots.bundle import get_robot
 
     clips = sorted((SHARED / "data" / "human" / "bandai2").glob("dataset-2_wave-both-hands_normal_*.bvh"))
     if not clips:

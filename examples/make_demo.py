@@ -34,10 +34,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from retargetkit import rotations as rot  # noqa: E402
-from retargetkit.bvh import format_bvh  # noqa: E402
-from retargetkit.motion import Motion  # noqa: E402
-from retargetkit.skeleton import Skeleton  # noqa: E402
+from retargetkit.kinematics import rotations as rot  # noqa: E402
+from retargetkit.formats.bvh import format_bvh  # noqa: E402
+from retargetkit.kinematics.motion import Motion  # noqa: E402
+from retargetkit.kinematics.skeleton import Skeleton  # noqa: E402
 
 FPS = 50
 DURATION = 16.0

@@ -13,7 +13,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
-from .errors import ConfigError
+from retargetkit.errors import ConfigError
 
 
 class SafeLoader(yaml.SafeLoader):
@@ -120,12 +120,14 @@ class Checker:
             raise self.error(f"expected a number in [{minimum}, {maximum}], got {v!r}", join_key(self.key, key))
         return float(v)
 
-    def integer(self, key: str, default: Any = ..., minimum: int | None = None) -> int:
+    def integer(self, key: str, default: Any = ..., minimum: int | None = None, maximum: int | None = None) -> int:
         if self._absent_or_null(key, default):
             return default
         v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.error(f"expected an integer, got {v!r}", join_key(self.key, key))
+        if maximum is not None and (v > maximum or minimum is not None and v < minimum):
+            raise self.error(f"expected an integer in [{minimum}, {maximum}], got {v!r}", join_key(self.key, key))
         if minimum is not None and v < minimum:
             raise self.error(f"expected an integer >= {minimum}, got {v!r}", join_key(self.key, key))
         return v
@@ -200,24 +202,29 @@ def apply_overrides(data: Any, overrides: Sequence[str]) -> Any:
     return data
 
 
-class PluginConfig:
-    """Base of a plugin's configuration class, registered with its factory:
-    ``register(name, factory, config=MyConfig)``; the core then calls
-    ``factory(MyConfig.parse(checker, context), context)``.
+class Config:
+    """Base of every configuration class: a dataclass read from a YAML mapping in one way.
 
-    A subclass is a dataclass. :meth:`parse` is the one place where a stage's mapping is
-    checked: unknown keys are refused (``type`` and ``name`` name the stage), and each field
-    is read by its annotation (``str``, ``bool``, ``int``, ``float``, optionally ``| None``)
-    with the bounds and choices in its ``metadata`` (``minimum``, ``maximum``, ``choices``);
-    a field without a default is required. Errors carry the file and the key path. Checks
-    that span fields, and fields of other types, go in :meth:`check`; a class with a
-    structured schema of its own overrides :meth:`from_checker`.
+    :meth:`parse` is the one place where a mapping is checked: unknown keys are refused, and
+    each field is read by its annotation with the bounds and choices in its ``metadata``:
+
+    - ``str``, ``bool``, ``int``, ``float``, each optionally ``| None``; ``minimum``,
+      ``maximum`` and ``choices`` bound them;
+    - ``list[T]`` / ``tuple[T, ...]`` of those (``length`` fixes the length);
+    - ``dict[str, T]`` (``keys`` lists the allowed keys; with ``merge`` the given entries
+      update the default mapping instead of replacing it);
+    - another :class:`Config` subclass: a nested mapping, read the same way;
+    - anything else is taken as it is.
+
+    A field without a default is required. Errors carry the file and the key path
+    (``file.yaml: train.lr: expected a number in [0.0, None], got 'x'``). Checks that span
+    fields go in :meth:`check`. The YAML key of a field is its name, or ``metadata["key"]``.
     """
 
-    #: keys every stage has besides its class's fields
-    COMMON_KEYS = ("type", "name")
+    #: keys accepted besides the fields (a plugin stage's ``type`` and ``name``)
+    COMMON_KEYS: tuple[str, ...] = ()
 
-    #: the YAML keys where they are not the dataclass fields (a class with its own schema)
+    #: the YAML keys where they are not the fields (a class that overrides :meth:`from_checker`)
     YAML_KEYS: tuple[str, ...] | None = None
 
     @classmethod
@@ -226,26 +233,41 @@ class PluginConfig:
 
         if cls.YAML_KEYS is not None:
             return tuple(cls.YAML_KEYS)
-        return tuple(f.name for f in dataclasses.fields(cls)) if dataclasses.is_dataclass(cls) else ()
+        return tuple(f.metadata.get("key", f.name) for f in dataclasses.fields(cls)) if dataclasses.is_dataclass(cls) else ()
 
     @classmethod
-    def parse(cls, c: "Checker", context: Any = None) -> "PluginConfig":
-        """The validated config from ``c`` (a :class:`Checker` on the stage's mapping)."""
+    def parse(cls, c: "Checker", context: Any = None) -> "Config":
+        """The validated config from ``c`` (a :class:`Checker` on the mapping)."""
         c.mapping()
         c.only(cls.COMMON_KEYS + cls.keys())
         return cls.from_checker(c, context)
 
     @classmethod
-    def from_checker(cls, c: "Checker", context: Any = None) -> "PluginConfig":
+    def from_data(cls, data: Any, path: str | os.PathLike | None = None, key: str = "",
+                  context: Any = None, error_cls: type[ConfigError] = ConfigError) -> "Config":
+        """The validated config from plain data (``None`` is an empty mapping); errors name ``path``
+        and key paths below ``key``."""
+        return cls.parse(Checker({} if data is None else data, str(path) if path else None, key, error_cls), context)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, overrides: Sequence[str] = (), context: Any = None) -> "Config":
+        """Read a YAML file, apply ``--set`` overrides and validate it."""
+        return cls.from_data(apply_overrides(load_yaml(path), overrides), path, context=context)
+
+    @classmethod
+    def from_checker(cls, c: "Checker", context: Any = None) -> "Config":
         import dataclasses
         import typing
 
         hints = typing.get_type_hints(cls)
         values: dict[str, Any] = {}
         for f in dataclasses.fields(cls):
+            if not f.init:
+                continue
             default = f.default if f.default is not dataclasses.MISSING else (
                 f.default_factory() if f.default_factory is not dataclasses.MISSING else ...)
-            values[f.name] = _read_field(c, f.name, hints.get(f.name, Any), default, f.metadata)
+            values[f.name] = _read_field(c, f.metadata.get("key", f.name), hints.get(f.name, Any), default,
+                                         f.metadata, context)
         out = cls(**values)
         out.check(c, context)
         return out
@@ -259,23 +281,74 @@ class PluginConfig:
         return dataclasses.asdict(self)
 
 
-def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[str, Any]) -> Any:
+class PluginConfig(Config):
+    """Base of a plugin stage's configuration class, registered with its factory:
+    ``register(name, factory, config=MyConfig)``; the core then calls
+    ``factory(MyConfig.parse(checker, context), context)``. ``type`` and ``name`` name the
+    stage and are accepted besides the fields; everything else is :class:`Config`'s.
+    """
+
+    COMMON_KEYS = ("type", "name")
+
+
+def _split_optional(hint: Any) -> tuple[Any, bool]:
     import types
     import typing
 
     args = typing.get_args(hint)
-    optional = (typing.get_origin(hint) in (typing.Union, types.UnionType)) and type(None) in args
-    base = next((a for a in args if a is not type(None)), Any) if optional else hint
-    if optional and key in c.mapping() and c.mapping()[key] is None:
-        return None
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return (rest[0] if len(rest) == 1 else Any), True
+    return hint, False
+
+
+def _scalar(c: "Checker", key: str, base: Any, default: Any, meta: Mapping[str, Any]) -> Any:
+    """One scalar field of the mapping ``c`` by its type."""
     if "choices" in meta:
         return c.choice(key, tuple(meta["choices"]), default)
     if base is bool:
         return c.get(key, default, types=bool)
     if base is int:
-        return c.integer(key, default, minimum=meta.get("minimum"))
+        return c.integer(key, default, minimum=meta.get("minimum"), maximum=meta.get("maximum"))
     if base is float:
         return c.number(key, default, minimum=meta.get("minimum"), maximum=meta.get("maximum"))
-    if base is str:
-        return c.get(key, default, types=str)
+    if base in (str, Path):
+        v = c.get(key, default, types=str)
+        return Path(v) if base is Path and isinstance(v, str) else v
     return c.get(key, default)
+
+
+def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[str, Any], context: Any = None) -> Any:
+    import dataclasses
+    import typing
+
+    base, optional = _split_optional(hint)
+    m = c.mapping()
+    if optional and key in m and m[key] is None:
+        return None
+    if key not in m and default is not ...:
+        return default
+    origin = typing.get_origin(base)
+    if isinstance(base, type) and issubclass(base, Config):
+        return base.parse(c.sub(key), context)
+    if origin in (list, tuple):
+        item = typing.get_args(base)[0] if typing.get_args(base) else Any
+        v = c.get(key, default)
+        n = meta.get("length")
+        if not isinstance(v, (list, tuple)) or (n is not None and len(v) != n):
+            what = f"a list of {n}" if n is not None else "a list"
+            raise c.error(f"expected {what}, got {v!r}", join_key(c.key, key))
+        lc = c.child(key, {i: x for i, x in enumerate(v)})
+        out = [_scalar(lc, i, item, ..., meta) for i in range(len(v))]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        item = typing.get_args(base)[1] if len(typing.get_args(base)) == 2 else Any
+        sub = c.sub(key)
+        sub.mapping()
+        if "keys" in meta:
+            sub.only(meta["keys"])
+        out = dict(default) if meta.get("merge") and isinstance(default, Mapping) else {}
+        for k in sub.mapping():
+            out[k] = _scalar(sub, k, item, ..., meta)
+        return out
+    return _scalar(c, key, base, default, meta)

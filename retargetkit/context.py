@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .robot import RobotBundle
-    from .skeleton import Skeleton
+    from retargetkit.robots.bundle import RobotBundle
+    from retargetkit.kinematics.skeleton import Skeleton
 
 
 @dataclass

@@ -17,8 +17,8 @@ from importlib.metadata import entry_points
 
 import pluggy
 
-from . import hookspecs
-from .errors import RetargetkitError
+from retargetkit import hookspecs
+from retargetkit.errors import RetargetkitError
 
 ENTRY_POINT_GROUP = "retargetkit"
 BUILTIN_DISTRIBUTION = "retargetkit"  # its entry points keep their names against any other distribution
@@ -105,11 +105,8 @@ def plugin_infos() -> list[PluginInfo]:
     return list(_infos)
 
 
-def reset_plugins() -> None:
-    """Forget loaded plugins (tests; a later call loads them again)."""
+def forget_plugins() -> None:
+    """Forget the plugin manager and what was found (``registry.reset_plugins`` also clears the registries)."""
     global _pm
     _pm = None
     _infos.clear()
-    from . import registry
-
-    registry.reset()

@@ -20,7 +20,8 @@ import os
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from .errors import ConfigError, PluginConflictError, UnknownNameError
+from retargetkit.errors import ConfigError, PluginConflictError, UnknownNameError
+from retargetkit.plugins import BUILTIN_DISTRIBUTION, forget_plugins, get_plugin_manager, plugin_infos
 
 log = logging.getLogger("retargetkit.plugins")
 
@@ -33,7 +34,6 @@ KINDS = {
     "human_profile": "retargetkit_register_human_profiles",
 }
 
-from .plugins import BUILTIN_DISTRIBUTION  # noqa: E402  (its plugins' names cannot be taken without an override)
 OVERRIDE_ENV = "RETARGETKIT_OVERRIDE"
 
 
@@ -65,10 +65,17 @@ _told: set[str] = set()
 
 
 def reset() -> None:
+    """Forget what was collected (the plugins stay loaded)."""
     for d in (_registries, _conflicts, _refused):
         d.clear()
     _problems.clear()
     _told.clear()
+
+
+def reset_plugins() -> None:
+    """Forget loaded plugins and the registries (tests; a later call loads them again)."""
+    forget_plugins()
+    reset()
 
 
 def overrides() -> dict[tuple[str, str], str]:
@@ -119,8 +126,6 @@ def _resolve(kind: str, name: str, regs: list[Registration], chosen: str | None)
 
 
 def _collect(kind: str) -> dict[str, Registration]:
-    from .plugins import get_plugin_manager, plugin_infos
-
     if kind in _registries:
         return _registries[kind]
     pm = get_plugin_manager()
@@ -183,7 +188,7 @@ def build(kind: str, name: str, config: Mapping[str, Any] | None, context: Any) 
     """Build ``name`` from a stage's mapping: its registered config class (if any) checks the mapping
     (unknown keys, types, bounds, with the key path ``context.key`` in the file ``context.config_path``)
     and the factory gets the parsed config; a factory registered without one gets the mapping."""
-    from .config import Checker
+    from retargetkit.config import Checker
 
     reg = lookup(kind, name)
     if reg.config is None:

@@ -7,10 +7,10 @@ from typing import Callable
 
 import numpy as np
 
-from .motion import Motion
-from .robot import RobotBundle
-from .skeleton import Skeleton
-from .trajectory import JointTrajectory
+from retargetkit.kinematics.motion import Motion
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.kinematics.skeleton import Skeleton
+from retargetkit.trajectory import JointTrajectory
 
 
 class Retargeter(ABC):
@@ -30,7 +30,7 @@ class Retargeter(ABC):
         self.human = human
         missing = [r for r in self.required_roles if not human.has_role(r)]
         if missing:
-            from .errors import ProfileError
+            from retargetkit.errors import ProfileError
 
             raise ProfileError(
                 f"{type(self).__name__} needs human roles {', '.join(missing)} which skeleton "
@@ -64,8 +64,8 @@ class Retargeter(ABC):
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=dt)
 
     def targets(self, motion: Motion):
-        """The :class:`retargetkit.targets.Targets` this retargeter follows on ``motion`` (its own
+        """The :class:`retargetkit.retargeting.targets.Targets` this retargeter follows on ``motion`` (its own
         heading and scale settings), which its target metrics and ``targets.csv`` are measured
         against; None (the default) for a retargeter without targets of its own, which is then
-        measured against a default :class:`~retargetkit.targets.TargetBuilder`."""
+        measured against a default :class:`~retargetkit.retargeting.targets.TargetBuilder`."""
         return None

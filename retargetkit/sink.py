@@ -6,9 +6,9 @@ from abc import ABC
 from dataclasses import dataclass, field
 from typing import Any
 
-from .motion import Motion
-from .robot import RobotBundle
-from .trajectory import JointCommand, JointTrajectory
+from retargetkit.kinematics.motion import Motion
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.trajectory import JointCommand, JointTrajectory
 
 
 @dataclass

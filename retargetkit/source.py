@@ -6,8 +6,8 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Iterator
 
-from .motion import Motion
-from .skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import Skeleton
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,9 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from . import rotations as rot
-from .motion import Motion
-from .robot import RobotBundle, get_robot
+from retargetkit.kinematics import rotations as rot
+from retargetkit.kinematics.motion import Motion
+from retargetkit.robots.bundle import RobotBundle, get_robot
 
 DEMO_CLIP = Path(__file__).parent / "data" / "demo.bvh"
 FK_TOLERANCE_M = 1e-3   # the intermediate skeleton vs the robot's own FK
@@ -97,8 +97,8 @@ class ContractReport:
 
 def demo_motion(seconds: float | None = None) -> Motion:
     """The shipped demo clip (mocopi skeleton, with its profile), optionally its first ``seconds``."""
-    from .bvh import read_bvh
-    from .profiles import with_profile
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
 
     m = read_bvh(DEMO_CLIP)
     m = m.with_skeleton(with_profile(m.skeleton))
@@ -117,7 +117,7 @@ def check_robot_bundle(robot: RobotBundle | str | Path, *, retargeters: Iterable
     """The bundle contract: the model and skeleton agree (FK within 1 mm, the model's own axes),
     home and T-pose are in range and collision-free, the T-pose is a T, and each installed
     retargeter in ``retargeters`` passes :func:`check_retargeter` on it."""
-    from . import registry
+    from retargetkit import registry
 
     report = ContractReport(f"robot {robot if not isinstance(robot, RobotBundle) else robot.name}")
     try:
@@ -190,7 +190,7 @@ def _rest_poses(bundle: RobotBundle) -> str:
 
 
 def _tpose_is_a_t(bundle: RobotBundle) -> str:
-    from .fk import forward_kinematics
+    from retargetkit.kinematics.fk import forward_kinematics
 
     inter = bundle.intermediate
     sk = inter.skeleton
@@ -207,7 +207,7 @@ def _tpose_is_a_t(bundle: RobotBundle) -> str:
 
 
 def _fk_consistency(bundle: RobotBundle, report: ContractReport) -> str:
-    from .fk import forward_kinematics
+    from retargetkit.kinematics.fk import forward_kinematics
 
     inter = bundle.intermediate
     sk = inter.skeleton
@@ -278,7 +278,7 @@ def check_retargeter(retargeter: str | Callable[..., Any], robot: RobotBundle | 
     factory (or ``retargeter(config, context)``); ``retarget`` (with and without ``progress``) and
     ``step`` give finite joint values within the ranges, in the robot's joint order; ``reset``
     restarts; a non-finite input frame gives a finite command; the hands follow the human."""
-    from .retargeter import Retargeter
+    from retargetkit.retargeter import Retargeter
 
     bundle, report, motion, make = _subject("retargeter", retargeter, robot, config, clip, seconds)
     built: dict[str, Any] = {}
@@ -336,8 +336,8 @@ def check_retargeter(retargeter: str | Callable[..., Any], robot: RobotBundle | 
         return ""
 
     def follows() -> str:
-        from .limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
-        from .targets import TargetBuilder
+        from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+        from retargetkit.retargeting.targets import TargetBuilder
 
         assert "traj" in built, "no retarget() output"
         ref = TargetBuilder(bundle, motion.skeleton).human_world(motion)
@@ -359,8 +359,8 @@ def _subject(kind: str, plugin: str | Callable[..., Any], robot: RobotBundle | s
              clip: Motion | None, seconds: float):
     """The bundle, an empty report, the clip and a maker of the plugin under test: through its
     registered factory (and config class) for a name, else ``plugin(config, context)``."""
-    from . import registry
-    from .context import BuildContext
+    from retargetkit import registry
+    from retargetkit.context import BuildContext
 
     bundle = _bundle(robot)
     name = plugin if isinstance(plugin, str) else getattr(plugin, "__name__", kind)
@@ -372,7 +372,7 @@ def _subject(kind: str, plugin: str | Callable[..., Any], robot: RobotBundle | s
 
 
 def _arm_reach_cm(bundle: RobotBundle) -> float:
-    from .fk import forward_kinematics
+    from retargetkit.kinematics.fk import forward_kinematics
 
     sk = bundle.intermediate.skeleton
     pos, _ = forward_kinematics(sk.parents, sk.offsets, rot.identity((sk.n_joints,)))
@@ -391,8 +391,8 @@ def check_live_source(make_source: Callable[[], Any], feed: Callable[[Any, Motio
     gives every fed frame once, in order, as 1-frame motions on that skeleton, without waiting;
     :meth:`latest` is the newest and is not consumed; :meth:`stats` is a mapping of counts;
     :meth:`close` is idempotent and ends :meth:`frames`."""
-    from .source import LiveSource, as_live
-    from .targets import REQUIRED_ROLES
+    from retargetkit.source import LiveSource, as_live
+    from retargetkit.retargeting.targets import REQUIRED_ROLES
 
     motion = (clip if clip is not None else demo_motion()).slice(0, n_frames)
     report = ContractReport("live source")
@@ -476,9 +476,9 @@ def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, 
     it takes ``open``, an offline ``write_result`` (the IK's result on ``clip``), live ``send``
     commands and ``close``; ``outputs()`` lists paths that exist; ``close(error)`` after a failure
     leaves no finished-looking result behind and raises nothing."""
-    from .metrics import evaluate
-    from .sink import RetargetResult, RobotSink
-    from .trajectory import JointCommand
+    from retargetkit.evaluation.metrics import evaluate
+    from retargetkit.sink import RetargetResult, RobotSink
+    from retargetkit.trajectory import JointCommand
 
     bundle, report, motion, build = _subject("sink", sink, robot, config, clip, seconds)
 
@@ -488,7 +488,7 @@ def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, 
         return s
 
     def trajectory():
-        from .trajectory import JointTrajectory
+        from retargetkit.trajectory import JointTrajectory
 
         q = np.tile(bundle.home, (motion.n_frames, 1))
         lo, hi = bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1]

@@ -97,7 +97,7 @@ def cli_json(*args: str, **kw) -> dict:
 @pytest.fixture
 def fresh_plugins(monkeypatch):
     """Reload plugins (and registries) before and after the test."""
-    from retargetkit.plugins import reset_plugins
+    from retargetkit.registry import reset_plugins
 
     reset_plugins()
     yield monkeypatch

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from retargetkit.adapter import adapt_motion, bone_direction_errors_deg, mapped_bones
-from retargetkit.bvh import read_bvh
+from retargetkit.humans.adapter import adapt_motion, bone_direction_errors_deg, mapped_bones
+from retargetkit.formats.bvh import read_bvh
 from retargetkit.errors import ProfileError
-from retargetkit.profiles import with_profile
+from retargetkit.humans.profiles import with_profile
 
 
 def load(path):

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from retargetkit import rotations as rot
-from retargetkit.adapter import SkeletonAdapter, adapt_motion, bone_direction_errors_deg, mapped_bones, tpose_rotations
-from retargetkit.bvh import read_bvh
+from retargetkit.kinematics import rotations as rot
+from retargetkit.humans.adapter import SkeletonAdapter, adapt_motion, bone_direction_errors_deg, mapped_bones, tpose_rotations
+from retargetkit.formats.bvh import read_bvh
 from retargetkit.errors import ConfigError, ProfileError
-from retargetkit.motion import Motion
-from retargetkit.profiles import load_profile, with_profile
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.humans.profiles import load_profile, with_profile
+from retargetkit.kinematics.skeleton import Skeleton
 
 DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from retargetkit.bvh import read_bvh, write_bvh
-from retargetkit.robot import get_robot
+from retargetkit.formats.bvh import read_bvh, write_bvh
+from retargetkit.robots.bundle import get_robot
 
 from conftest import run_cli
 

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from retargetkit import rotations as rot
-from retargetkit.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
+from retargetkit.kinematics import rotations as rot
+from retargetkit.formats.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
 from retargetkit.errors import BVHError
-from retargetkit.motion import Motion
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import Skeleton
 
 from conftest import random_quats, run_cli, sample_evenly
 
@@ -532,7 +532,7 @@ def test_extra_data_rows_are_ignored_with_a_warning(tmp_path, caplog):
     """More data rows than ``Frames:`` (assimp's Boxing_Toes has one): the declared count wins."""
     path = tmp_path / "extra.bvh"
     path.write_text(_lines((17, "Frames: 1")), encoding="utf-8", newline="")
-    with caplog.at_level("WARNING", logger="retargetkit.bvh"):
+    with caplog.at_level("WARNING", logger="retargetkit.formats.bvh"):
         motion = read_bvh(path)
     assert motion.n_frames == 1
     msgs = [r.getMessage() for r in caplog.records]

@@ -8,9 +8,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from retargetkit.bvh import parse_bvh
+from retargetkit.formats.bvh import parse_bvh
 from retargetkit.errors import BVHError
-from retargetkit.motion import Motion
+from retargetkit.kinematics.motion import Motion
 
 VALID = """HIERARCHY
 ROOT Hips

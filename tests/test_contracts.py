@@ -117,9 +117,9 @@ def test_teleop_runs_from_a_frames_only_source():
 
     from retargetkit import registry
     from retargetkit.context import BuildContext
-    from retargetkit.robot import get_robot
-    from retargetkit.safety import SafetyConfig, SafetyFilter
-    from retargetkit.teleop import TeleopLoop
+    from retargetkit.robots.bundle import get_robot
+    from retargetkit.live.safety import SafetyConfig, SafetyFilter
+    from retargetkit.live.teleop import TeleopLoop
 
     robot = get_robot("torobo")
     src = FramesOnly()

@@ -12,10 +12,10 @@ import yaml
 
 torch = pytest.importorskip("torch")
 
-from retargetkit import rotations as rot  # noqa: E402
-from retargetkit.cli import main  # noqa: E402
-from retargetkit.motion import Motion  # noqa: E402
-from retargetkit.skeleton import Skeleton  # noqa: E402
+from retargetkit.kinematics import rotations as rot  # noqa: E402
+from retargetkit.cli.main import main  # noqa: E402
+from retargetkit.kinematics.motion import Motion  # noqa: E402
+from retargetkit.kinematics.skeleton import Skeleton  # noqa: E402
 from test_gan import _tiny_config, _tiny_datasets, bandai_like, tpose_reference  # noqa: E402
 
 ROLES = ("head", "left_hand", "right_hand")
@@ -53,8 +53,8 @@ def arm_motion(sk: Skeleton, frames: int, seed: int) -> Motion:
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     """A tiny trained checkpoint, two BVH clips and an evaluation file naming gan + mink."""
-    from retargetkit.bvh import write_bvh
-    from retargetkit.robot import get_robot
+    from retargetkit.formats.bvh import write_bvh
+    from retargetkit.robots.bundle import get_robot
     from retargetkit_gan.human import build_upper_body
     from retargetkit_gan.train import Trainer
 
@@ -98,8 +98,8 @@ def test_eval_json_end_to_end(setup, capsys, tmp_path):
     assert json.loads((tmp_path / "r.json").read_text()) == res
     assert res["robot"] == "torobo" and res["human"]["clips"] == ["clip_0.bvh", "clip_1.bvh"]
     assert list(res["retargeters"]) == ["gan", "mink"]
-    from retargetkit.limb_error import robot_limbs
-    from retargetkit.robot import get_robot
+    from retargetkit.evaluation.limb_error import robot_limbs
+    from retargetkit.robots.bundle import get_robot
 
     # two vectors no longer than the robot's limb are at most twice its length apart
     bound = {limb.role: 200.0 * limb.length for limb in robot_limbs(get_robot("torobo"))}
@@ -145,7 +145,7 @@ def test_cycle_error_is_the_trainers_validation_cycle(setup):
 
 
 def test_default_clips_are_the_trainers_validation_clips():
-    from retargetkit.evaluation import spread
+    from retargetkit.evaluation.runner import spread
     from retargetkit_gan.data import load_split, validation_subset
     from retargetkit_gan.evaluate import SPLIT
 
@@ -182,7 +182,7 @@ def test_user_errors_exit_2_with_one_line(setup, capsys, tmp_path, text, expect)
 
 
 def test_json_is_strict():
-    from retargetkit.evaluation import to_json
+    from retargetkit.evaluation.runner import to_json
 
     assert json.loads(to_json({"a": float("nan"), "b": [1.5, float("inf")], "c": {"d": None}})) == \
         {"a": None, "b": [1.5, None], "c": {"d": None}}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from retargetkit import rotations as rot
-from retargetkit.fk import forward_kinematics, forward_kinematics_torch
+from retargetkit.kinematics import rotations as rot
+from retargetkit.kinematics.fk import forward_kinematics, forward_kinematics_torch
 
 from conftest import random_quats
 

@@ -9,10 +9,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from retargetkit import rotations as rot  # noqa: E402
+from retargetkit.kinematics import rotations as rot  # noqa: E402
 from retargetkit.errors import CheckpointError  # noqa: E402
-from retargetkit.motion import Motion  # noqa: E402
-from retargetkit.skeleton import Skeleton  # noqa: E402
+from retargetkit.kinematics.motion import Motion  # noqa: E402
+from retargetkit.kinematics.skeleton import Skeleton  # noqa: E402
 from retargetkit_gan import topology as topo  # noqa: E402
 from retargetkit_gan.human import build_upper_body  # noqa: E402
 
@@ -75,7 +75,7 @@ def upper():
 
 @pytest.fixture(scope="module")
 def robot():
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     try:
         return get_robot("torobo")
@@ -224,7 +224,7 @@ def test_twist_projection_and_angles_roundtrip(robot):
 
 
 def test_edge_fk_matches_core_fk(robot):
-    from retargetkit.fk import forward_kinematics
+    from retargetkit.kinematics.fk import forward_kinematics
     from retargetkit_gan.domain import Kinematics, make_domain
 
     sk = robot.intermediate.skeleton
@@ -357,7 +357,7 @@ def test_retargeter_offline_and_streaming(trained, robot):
     lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
     assert traj.q.shape == (T, robot.n_joints) and np.isfinite(traj.q).all()
     assert ((traj.q >= lo - 1e-9) & (traj.q <= hi + 1e-9)).all()
-    from retargetkit.metrics import limit_violations
+    from retargetkit.evaluation.metrics import limit_violations
 
     assert limit_violations(robot, traj)["velocity_limit_violations"] == 0
     assert limit_violations(robot, traj)["max_velocity_ratio"] <= 0.95 + 1e-6

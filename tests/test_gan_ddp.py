@@ -23,9 +23,9 @@ dist = pytest.importorskip("torch.distributed")
 if not (dist.is_available() and dist.is_gloo_available()):  # pragma: no cover
     pytest.skip("torch.distributed with gloo is not available", allow_module_level=True)
 
-from retargetkit import rotations as rot  # noqa: E402
-from retargetkit.motion import Motion  # noqa: E402
-from retargetkit.skeleton import Skeleton  # noqa: E402
+from retargetkit.kinematics import rotations as rot  # noqa: E402
+from retargetkit.kinematics.motion import Motion  # noqa: E402
+from retargetkit.kinematics.skeleton import Skeleton  # noqa: E402
 from test_gan import bandai_like, tpose_reference  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,8 +45,8 @@ def bandai_full() -> Skeleton:
 
 def _write_tiny_files(tmp: Path) -> Path:
     """Human BVH clips, robot joints.csv clips, a split and a config; returns the config path."""
-    from retargetkit.bvh import write_bvh
-    from retargetkit.robot import get_robot
+    from retargetkit.formats.bvh import write_bvh
+    from retargetkit.robots.bundle import get_robot
     from retargetkit.trajectory import JointTrajectory
     from retargetkit_files import write_joints_csv
     from retargetkit_gan.robot_data import random_joint_motion

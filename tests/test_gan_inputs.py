@@ -11,10 +11,10 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from retargetkit import registry  # noqa: E402
-from retargetkit.bvh import read_bvh  # noqa: E402
+from retargetkit.formats.bvh import read_bvh  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
 from retargetkit.errors import CheckpointError  # noqa: E402
-from retargetkit.profiles import with_profile  # noqa: E402
+from retargetkit.humans.profiles import with_profile  # noqa: E402
 from test_gan import _tiny_config, _tiny_datasets, bandai_like, robot, upper  # noqa: E402,F401  (fixtures)
 
 DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"

@@ -11,7 +11,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from retargetkit import rotations as rot  # noqa: E402
+from retargetkit.kinematics import rotations as rot  # noqa: E402
 from retargetkit.errors import ConfigError  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -20,7 +20,7 @@ DEMO = REPO / "retargetkit" / "data" / "demo.bvh"
 
 @pytest.fixture(scope="module")
 def robot():
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     return get_robot("torobo")
 
@@ -66,7 +66,7 @@ def test_mirror_reflects_positions_and_is_an_involution(demo):
 
 
 def test_time_scale_and_global_yaw(demo):
-    from retargetkit.motion import Motion
+    from retargetkit.kinematics.motion import Motion
 
     from retargetkit_gan.data import human_features, time_scaled
     from retargetkit_gan.domain import make_domain
@@ -185,9 +185,9 @@ def test_streaming_jacobians(robot, demo):
 
 # -- refinement ----------------------------------------------------------------------------------
 def test_refinement_follows_the_human_better_within_limits(robot, demo):
-    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
-    from retargetkit.metrics import limit_violations, self_collisions
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.evaluation.metrics import limit_violations, self_collisions
+    from retargetkit.retargeting.targets import TargetBuilder
 
     clip = demo.slice(0, 400)
     human = TargetBuilder(robot, clip.skeleton).human_world(clip)
@@ -208,8 +208,8 @@ def test_refinement_follows_the_human_better_within_limits(robot, demo):
 def test_head_weight_of_the_limb_term_moves_the_head(robot, demo):
     """refine.limb_head weights the head's share of the limb term, offline and streaming: a larger
     weight brings the head nearer the human's (limb-relative)."""
-    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.retargeting.targets import TargetBuilder
 
     clip = demo.slice(0, 200)
     human = TargetBuilder(robot, clip.skeleton).human_world(clip)

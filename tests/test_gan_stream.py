@@ -9,8 +9,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from retargetkit import rotations as rot  # noqa: E402
-from retargetkit.motion import Motion  # noqa: E402
+from retargetkit.kinematics import rotations as rot  # noqa: E402
+from retargetkit.kinematics.motion import Motion  # noqa: E402
 from test_gan import bandai_like, robot, tpose_reference, upper  # noqa: E402,F401  (fixtures)
 
 TOL = 1e-4  # rad
@@ -125,8 +125,8 @@ def test_stream_mode_is_checked(tmp_path, upper, robot):
 
 def test_fast_step_equals_reference_shipped_model(robot):
     from conftest import shared_path
-    from retargetkit.bvh import read_bvh
-    from retargetkit.profiles import with_profile
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
 
     from retargetkit_gan.retargeter import default_checkpoint
 

@@ -12,11 +12,11 @@ from conftest import shared_path
 pytest.importorskip("mink")
 pytest.importorskip("placo")
 
-from retargetkit.bvh import read_bvh  # noqa: E402
+from retargetkit.formats.bvh import read_bvh  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
 from retargetkit.errors import ConfigError  # noqa: E402
-from retargetkit.profiles import with_profile  # noqa: E402
-from retargetkit.targets import REQUIRED_ROLES  # noqa: E402
+from retargetkit.humans.profiles import with_profile  # noqa: E402
+from retargetkit.retargeting.targets import REQUIRED_ROLES  # noqa: E402
 
 EE = ("head", "left_hand", "right_hand")
 #: arm-driven Bandai clips (feasible within Torobo's velocity limits), and mocopi chair.bvh (first 10 s)
@@ -31,7 +31,7 @@ BACKENDS = ("mink", "placo")
 
 @pytest.fixture(scope="module")
 def robot():
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     try:
         return get_robot("torobo")
@@ -115,8 +115,8 @@ def test_follows_the_human_limb_relative(robot, results, rel, name):
     limb-relative error): within 9 cm RMS on these arm clips (the old world-point defaults: 9-18 cm;
     the Torobo torso's bulk keeps the hands off the chest where the human brings them close),
     the head within 4 cm, and the head's own target tracked to 1 cm."""
-    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.retargeting.targets import TargetBuilder
 
     traj, targets, pos, motion = results[rel][name]
     ref = TargetBuilder(robot, motion.skeleton).human_world(motion)
@@ -151,7 +151,7 @@ def test_options_mean_the_same_in_both_backends(robot):
 @pytest.mark.parametrize("name", BACKENDS)
 def test_self_collision_avoidance(robot, results, name):
     """chair.bvh rests the hands on the lap, inside Torobo's bulkier torso: the default config keeps bodies apart."""
-    from retargetkit.metrics import self_collisions
+    from retargetkit.evaluation.metrics import self_collisions
 
     traj = results[CHAIR][name][0]
     assert self_collisions(robot, traj)["self_collision_frames"] == 0
@@ -238,7 +238,7 @@ def test_hand_orientation_needs_a_tpose(robot, name, tmp_path):
     rotations cannot be calibrated. Asked for explicitly that is an error; by default the task is off."""
     import yaml
 
-    from retargetkit.profiles import profile_motion
+    from retargetkit.humans.profiles import profile_motion
 
     src = Path(__file__).resolve().parents[1] / "plugins" / "retargetkit_humans" / "profiles" / "bandai.yaml"
     data = yaml.safe_load(src.read_text())

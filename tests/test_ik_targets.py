@@ -13,10 +13,10 @@ from conftest import shared_path
 pytest.importorskip("mink")
 pytest.importorskip("placo")
 
-from retargetkit.bvh import read_bvh  # noqa: E402
+from retargetkit.formats.bvh import read_bvh  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
-from retargetkit.profiles import with_profile  # noqa: E402
-from retargetkit.targets import HEADINGS, HeadingTracker, TargetBuilder  # noqa: E402
+from retargetkit.humans.profiles import with_profile  # noqa: E402
+from retargetkit.retargeting.targets import HEADINGS, HeadingTracker, TargetBuilder  # noqa: E402
 
 WAVE = "bandai2/dataset-2_wave-both-hands_normal_001.bvh"
 BACKENDS = ("mink", "placo")
@@ -24,7 +24,7 @@ BACKENDS = ("mink", "placo")
 
 @pytest.fixture(scope="module")
 def robot():
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     return get_robot("torobo")
 
@@ -77,8 +77,8 @@ def test_relative_task_jacobian_is_exact_for_a_chest_fixed_target(robot):
     with the chest-axes target held fixed, which is what placo's relative position task computes."""
     import mink
 
-    from retargetkit.ik.model import model_with_frame_sites, shoulder_base_body, site_name
-    from retargetkit.ik.tasks import RelativeSitePositionsTask
+    from retargetkit.retargeting.ik.model import model_with_frame_sites, shoulder_base_body, site_name
+    from retargetkit.retargeting.ik.tasks import RelativeSitePositionsTask
 
     m = model_with_frame_sites(robot)
     body = shoulder_base_body(m, robot, "left_shoulder")
@@ -109,7 +109,7 @@ def test_shoulder_relative_arms_follow_the_human_better(robot, name, clip):
     """The limb-relative hand error (the human's hands relative to the shoulders at the robot's
     proportions), both hands' mean, is lower with shoulder-relative arm tasks than with world points
     (measured: 6.1 -> 4.2 and 8.6 -> 6.6 cm)."""
-    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 
     motion = load(clip, 10.0)
     ref = TargetBuilder(robot, motion.skeleton).human_world(motion)
@@ -131,7 +131,7 @@ def test_mink_and_placo_agree_on_relative_tasks(robot):
 @pytest.mark.parametrize("name", BACKENDS)
 def test_hand_orientation_task_lowers_orientation_error(robot, name):
     """Bandai's profile has a tpose table, so its hands have orientation targets; the task follows them."""
-    from retargetkit.metrics import hand_orientation_errors_deg
+    from retargetkit.evaluation.metrics import hand_orientation_errors_deg
 
     motion = load(WAVE, 4.0)
     deg = {}
@@ -173,8 +173,8 @@ def test_offline_clips_do_not_lag_behind_a_fast_motion(robot, name):
     """On a walk with fast arm swings the causal loop rides its velocity limits a quarter period
     late; offline_velocity: nearest cuts the swing instead: lower limb-relative error, and still no
     velocity, joint-limit or self-collision violations (measured: hands 15.1 / 15.9 -> 9.8 / 10.2 cm)."""
-    from retargetkit.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
-    from retargetkit.metrics import limit_violations, self_collisions
+    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+    from retargetkit.evaluation.metrics import limit_violations, self_collisions
 
     motion = load("bandai2/dataset-2_walk_active_001.bvh", 7.0)
     ref = TargetBuilder(robot, motion.skeleton).human_world(motion)

@@ -14,13 +14,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from retargetkit import rotations as rot
-from retargetkit.bvh import read_bvh, write_bvh
+from retargetkit.kinematics import rotations as rot
+from retargetkit.formats.bvh import read_bvh, write_bvh
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError, RetargetkitError
-from retargetkit.motion import Motion
-from retargetkit.profiles import with_profile
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.humans.profiles import with_profile
+from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit_mocopi import protocol as P
 from retargetkit_mocopi.convert import (
     BONE_NAMES, BONE_PARENTS, definition_from_skeleton, frame_to_motion, motion_transforms, skeleton_from_definition,
@@ -763,7 +763,7 @@ def test_replay_layouts_current_and_old():
 
 
 def test_replay_command_refuses_a_non_mocopi_bvh(tmp_path, capsys):
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
 
     sk = Skeleton(("Hips", "Spine"), (-1, 0), np.array([[0, 90, 0], [0, 10, 0]]), "cm")
     path = tmp_path / "other.bvh"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from retargetkit import rotations as rot
-from retargetkit.motion import Motion
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics import rotations as rot
+from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import Skeleton
 
 Z = np.array([0.0, 0.0, 1.0])
 

@@ -24,7 +24,7 @@ DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 
 @pytest.fixture(scope="module")
 def robot():
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     try:
         return get_robot("torobo")
@@ -60,7 +60,7 @@ def smooth_trajectory(robot, duration=DURATION, fps=FPS, amplitude=0.15, freq=0.
 
 
 def build(config, key="sinks[1]"):
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     return registry.build("sink", "mujoco", config, BuildContext(robot=get_robot("torobo"), key=key))
 
@@ -69,9 +69,9 @@ def human_and_targets(robot, duration=DURATION):
     """The demo clip's first seconds at 30 fps and their targets, or (None, None) without the clip."""
     if not DEMO.is_file():
         return None, None
-    from retargetkit.bvh import read_bvh
-    from retargetkit.profiles import with_profile
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.retargeting.targets import TargetBuilder
 
     motion = read_bvh(DEMO)
     motion = motion.with_skeleton(with_profile(motion.skeleton, None)).resample(FPS)

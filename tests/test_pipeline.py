@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from retargetkit.errors import ConfigError
-from retargetkit.pipeline import apply_overrides, load_pipeline
+from retargetkit.config import apply_overrides
+from retargetkit.pipeline import load_pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
@@ -79,7 +80,7 @@ sinks: [{{type: files, dir: {out}}}]
     folder = out / "mink"
     with open(folder / "joints.csv") as f:
         rows = list(csv.reader(f))
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     robot = get_robot("torobo")
     assert rows[0] == ["time", *robot.joint_names]
@@ -91,7 +92,7 @@ sinks: [{{type: files, dir: {out}}}]
     assert metrics["joint_limit_violations"] == 0
     assert set(metrics["ee_error_cm"]) == {"head", "left_hand", "right_hand"}
     # motion.bvh is the robot on its intermediate skeleton: joint angles come back by twist
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
 
     m = read_bvh(folder / "motion.bvh")
     assert m.skeleton.names == robot.intermediate.skeleton.names

@@ -153,7 +153,7 @@ def test_load_plugins_selects_by_entry_point_or_distribution(fresh_plugins):
     assert loaded == {"humans"}
     assert set(registry.all_registered("human_profile")) >= {"mocopi", "bandai"}
     assert registry.all_registered("source") == {}
-    from retargetkit.plugins import reset_plugins
+    from retargetkit.registry import reset_plugins
 
     reset_plugins()
     fresh_plugins.setenv("RETARGETKIT_LOAD_PLUGINS", " retargetkit ,")
@@ -395,7 +395,7 @@ def test_plugin_config_checks_keys_types_bounds_in_one_place():
 
 
 def test_plugins_json_lists_each_stage_config_keys(capsys):
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
 
     assert main(["plugins", "--json"]) == 0
     reg = json.loads(capsys.readouterr().out)["registered"]
@@ -409,7 +409,7 @@ def test_plugins_json_lists_each_stage_config_keys(capsys):
 
 def test_every_yaml_command_takes_set_overrides(tmp_path, capsys):
     """run, eval, batch, train and robot-data share one --set parser (retargetkit.config.apply_overrides)."""
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
 
     root = Path(__file__).resolve().parents[1]
     assert main(["robot-data", str(root / "examples/gan/g1/robot_data.yaml"), "--set", "random.clips=x",

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from retargetkit.bvh import read_bvh
+from retargetkit.formats.bvh import read_bvh
 from retargetkit.errors import ConfigError, ProfileError
-from retargetkit.profiles import available_profiles, detect_profile, get_profile, load_profile, with_profile
-from retargetkit.skeleton import BODY_ROLES, Skeleton
+from retargetkit.humans.profiles import available_profiles, detect_profile, get_profile, load_profile, with_profile
+from retargetkit.kinematics.skeleton import BODY_ROLES, Skeleton
 
 from conftest import sample_evenly
 
@@ -70,7 +70,7 @@ def test_missing_role_joint_names_the_joints(chair_bvh):
 
 
 def test_detection_prefers_the_largest_full_match(tmp_path):
-    from retargetkit.profiles import HumanProfile
+    from retargetkit.humans.profiles import HumanProfile
 
     small = HumanProfile("small", ("a",), {"pelvis": "a"}, {})
     big = HumanProfile("big", ("a", "b"), {"pelvis": "a", "head": "b"}, {})

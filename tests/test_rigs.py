@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from retargetkit.bvh import parse_bvh, read_bvh
+from retargetkit.formats.bvh import parse_bvh, read_bvh
 from retargetkit.errors import ProfileError
-from retargetkit.profiles import load_profile, profile_motion
-from retargetkit.rigs import detect_axes_and_units, match_rig, split_name, units_for_height
+from retargetkit.humans.profiles import load_profile, profile_motion
+from retargetkit.humans.rigs import detect_axes_and_units, match_rig, split_name, units_for_height
 
 from conftest import run_cli
 
@@ -320,7 +320,7 @@ def test_mink_runs_on_an_external_rig(shared_dir, tmp_path):
 
 def test_a_profile_from_a_path_reaches_the_adapter(tmp_path, shared_dir):
     """The skeleton adapter (GAN input) finds a path profile's ``tpose`` and ``forearm_twist`` by the skeleton's name."""
-    from retargetkit.adapter import forearm_twist_joint, tpose_rotations
+    from retargetkit.humans.adapter import forearm_twist_joint, tpose_rotations
     clips = sorted((shared_dir / "data" / "human" / "bandai2").glob("*.bvh"))
     if not clips:
         pytest.skip("no bandai2 clips in the shared data")

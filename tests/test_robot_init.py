@@ -17,10 +17,10 @@ import yaml
 from conftest import shared_path
 from synthetic_robots import Humanoid
 
-from retargetkit import rotations as rot
-from retargetkit.cli import main
-from retargetkit.fk import forward_kinematics
-from retargetkit.robotgen.bundle import RobotInitError, draft_bundle, write_bundle
+from retargetkit.kinematics import rotations as rot
+from retargetkit.cli.main import main
+from retargetkit.kinematics.fk import forward_kinematics
+from retargetkit.robots.generator.bundle import RobotInitError, draft_bundle, write_bundle
 from retargetkit.testing import check_robot_bundle
 
 REPO = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from retargetkit import rotations as rot
+from retargetkit.kinematics import rotations as rot
 
 from conftest import random_quats
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from retargetkit.errors import ConfigError
-from retargetkit.robot import get_robot
-from retargetkit.safety import SafetyConfig, SafetyFilter
+from retargetkit.robots.bundle import get_robot
+from retargetkit.live.safety import SafetyConfig, SafetyFilter
 
 DT = 0.04
 
@@ -45,7 +45,7 @@ def test_random_targets_stay_within_limits(robot):
 def test_random_targets_with_the_collision_check(robot):
     """Never in self-collision; within the ranges and velocity limits. A collision stop may brake
     harder than the acceleration limit, on the blocked ticks only."""
-    from retargetkit.metrics import self_collisions
+    from retargetkit.evaluation.metrics import self_collisions
     from retargetkit.trajectory import JointTrajectory
 
     rng = np.random.default_rng(0)

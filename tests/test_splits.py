@@ -1,4 +1,4 @@
-"""Leave-content-out splits (retargetkit.splits) and the evaluation's subsets side by side."""
+"""Leave-content-out splits (retargetkit.evaluation.splits) and the evaluation's subsets side by side."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from retargetkit.splits import clip_content, content_split, hash_side
+from retargetkit.evaluation.splits import clip_content, content_split, hash_side
 
 REPO = Path(__file__).resolve().parents[1]
 DEMO = REPO / "retargetkit" / "data" / "demo.bvh"
@@ -64,7 +64,7 @@ def test_splits_command_writes_a_split(tmp_path):
     for n in _names()[::10]:
         shutil.copy(DEMO, tmp_path / n)
     out = tmp_path / "s.json"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "retargetkit.splits", str(tmp_path), *a, "--out", str(out)],
+    run = lambda *a: subprocess.run([sys.executable, "-m", "retargetkit.evaluation.splits", str(tmp_path), *a, "--out", str(out)],
                                     capture_output=True, text=True, timeout=60)
     r = run("--hold-out", "slash", "--validation", "1")
     assert r.returncode == 0, r.stderr
@@ -76,7 +76,7 @@ def test_splits_command_writes_a_split(tmp_path):
 
 def test_eval_reports_each_subset(tmp_path):
     """Two subsets of a content split, each summarised on its own, the table one block per subset."""
-    from retargetkit.evaluation import format_table, parse_eval, run_evaluation
+    from retargetkit.evaluation.runner import format_table, parse_eval, run_evaluation
 
     names = ["dataset-2_walk_a_001.bvh", "dataset-2_walk_a_002.bvh", "dataset-2_slash_a_001.bvh"]
     for folder, n in zip(("a", "a", "b"), names):

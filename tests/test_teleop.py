@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from retargetkit.recording import read_recording
-from retargetkit.robot import get_robot
+from retargetkit.live.recording import read_recording
+from retargetkit.robots.bundle import get_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"

@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 
 from retargetkit import registry
-from retargetkit.bvh import read_bvh
+from retargetkit.formats.bvh import read_bvh
 from retargetkit.context import BuildContext
-from retargetkit.profiles import with_profile
-from retargetkit.robot import get_robot
-from retargetkit.safety import SafetyConfig, SafetyFilter
+from retargetkit.humans.profiles import with_profile
+from retargetkit.robots.bundle import get_robot
+from retargetkit.live.safety import SafetyConfig, SafetyFilter
 from retargetkit.sink import RobotSink
-from retargetkit.teleop import TeleopLoop
+from retargetkit.live.teleop import TeleopLoop
 
 P = pytest.importorskip("retargetkit_mocopi.protocol")
 from retargetkit_mocopi.sender import MocopiReplay  # noqa: E402

@@ -11,9 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from retargetkit.metrics import self_collisions
-from retargetkit.recording import read_recording
-from retargetkit.robot import get_robot
+from retargetkit.evaluation.metrics import self_collisions
+from retargetkit.live.recording import read_recording
+from retargetkit.robots.bundle import get_robot
 from retargetkit.trajectory import JointTrajectory
 
 

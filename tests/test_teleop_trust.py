@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from retargetkit.bvh import read_bvh
-from retargetkit.metrics import self_collisions
+from retargetkit.formats.bvh import read_bvh
+from retargetkit.evaluation.metrics import self_collisions
 from retargetkit.retargeter import Retargeter
-from retargetkit.robot import get_robot
-from retargetkit.safety import SafetyConfig, SafetyFilter
+from retargetkit.robots.bundle import get_robot
+from retargetkit.live.safety import SafetyConfig, SafetyFilter
 from retargetkit.sink import RobotSink
 from retargetkit.source import MotionSource
-from retargetkit.teleop import ReplayAsLive, RetargeterFailure, TeleopLoop
+from retargetkit.live.teleop import ReplayAsLive, RetargeterFailure, TeleopLoop
 from retargetkit.trajectory import JointTrajectory
 
 from conftest import default_sigint
@@ -160,9 +160,10 @@ def test_a_sinks_close_error_is_surfaced(robot):
 def _raising_plugin_cli(tmp_path, monkeypatch, capsys, extra: str = ""):
     """``retargetkit teleop`` in this process, with a retargeter plugin that always raises."""
     from retargetkit import registry
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
     from retargetkit.hookspecs import hookimpl
-    from retargetkit.plugins import get_plugin_manager, reset_plugins
+    from retargetkit.plugins import get_plugin_manager
+    from retargetkit.registry import reset_plugins
 
     class Plugin:
         @staticmethod

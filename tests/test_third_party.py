@@ -19,7 +19,7 @@ import pytest
 from synthetic_robots import Humanoid
 from venvs import chained_venv, write_distribution
 
-from retargetkit.robotgen.bundle import draft_bundle, write_bundle
+from retargetkit.robots.generator.bundle import draft_bundle, write_bundle
 
 RETARGETER_PY = '''
 """A third-party retargeter: placo's solution, low-pass filtered (a smoother for teleoperation)."""

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from retargetkit.errors import RobotBundleError
-from retargetkit.robot import load_robot_bundle
+from retargetkit.robots.bundle import load_robot_bundle
 
 REPO = Path(__file__).resolve().parents[1]
 BUNDLE_DIR = REPO / "robots" / "torobo" / "retargetkit_robot_torobo"
@@ -318,7 +318,7 @@ needs_install = pytest.mark.skipif("not _installed()", reason="retargetkit-robot
 def test_cli_robot_fk_json(capsys, bundle):
     import mujoco
 
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
 
     rc = main(["robot", "fk", "torobo", "--q", '{"left_arm/joint_2": -1.5708}', "--json"])
     out = capsys.readouterr().out
@@ -346,7 +346,7 @@ def test_cli_robot_fk_json(capsys, bundle):
 
 @needs_install
 def test_cli_robot_fk_unknown_joint(capsys):
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
 
     rc = main(["robot", "fk", "torobo", "--q", '{"left_arm/joint_8": 0.1}', "--json"])
     captured = capsys.readouterr()
@@ -358,7 +358,7 @@ def test_cli_robot_fk_unknown_joint(capsys):
 
 @needs_install
 def test_listed_by_robots_and_plugins(capsys):
-    from retargetkit.cli import main
+    from retargetkit.cli.main import main
 
     assert main(["robots", "--json"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["robots"]}

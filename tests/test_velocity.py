@@ -1,4 +1,4 @@
-"""retargetkit.velocity: the nearest velocity-feasible trajectory. Its guarantees, fuzzed, and its
+"""retargetkit.retargeting.velocity: the nearest velocity-feasible trajectory. Its guarantees, fuzzed, and its
 optimality against an exact QP (quadprog, installed with qpsolvers)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from retargetkit.velocity import nearest_velocity_feasible
+from retargetkit.retargeting.velocity import nearest_velocity_feasible
 
 trajectories = st.integers(2, 40).flatmap(
     lambda T: st.integers(1, 4).flatmap(

@@ -268,7 +268,7 @@ def test_static_html_is_self_contained_and_embeds_the_animation(static_page):
     geoms = [p for p in objects if "/robot_mink/bodies/" in p]
     import mujoco
 
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     m = get_robot("torobo").kinematics.model
     visual = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and m.geom_group[g] <= 2]

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from retargetkit.bvh import read_bvh
+from retargetkit.formats.bvh import read_bvh
 from retargetkit.config import PluginConfig, join_key
 from retargetkit.errors import ConfigError, ProfileError
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.motion import Motion
-from retargetkit.profiles import is_profile_path, profile_motion
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.humans.profiles import is_profile_path, profile_motion
+from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.source import MotionSource
 
 

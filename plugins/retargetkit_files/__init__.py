@@ -24,12 +24,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from retargetkit.bvh import write_bvh
+from retargetkit.formats.bvh import write_bvh
 from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.motion import Motion
-from retargetkit.robot import RobotBundle
+from retargetkit.kinematics.motion import Motion
+from retargetkit.robots.bundle import RobotBundle
 from retargetkit.sink import RetargetResult, RobotSink
 from retargetkit.trajectory import JointCommand, JointTrajectory
 

@@ -1,6 +1,6 @@
 """Self-collision as a differentiable term on the robot's real geometry.
 
-The geom pairs are those of the bodies :mod:`retargetkit.collisions` keeps
+The geom pairs are those of the bodies :mod:`retargetkit.robots.collision_pairs` keeps
 apart (the same pairs as the IK back ends). For joint values ``q``, MuJoCo
 gives the exact signed distance ``d0`` of every near geom pair (boxes,
 capsules, cylinders, spheres, meshes alike) and its two witness points; each
@@ -50,7 +50,7 @@ class SelfCollision:
                  body_pairs: Sequence[tuple[str, str]] | None = None):
         import mujoco
 
-        from retargetkit.collisions import _compatible, collidable_geoms, collision_body_pairs
+        from retargetkit.robots.collision_pairs import _compatible, collidable_geoms, collision_body_pairs
 
         self._mj = mujoco
         kin = robot.kinematics

@@ -28,21 +28,21 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from retargetkit import rotations as rot
+from retargetkit.kinematics import rotations as rot
 
 SPLIT_NAMES = ("human_train", "robot_source", "eval")
 
 
 # -- split ---------------------------------------------------------------------------
 def split_of(name: str) -> str:
-    """The hash side of a clip (:func:`retargetkit.splits.hash_side`)."""
-    from retargetkit.splits import hash_side
+    """The hash side of a clip (:func:`retargetkit.evaluation.splits.hash_side`)."""
+    from retargetkit.evaluation.splits import hash_side
 
     return hash_side(name)
 
 
 def make_split(names: Iterable[str]) -> dict:
-    """The hash split of ``names`` (no content held out; see :func:`retargetkit.splits.content_split`)."""
+    """The hash split of ``names`` (no content held out; see :func:`retargetkit.evaluation.splits.content_split`)."""
     out = {k: [] for k in SPLIT_NAMES}
     for n in sorted(Path(x).name for x in names):
         out[split_of(n)].append(n)
@@ -59,9 +59,9 @@ def load_split(path: str | Path) -> dict:
 
 
 def validation_subset(names: Sequence[str], n: int) -> list[str]:
-    """``n`` names spread evenly over the sorted list (deterministic): :func:`retargetkit.evaluation.spread`,
+    """``n`` names spread evenly over the sorted list (deterministic): :func:`retargetkit.evaluation.runner.spread`,
     so ``retargetkit eval`` with ``clips: n`` picks the trainer's validation clips."""
-    from retargetkit.evaluation import spread
+    from retargetkit.evaluation.runner import spread
 
     return spread(names, n)
 
@@ -146,8 +146,8 @@ class WindowSet:
 # -- per-clip feature extraction -----------------------------------------------------
 def read_human_clip(path: str | Path, profile: str | None):
     """A human BVH clip with its profile's roles."""
-    from retargetkit.bvh import read_bvh
-    from retargetkit.profiles import with_profile
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
 
     m = read_bvh(str(path))
     return m.with_skeleton(with_profile(m.skeleton, profile))
@@ -179,7 +179,7 @@ def mirror_motion(motion, pairs: Sequence[int], left: np.ndarray):
     On a skeleton whose rest frames are the world axes (the GAN's T-pose upper body),
     a rotation reflects as ``R' = M R M`` with ``M = I - 2 n n^T``: quaternion
     ``(w, v) -> (w, -M v)``; the root translation as ``M p``."""
-    from retargetkit.motion import Motion
+    from retargetkit.kinematics.motion import Motion
 
     n = np.asarray(left, float) / np.linalg.norm(left)
     M = np.eye(3) - 2.0 * np.outer(n, n)

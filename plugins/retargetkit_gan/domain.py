@@ -23,8 +23,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from retargetkit import rotations as rot
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics import rotations as rot
+from retargetkit.kinematics.skeleton import Skeleton
 
 from .topology import Hierarchy, hierarchy_of
 

@@ -1,6 +1,6 @@
 """The GAN's part of ``retargetkit eval``: its cycle error, and the old ``python -m`` entry as a thin alias.
 
-``retargetkit eval CONFIG.yaml`` (core, :mod:`retargetkit.evaluation`) compares
+``retargetkit eval CONFIG.yaml`` (core, :mod:`retargetkit.evaluation.runner`) compares
 retargeters on held-out clips; it calls ``cycle_error_mm(motion, trajectory)`` on any
 retargeter that has it. ``GANRetargeter.cycle_error_mm`` calls
 :func:`cycle_error_mm` here: the cycle h -> r -> h computed
@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 if TYPE_CHECKING:
-    from retargetkit.motion import Motion
+    from retargetkit.kinematics.motion import Motion
 
     from .model import GANSetup
 
@@ -124,7 +124,7 @@ def eval_config(checkpoint: str | Path, names: list[str] | None, clips: int, hum
 
 def main(argv: Sequence[str] | None = None) -> int:
     from retargetkit.errors import RetargetkitError
-    from retargetkit.evaluation import format_table, parse_eval, run_evaluation, to_json
+    from retargetkit.evaluation.runner import format_table, parse_eval, run_evaluation, to_json
 
     p = argparse.ArgumentParser(prog="python -m retargetkit_gan.evaluate",
                                 description="a GAN checkpoint next to an IK retargeter on held-out clips "

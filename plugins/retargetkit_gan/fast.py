@@ -45,7 +45,7 @@ import torch.nn.functional as F
 from retargetkit.errors import ProfileError
 
 TWO_PI = 2.0 * math.pi
-_EPS = 1e-12  # as retargetkit.rotations.normalize
+_EPS = 1e-12  # as retargetkit.kinematics.rotations.normalize
 
 
 # -- quaternions (numpy, (N, 4), w first) -------------------------------------------------

@@ -31,10 +31,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from retargetkit import rotations as rot
+from retargetkit.kinematics import rotations as rot
 from retargetkit.errors import ProfileError
-from retargetkit.motion import Motion
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import Skeleton
 
 EE_ROLES = ("head", "left_hand", "right_hand")
 TIP_SUFFIX = "_tip"
@@ -53,7 +53,7 @@ def profile_axes(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     up, fwd = "Y", "Z"
     if skeleton.profile:
         try:
-            from retargetkit.profiles import get_profile
+            from retargetkit.humans.profiles import get_profile
 
             prof = get_profile(skeleton.profile)
             up, fwd = prof.up, prof.forward

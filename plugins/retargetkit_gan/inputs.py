@@ -3,7 +3,7 @@
 A model is trained on one human skeleton layout (its checkpoint names the
 profile, e.g. ``bandai``). A motion of another profile (e.g. the live
 ``mocopi`` stream) is first re-expressed on the model's own human skeleton by
-the skeleton adapter (:mod:`retargetkit.adapter`): roles matched, rotations
+the skeleton adapter (:mod:`retargetkit.humans.adapter`): roles matched, rotations
 mapped relative to each profile's T-pose (so hand and head orientation and
 the twist about the bones carry over), the forearm twist moved to the joint
 the model's profile keeps it in. The model's skeleton is rebuilt from the
@@ -24,11 +24,11 @@ from typing import Mapping
 
 import numpy as np
 
-from retargetkit import rotations as rot
-from retargetkit.adapter import SkeletonAdapter
+from retargetkit.kinematics import rotations as rot
+from retargetkit.humans.adapter import SkeletonAdapter
 from retargetkit.errors import CheckpointError
-from retargetkit.motion import Motion
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import Skeleton
 
 log = logging.getLogger("retargetkit.gan")
 
@@ -61,7 +61,7 @@ def model_tpose(meta: Mapping, skeleton: Skeleton) -> dict[str, tuple[float, ...
     out = {n: tuple(q) for n, q in zip(names, ub["rest_rotations"])}
     if skeleton.profile:
         try:
-            from retargetkit.profiles import get_profile
+            from retargetkit.humans.profiles import get_profile
 
             out.update({n: q for n, q in get_profile(skeleton.profile).tpose.items() if n in out})
         except Exception:  # profile not installed: the checkpoint's own T-pose
@@ -81,7 +81,7 @@ class HumanInput:
     Attributes:
         skeleton: the skeleton the model's upper body is built from (the input's,
             or the model's own when adapting).
-        adapter: the :class:`~retargetkit.adapter.SkeletonAdapter`, or None.
+        adapter: the :class:`~retargetkit.humans.adapter.SkeletonAdapter`, or None.
     """
 
     def __init__(self, human: Skeleton, meta: Mapping, where: str = "checkpoint"):
@@ -102,7 +102,7 @@ class HumanInput:
             )
         self.adapter = SkeletonAdapter(human, model, target_tpose=model_tpose(meta, model))
         self.skeleton = model
-        log.info("gan: input profile %s differs from the model's %s: motions are adapted by roles (retargetkit.adapter)",
+        log.info("gan: input profile %s differs from the model's %s: motions are adapted by roles (retargetkit.humans.adapter)",
                  human.profile or "(none)", model.profile or "(none)")
 
     def __call__(self, motion: Motion) -> Motion:

@@ -304,7 +304,7 @@ class FrameRefiner:
     def human_limb(self, f: np.ndarray) -> np.ndarray:
         """The human's limb-relative end effectors ``(3 ee, 3)`` of one raw human feature frame ``(C,)``
         (edge FK of the human domain in numpy, as :class:`~.domain.Kinematics` does in torch)."""
-        from retargetkit import rotations as rot
+        from retargetkit.kinematics import rotations as rot
 
         if self._human is None:
             kin = self.setup.kin["h"]

@@ -50,7 +50,7 @@ The checkpoint must be for this robot and its intermediate skeleton
 (:class:`~retargetkit.errors.CheckpointError` otherwise), and the human
 skeleton must be of the model's layout, or of another profile with the roles
 of the model's skeleton: then each motion is adapted onto it by roles
-(:mod:`retargetkit_gan.inputs`, :mod:`retargetkit.adapter`; e.g. mocopi input
+(:mod:`retargetkit_gan.inputs`, :mod:`retargetkit.humans.adapter`; e.g. mocopi input
 to a Bandai model).
 """
 
@@ -64,13 +64,13 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from retargetkit import rotations as rot
+from retargetkit.kinematics import rotations as rot
 from retargetkit.context import BuildContext
 from retargetkit.errors import CheckpointError, ConfigError
-from retargetkit.motion import Motion
+from retargetkit.kinematics.motion import Motion
 from retargetkit.retargeter import Retargeter
-from retargetkit.robot import RobotBundle
-from retargetkit.skeleton import Skeleton
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.trajectory import JointTrajectory
 
 from . import checkpoint as ckpt

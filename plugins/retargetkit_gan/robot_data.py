@@ -90,7 +90,7 @@ def random_joint_motion(lo: np.ndarray, hi: np.ndarray, vmax: np.ndarray, home: 
 
 
 def _write_clip(folder: Path, robot, traj: JointTrajectory, fps: float) -> None:
-    from retargetkit.bvh import write_bvh
+    from retargetkit.formats.bvh import write_bvh
     from retargetkit_files import write_joints_csv
 
     tmp = folder.with_name(folder.name + ".partial")
@@ -173,10 +173,10 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     from tqdm import tqdm
 
     from retargetkit import registry
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
     from retargetkit.context import BuildContext
-    from retargetkit.profiles import with_profile
-    from retargetkit.robot import get_robot
+    from retargetkit.humans.profiles import with_profile
+    from retargetkit.robots.bundle import get_robot
 
     from .data import load_split
 
@@ -214,7 +214,7 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
                 raise ConfigError(f"human clip folder {human_dir} not found", cfg.get("_path"), "human_dir")
 
         def locate(name: str) -> Path:
-            from retargetkit.splits import find_clip
+            from retargetkit.evaluation.splits import find_clip
 
             found = find_clip(name, human_dirs)
             if found is None:

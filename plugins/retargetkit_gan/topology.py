@@ -257,7 +257,7 @@ def build_hierarchy(parents: Sequence[int], names: Sequence[str], end_effectors:
 
 
 def hierarchy_of(skeleton, pools: Iterable[str] = ("pair", "pair", "collapse"), radius: int = 2) -> Hierarchy:
-    """:func:`build_hierarchy` of a :class:`retargetkit.skeleton.Skeleton`."""
+    """:func:`build_hierarchy` of a :class:`retargetkit.kinematics.skeleton.Skeleton`."""
     return build_hierarchy(skeleton.parents, skeleton.names, dict(skeleton.end_effectors), pools, radius)
 
 

@@ -172,7 +172,7 @@ class HistoryPool:
 class Trainer:
     def __init__(self, cfg: dict, resume: bool = False, progress: bool = True, rank: int = 0, world: int = 1,
                  datasets: Mapping[str, Any] | None = None, device: str | torch.device | None = None):
-        from retargetkit.robot import get_robot
+        from retargetkit.robots.bundle import get_robot
 
         self.cfg = cfg
         self.rank, self.world = rank, world
@@ -240,11 +240,11 @@ class Trainer:
         clip of the split; ``human.skeleton`` ({path, profile}) names a BVH file
         whose skeleton the model is trained on (default: the first training
         clip's); clips of another layout are re-expressed on it by the skeleton
-        adapter (:mod:`retargetkit.adapter`). ``human.augment``: ``mirror``
+        adapter (:mod:`retargetkit.humans.adapter`). ``human.augment``: ``mirror``
         adds every training clip mirrored left/right, ``time_scale`` adds it
         played at each listed speed factor."""
-        from retargetkit.adapter import SkeletonAdapter
-        from retargetkit.splits import find_clip
+        from retargetkit.humans.adapter import SkeletonAdapter
+        from retargetkit.evaluation.splits import find_clip
 
         from .data import human_features, read_human_clip
         from .human import build_upper_body

@@ -19,7 +19,7 @@ def _say(msg: str) -> None:
 def compute(pipeline: str, overrides=(), quiet: bool = False):
     """Run the pipeline's retargeters on its source (its sinks are not built); a :class:`CompareData`."""
     from retargetkit.pipeline import build_pipeline, load_pipeline
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.retargeting.targets import TargetBuilder
 
     from .scene import CompareData
 

@@ -134,7 +134,7 @@ def load_run(run_dir: str | os.PathLike) -> list[RunEntry]:
 def find_robot(joint_names: list[str]):
     """The installed robot bundle whose joints include every column of joints.csv, or None."""
     from retargetkit import registry
-    from retargetkit.robot import get_robot
+    from retargetkit.robots.bundle import get_robot
 
     if not joint_names:
         return None

@@ -21,9 +21,9 @@ import meshcat.geometry as mg
 import numpy as np
 from meshcat.animation import Animation
 
-from retargetkit.motion import Motion
-from retargetkit.robot import RobotBundle
-from retargetkit.targets import TargetBuilder, Targets
+from retargetkit.kinematics.motion import Motion
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.retargeting.targets import TargetBuilder, Targets
 from retargetkit.trajectory import JointTrajectory
 
 from . import geometry as geo

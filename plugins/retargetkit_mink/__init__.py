@@ -1,7 +1,7 @@
 """The ``mink`` retargeter: per-frame differential IK on the robot's MJCF model (mink + MuJoCo).
 
 Registered as retargeter ``mink``. Its configuration is documented in
-:mod:`retargetkit.ik.config` (shared with placo); the solver in :mod:`retargetkit_mink.retargeter`.
+:mod:`retargetkit.retargeting.ik.config` (shared with placo); the solver in :mod:`retargetkit_mink.retargeter`.
 """
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ from typing import ClassVar
 
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.ik.config import COMMON_KEYS, IKConfig
+from retargetkit.retargeting.ik.config import COMMON_KEYS, IKConfig
 
 
 @dataclass
 class MinkConfig(IKConfig):
-    """The IK settings (:mod:`retargetkit.ik.config`) plus mink's QP ``solver``."""
+    """The IK settings (:mod:`retargetkit.retargeting.ik.config`) plus mink's QP ``solver``."""
 
     YAML_KEYS: ClassVar[tuple[str, ...] | None] = COMMON_KEYS + ("solver",)
 
@@ -29,7 +29,7 @@ class MinkConfig(IKConfig):
 
 def build_mink_retargeter(cfg: MinkConfig, context: BuildContext):
     """Factory: the retargeter from its checked config."""
-    from retargetkit.ik.config import build_with_key, require_context
+    from retargetkit.retargeting.ik.config import build_with_key, require_context
 
     from .retargeter import MinkRetargeter
 

@@ -13,8 +13,8 @@ iterations minimise
 subject to the joint ranges (mink ConfigurationLimit), the per-frame
 velocity limit (|q - q_prev| <= v_max / fps, summed over the iterations) and,
 by default, self-collision avoidance (mink CollisionAvoidanceLimit on the
-body pairs of :mod:`retargetkit.ik.collisions`). The common loop
-(:class:`retargetkit.ik.base.IKRetargeter`) then clamps to the velocity box
+body pairs of :mod:`retargetkit.retargeting.ik.collisions`). The common loop
+(:class:`retargetkit.retargeting.ik.base.IKRetargeter`) then clamps to the velocity box
 and the joint ranges, shortens a step that still ends in a collision, and holds
 the last good pose if the QP fails.
 """
@@ -25,13 +25,13 @@ import mink
 import mujoco
 import numpy as np
 
-from retargetkit.robot import RobotBundle
-from retargetkit.skeleton import Skeleton
-from retargetkit.ik.base import FrameTargets, IKRetargeter, TargetTasks
-from retargetkit.collisions import CollisionGuard, collision_body_pairs
-from retargetkit.ik.collisions import collision_limit
-from retargetkit.ik.config import IKConfig
-from retargetkit.ik.model import joint_addresses, model_with_frame_sites
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.kinematics.skeleton import Skeleton
+from retargetkit.retargeting.ik.base import FrameTargets, IKRetargeter, TargetTasks
+from retargetkit.robots.collision_pairs import CollisionGuard, collision_body_pairs
+from retargetkit.retargeting.ik.collisions import collision_limit
+from retargetkit.retargeting.ik.config import IKConfig
+from retargetkit.retargeting.ik.model import joint_addresses, model_with_frame_sites
 from .limits import FrameVelocityLimit
 
 

@@ -19,11 +19,11 @@ from typing import Sequence
 
 import numpy as np
 
-from retargetkit import rotations as rot
+from retargetkit.kinematics import rotations as rot
 from retargetkit.errors import ProfileError, RetargetkitError
-from retargetkit.motion import Motion
-from retargetkit.profiles import HumanProfile, get_profile
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.humans.profiles import HumanProfile, get_profile
+from retargetkit.kinematics.skeleton import Skeleton
 
 from .protocol import FrameMessage, Header, ProtocolError, SenderInfo, SkeletonDefinition
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from retargetkit.errors import RetargetkitError
-from retargetkit.motion import Motion
+from retargetkit.kinematics.motion import Motion
 
 from .convert import check_mocopi_skeleton, definition_from_skeleton, motion_transforms
 from .protocol import DEFAULT_PORT, FrameMessage, Header, SenderInfo, encode_btrs, encode_definition, encode_frame_parts
@@ -208,7 +208,7 @@ def stream(replay: MocopiReplay, send: Callable[[bytes], bool], loop: bool = Fal
 
 # -- CLI ------------------------------------------------------------------------------
 def cmd_mocopi_replay(args: argparse.Namespace) -> int:
-    from retargetkit.bvh import read_bvh
+    from retargetkit.formats.bvh import read_bvh
 
     host, port = parse_address(args.to)
     if args.duration is not None and not args.duration > 0:

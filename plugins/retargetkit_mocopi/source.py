@@ -29,8 +29,8 @@ from typing import Any, Iterator, Sequence
 from retargetkit.config import Checker, PluginConfig, join_key
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError, ProfileError, RetargetkitError, SourceNotReady
-from retargetkit.profiles import HumanProfile, get_profile
-from retargetkit.skeleton import Skeleton
+from retargetkit.humans.profiles import HumanProfile, get_profile
+from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.source import LiveSource, SourceFrame
 
 from .convert import PROFILE, BoneLayout, BoneMismatchError, frame_to_motion, skeleton_from_definition

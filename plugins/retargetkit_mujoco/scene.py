@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from retargetkit.errors import RetargetkitError
-from retargetkit.targets import HANDS, SEGMENTS
+from retargetkit.retargeting.targets import HANDS, SEGMENTS
 from retargetkit.trajectory import JointTrajectory
 
 # Opaque on purpose: transparent geoms about double the software (llvmpipe) render time.
@@ -185,7 +185,7 @@ def build_overlay(result, lateral_offset: float | None = None) -> HumanOverlay |
     the targets' mean segment scale, its pelvis at the robot's waist moved
     sideways by ``lateral_offset`` (default: 0.8 x the robot's height).
     """
-    from retargetkit.targets import TargetBuilder
+    from retargetkit.retargeting.targets import TargetBuilder
 
     human = result.human
     robot = result.robot

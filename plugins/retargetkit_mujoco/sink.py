@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 
 from retargetkit.errors import RetargetkitError
-from retargetkit.robot import RobotBundle
+from retargetkit.robots.bundle import RobotBundle
 from retargetkit.sink import RetargetResult, RobotSink
 from retargetkit.trajectory import JointCommand, JointTrajectory
 

@@ -1,19 +1,19 @@
 """The ``placo`` retargeter: per-frame IK with placo's KinematicsSolver on a URDF exported from the MJCF.
 
 Registered as retargeter ``placo``. Same configuration keys as ``mink``
-(:mod:`retargetkit.ik.config`), except ``solver`` (placo has one QP solver).
+(:mod:`retargetkit.retargeting.ik.config`), except ``solver`` (placo has one QP solver).
 """
 
 from __future__ import annotations
 
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.ik.config import IKConfig
+from retargetkit.retargeting.ik.config import IKConfig
 
 
 def build_placo_retargeter(cfg: IKConfig, context: BuildContext):
     """Factory: the retargeter from its checked config."""
-    from retargetkit.ik.config import build_with_key, require_context
+    from retargetkit.retargeting.ik.config import build_with_key, require_context
 
     robot, human = require_context(context, "placo")
     from .retargeter import PlacoRetargeter

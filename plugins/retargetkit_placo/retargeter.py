@@ -27,14 +27,14 @@ import mujoco
 import numpy as np
 import placo
 
-from retargetkit.robot import RobotBundle
-from retargetkit.skeleton import Skeleton
-from retargetkit.targets import ARM_BASES
-from retargetkit.collisions import CollisionGuard
-from retargetkit.ik.collisions import CollisionRows
-from retargetkit.ik.base import FrameTargets, IKRetargeter
-from retargetkit.ik.config import IKConfig
-from retargetkit.ik.model import shoulder_base_body
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.kinematics.skeleton import Skeleton
+from retargetkit.retargeting.targets import ARM_BASES
+from retargetkit.robots.collision_pairs import CollisionGuard
+from retargetkit.retargeting.ik.collisions import CollisionRows
+from retargetkit.retargeting.ik.base import FrameTargets, IKRetargeter
+from retargetkit.retargeting.ik.config import IKConfig
+from retargetkit.retargeting.ik.model import shoulder_base_body
 
 from .urdf import bundle_to_urdf
 

@@ -30,7 +30,7 @@ from xml.sax.saxutils import quoteattr
 import mujoco
 import numpy as np
 
-from retargetkit.robot import RobotBundle
+from retargetkit.robots.bundle import RobotBundle
 
 ROOT_LINK = "world_root"
 

@@ -8,10 +8,10 @@ from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.errors import RetargetkitError
 from retargetkit.hookspecs import hookimpl
-from retargetkit.motion import Motion
-from retargetkit.profiles import with_profile
-from retargetkit.recording import read_recording
-from retargetkit.skeleton import Skeleton
+from retargetkit.kinematics.motion import Motion
+from retargetkit.humans.profiles import with_profile
+from retargetkit.live.recording import read_recording
+from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.source import MotionSource
 
 

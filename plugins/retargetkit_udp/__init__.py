@@ -23,7 +23,7 @@ from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError
 from retargetkit.hookspecs import hookimpl
-from retargetkit.robot import RobotBundle
+from retargetkit.robots.bundle import RobotBundle
 from retargetkit.sink import RobotSink
 from retargetkit.trajectory import JointCommand
 

@@ -1,7 +1,7 @@
 """Generate the ``intermediate_skeleton`` block of the Torobo ``robot.yaml``.
 
 Torobo's block is what the generic generator behind ``retargetkit robot init``
-(:mod:`retargetkit.robotgen.skeleton`) makes of ``torobo.xml``, with the joints given the
+(:mod:`retargetkit.robots.generator.skeleton`) makes of ``torobo.xml``, with the joints given the
 names the bundle has always used (its shipped GAN models are keyed to them). Prints the YAML
 block (paste it into ``robot.yaml``)::
 
@@ -20,8 +20,8 @@ from pathlib import Path
 import mujoco
 import yaml
 
-from retargetkit.robotgen.skeleton import intermediate_skeleton, solve_tpose
-from retargetkit.robotgen.tree import plan_upper_body
+from retargetkit.robots.generator.skeleton import intermediate_skeleton, solve_tpose
+from retargetkit.robots.generator.tree import plan_upper_body
 
 HERE = Path(__file__).resolve().parent
 MODEL = HERE.parent / "retargetkit_robot_torobo" / "torobo.xml"

@@ -1,0 +1,1 @@
+"""File formats: one owner for each (BVH, the run folder, exports)."""

@@ -1,0 +1,1 @@
+"""Human skeletons: profiles (which joint plays which role), rig detection, the skeleton adapter."""

@@ -1,0 +1,1 @@
+"""Kinematics: skeletons, motions, rotations and forward kinematics of joint trees."""

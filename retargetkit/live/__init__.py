@@ -1,0 +1,1 @@
+"""The live path: the teleoperation loop, the safety filter and the recordings."""

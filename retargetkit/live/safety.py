@@ -1,0 +1,199 @@
+"""The safety filter between retargeter and sinks: every robot command passes it.
+
+Per command it (1) rejects non-finite targets, (2) runs a watchdog on input
+freshness (hold the last safe command, then ramp slowly to the home pose),
+(3) clamps to the joint range minus a margin, (4) ramps from the robot's
+current pose to the first command at reduced speed, (5) limits joint
+velocity and acceleration (with braking so targets are not overshot), and
+(6) keeps the robot out of self-collision: a command that would bring two of
+the robot's bodies nearer than ``collision_margin`` (MuJoCo's signed
+distances over the IK's body pairs, :class:`retargetkit.robots.collision_pairs.CollisionGuard`)
+is shortened towards the last safe command, or held there
+(``collision_blocked``). Every intervention is counted and logged.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from retargetkit.config import Checker
+from retargetkit.robots.bundle import RobotBundle
+
+log = logging.getLogger("retargetkit.live.safety")
+
+SAFETY_KEYS = ("enabled", "margin", "velocity_scale", "acceleration_scale", "watchdog_s", "hold_s",
+               "home_speed", "startup_speed_scale", "startup_s", "self_collision", "collision_margin")
+
+
+@dataclass
+class SafetyConfig:
+    """Safety settings (radians, seconds); the defaults are on and conservative."""
+
+    enabled: bool = True
+    margin: float = 0.02  # rad kept away from each joint limit
+    velocity_scale: float = 1.0  # of the bundle's velocity limits
+    acceleration_scale: float = 1.0  # of the bundle's acceleration limits
+    watchdog_s: float = 0.25  # input older than this: hold
+    hold_s: float = 1.0  # hold this long, then ramp home
+    home_speed: float = 0.3  # rad/s while ramping home
+    startup_speed_scale: float = 0.25  # of the velocity limit until the first command is reached
+    startup_s: float = 5.0  # the start-up ramp ends after this long at the latest
+    self_collision: bool = True  # keep the robot's bodies apart
+    collision_margin: float = 0.005  # m kept between bodies (or no nearer than the last safe command was)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None, path: str | None = None, key: str = "safety") -> "SafetyConfig":
+        c = Checker(dict(data or {}), path, key)
+        c.only(SAFETY_KEYS)
+        return cls(
+            enabled=bool(c.get("enabled", True, types=bool)),
+            margin=c.number("margin", 0.02, minimum=0.0, maximum=0.5),
+            velocity_scale=c.number("velocity_scale", 1.0, minimum=0.01, maximum=1.0),
+            acceleration_scale=c.number("acceleration_scale", 1.0, minimum=0.01, maximum=1.0),
+            watchdog_s=c.number("watchdog_s", 0.25, minimum=0.01),
+            hold_s=c.number("hold_s", 1.0, minimum=0.0),
+            home_speed=c.number("home_speed", 0.3, minimum=0.01),
+            startup_speed_scale=c.number("startup_speed_scale", 0.25, minimum=0.01, maximum=1.0),
+            startup_s=c.number("startup_s", 5.0, minimum=0.0),
+            self_collision=bool(c.get("self_collision", True, types=bool)),
+            collision_margin=c.number("collision_margin", 0.005, minimum=0.0, maximum=0.1),
+        )
+
+
+class SafetyFilter:
+    """Turns retargeter outputs into safe robot commands, one call per command period."""
+
+    def __init__(self, robot: RobotBundle, config: SafetyConfig | None = None, q_current: np.ndarray | None = None):
+        self.robot = robot
+        self.config = config or SafetyConfig()
+        c = self.config
+        lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
+        margin = np.minimum(c.margin, (hi - lo) / 4)
+        self.lo, self.hi = lo + margin, hi - margin
+        self.vmax = robot.velocity_limits * c.velocity_scale
+        self.amax = robot.acceleration_limits * c.acceleration_scale
+        self.home = np.clip(robot.home, self.lo, self.hi)
+        self.collision = None
+        if c.enabled and c.self_collision:
+            from retargetkit.robots.collision_pairs import CollisionGuard
+
+            self.collision = CollisionGuard.for_robot(robot, c.collision_margin)
+        self.counts: Counter[str] = Counter()
+        self.events: deque[tuple[float, str]] = deque(maxlen=1000)
+        self.reset(q_current)
+
+    def reset(self, q_current: np.ndarray | None = None) -> None:
+        """Start from the robot's current pose (default: home)."""
+        q = self.home.copy() if q_current is None else np.asarray(q_current, dtype=np.float64).copy()
+        if not np.all(np.isfinite(q)):
+            q = self.home.copy()
+        self.q = np.clip(q, self.lo, self.hi)
+        self.v = np.zeros_like(self.q)
+        self.target = self.q.copy()
+        self.started = False  # first command reached?
+        self.have_target = False
+        self.stale_since: float | None = None
+        self.state = "startup"
+        self.startup_since: float | None = None
+        self.last_t: float | None = None
+
+    def _event(self, t: float, kind: str) -> None:
+        self.counts[kind] += 1
+        if not self.events or self.events[-1][1] != kind:
+            self.events.append((t, kind))
+            log.info("safety %s at t=%.3f", kind, t)
+
+    def step(self, q_target: np.ndarray | None, t: float, input_age_s: float = 0.0) -> np.ndarray:
+        """The safe command at time ``t`` (s) for the retargeter's ``q_target``.
+
+        ``q_target`` None means no new output this period; ``input_age_s`` is
+        how old the freshest human input is.
+        """
+        c = self.config
+        dt = 0.04 if self.last_t is None else max(1e-4, t - self.last_t)
+        self.last_t = t
+        if not c.enabled:
+            if q_target is not None and np.all(np.isfinite(q_target)):
+                self.q = np.asarray(q_target, dtype=np.float64).copy()
+            return self.q.copy()
+        self.counts["commands"] += 1
+        fresh = q_target is not None
+        if q_target is not None and not np.all(np.isfinite(q_target)):
+            self._event(t, "nan_rejected")
+            fresh = False
+        if fresh and input_age_s > c.watchdog_s:
+            fresh = False
+        speed_limit = self.vmax.copy()
+        if fresh:
+            if self.state in ("hold", "homing"):
+                self._event(t, "watchdog_resumed")
+                self.started = False  # ramp gently back to the operator
+                self.startup_since = t
+            self.state = "tracking" if self.started else "startup"
+            if self.state == "startup" and self.startup_since is None:
+                self.startup_since = t
+            self.stale_since = None
+            target = np.asarray(q_target, dtype=np.float64)
+            clamped = np.clip(target, self.lo, self.hi)
+            if np.any(clamped != target):
+                self._event(t, "position_clamped")
+            self.target = clamped
+            self.have_target = True
+        else:
+            if self.stale_since is None:
+                self.stale_since = t
+            stale = t - self.stale_since
+            if self.have_target and stale < c.hold_s and self.state != "homing":
+                if self.state != "hold":
+                    self._event(t, "watchdog_hold")
+                self.state = "hold"
+                self.target = self.q.copy()  # hold the last safe command
+            else:
+                if self.state != "homing":
+                    self._event(t, "watchdog_home")
+                self.state = "homing"
+                self.target = self.home
+                speed_limit = np.minimum(speed_limit, c.home_speed)
+        if self.state == "startup":
+            speed_limit = speed_limit * c.startup_speed_scale
+        q_new, v_new, limited = self._limit(self.target, dt, speed_limit)
+        if self.collision is not None:
+            q_safe = self.collision.backtrack(self.q, q_new, margin=c.collision_margin)
+            if q_safe is not q_new:
+                self._event(t, "collision_blocked")
+                q_new, v_new = q_safe, (q_safe - self.q) / dt
+        if limited and self.state == "tracking":
+            self._event(t, "velocity_limited")
+        elif self.state == "startup":
+            self.counts["startup_ramp"] += 1
+            close = np.max(np.abs(self.target - q_new)) < 0.02
+            if close or (self.startup_since is not None and t - self.startup_since >= c.startup_s):
+                self.started = True
+                self.state = "tracking"
+        self.q, self.v = q_new, v_new
+        return self.q.copy()
+
+    def _limit(self, target: np.ndarray, dt: float, vmax: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        err = target - self.q
+        # braking: never faster than what can stop within the remaining distance (to the target and to the limits)
+        a = self.amax
+
+        def v_stop(d: np.ndarray) -> np.ndarray:  # fastest speed that still stops within d, in steps of dt
+            return a * (np.sqrt(dt * dt / 4 + 2 * np.maximum(d, 0.0) / a) - dt / 2)
+
+        v_cap = np.minimum(vmax, v_stop(np.abs(err)) + a * dt)
+        v_up = np.minimum(v_cap, v_stop(self.hi - self.q))
+        v_down = np.minimum(v_cap, v_stop(self.q - self.lo))
+        v_des = np.clip(err / dt, -v_down, v_up)
+        v_new = np.clip(v_des, self.v - self.amax * dt, self.v + self.amax * dt)
+        limited = bool(np.any(np.abs(v_new - err / dt) * dt > 1e-9))
+        q_new = np.clip(self.q + v_new * dt, self.lo, self.hi)
+        return q_new, (q_new - self.q) / dt, limited
+
+    def stats(self) -> dict[str, int]:
+        return dict(self.counts)

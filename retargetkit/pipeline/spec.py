@@ -1,0 +1,165 @@
+"""Pipeline files: parsed, validated and built (source, robot, retargeters, sinks).
+
+A pipeline is YAML::
+
+    source: {type: bvh, path: retargetkit/data/demo.bvh}
+    robot: torobo
+    retargeters: [{type: mink}, {type: placo}]
+    sinks: [{type: files, dir: out/}, {type: mujoco, render: out/render.mp4}]
+
+Every stage is a registered plugin chosen by ``type``; the rest of its
+mapping is the plugin's own configuration. All stages are built (and their
+configs validated) before any work starts, so a bad pipeline fails fast.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+
+from retargetkit import registry
+from retargetkit.config import Checker, apply_overrides, load_yaml
+from retargetkit.context import BuildContext
+from retargetkit.errors import ConfigError, PluginConflictError, UnknownNameError
+from retargetkit.retargeter import Retargeter
+from retargetkit.robots.bundle import RobotBundle, find_bundle_yaml, get_robot, is_bundle_path
+from retargetkit.kinematics.skeleton import Skeleton
+from retargetkit.sink import RobotSink
+from retargetkit.source import MotionSource
+
+TOP_KEYS = ("source", "robot", "retargeters", "sinks", "safety", "teleop", "name", "description")
+
+
+@dataclass
+class StageSpec:
+    """One stage of a pipeline: its plugin type, display name, config and key path."""
+
+    kind: str
+    type: str
+    name: str
+    config: dict[str, Any]
+    key: str
+
+
+@dataclass
+class PipelineSpec:
+    """A validated pipeline file (plugins not yet built)."""
+
+    path: Path | None
+    robot: str
+    source: StageSpec
+    retargeters: list[StageSpec]
+    sinks: list[StageSpec]
+    raw: dict[str, Any] = field(default_factory=dict)
+
+
+def _check_name(kind: str, name: Any, path: str | None, key: str) -> None:
+    """A one-line error at ``key`` unless exactly one plugin provides ``name``."""
+    try:
+        registry.lookup(kind, name)
+    except PluginConflictError as e:
+        raise ConfigError(str(e), path, key) from None
+    except (UnknownNameError, TypeError):
+        available = sorted(registry.all_registered(kind))
+        hint = "; pip install retargetkit-robot-<name>" if kind == "robot" else ""
+        raise ConfigError(f"unknown {kind} {name!r} (installed: {', '.join(available) or 'none'}{hint})", path, key) from None
+
+
+def _stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
+    if isinstance(item, str):
+        item = {"type": item}
+    c = Checker(item, path, key)
+    c.mapping()
+    available = sorted(registry.all_registered(kind))
+    if "type" not in item:
+        raise ConfigError(f"missing 'type' (installed {kind}s: {', '.join(available) or 'none'})", path, f"{key}.type")
+    t = item["type"]
+    _check_name(kind, t, path, f"{key}.type")
+    name = item.get("name", t)
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ConfigError("name must be a plain folder-safe string", path, f"{key}.name")
+    config = {k: v for k, v in item.items() if k != "name"}
+    return StageSpec(kind, t, name, config, key)
+
+
+def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> PipelineSpec:
+    """Validate the structure of a pipeline mapping and its plugin types."""
+    p = str(path) if path is not None else None
+    c = Checker(data, p, "")
+    if data is None:
+        raise ConfigError("pipeline file is empty", p)
+    c.mapping()
+    c.only(TOP_KEYS)
+    robot = c.get("robot", types=str)
+    if is_bundle_path(robot):  # a bundle folder or robot.yaml, tried before it is packaged
+        found = BuildContext(robot=None, config_path=Path(p) if p else None).resolve(robot)
+        if find_bundle_yaml(found) is None:
+            raise ConfigError(f"no robot bundle at {robot} (expected a folder with robot.yaml, or the robot.yaml)", p, "robot")
+        robot = str(found)
+    else:
+        _check_name("robot", robot, p, "robot")
+    source = _stage("source", c.get("source"), "source", p)
+    rts = c.get("retargeters", types=list)
+    if not rts:
+        raise ConfigError(f"needs at least one retargeter (installed: {', '.join(sorted(registry.all_registered('retargeter')))})",
+                          p, "retargeters")
+    retargeters = [_stage("retargeter", r, f"retargeters[{i}]", p) for i, r in enumerate(rts)]
+    seen: dict[str, int] = {}
+    for r in retargeters:
+        if r.name in seen:
+            raise ConfigError(f"two retargeters named {r.name!r}; give one a 'name:'", p, f"{r.key}.name")
+        seen[r.name] = 1
+    sinks = [_stage("sink", s, f"sinks[{i}]", p) for i, s in enumerate(c.get("sinks", [], types=list))]
+    return PipelineSpec(Path(p) if p else None, robot, source, retargeters, sinks, dict(data))
+
+
+def load_pipeline(path: str | os.PathLike, overrides: Sequence[str] = ()) -> PipelineSpec:
+    """Read, override and validate a pipeline file."""
+    data = load_yaml(path)
+    data = apply_overrides(data, overrides)
+    return parse_pipeline(data, path)
+
+
+@dataclass
+class BuiltPipeline:
+    """A pipeline with every stage constructed."""
+
+    spec: PipelineSpec
+    robot: RobotBundle
+    source: MotionSource
+    retargeters: dict[str, Retargeter]
+    sinks: list[RobotSink]
+    context: BuildContext
+
+
+def _build(kind: str, stage: StageSpec, context: BuildContext) -> Any:
+    context.key = stage.key
+    return registry.build(kind, stage.type, stage.config, context)
+
+
+def build_pipeline(spec: PipelineSpec, mode: str = "offline",
+                   wait: Callable[[MotionSource], Skeleton] | None = None) -> BuiltPipeline:
+    """Construct source, retargeters and sinks (validating each plugin's config).
+
+    The retargeters are built for the source's skeleton, so a live source is
+    waited for first: through ``wait`` (teleop's status lines) when given.
+    """
+    robot = get_robot(spec.robot)
+    ctx = BuildContext(robot=robot, config_path=spec.path, mode=mode)
+    source = _build("source", spec.source, ctx)
+    retargeters = {}
+    try:
+        ctx.human = wait(source) if wait is not None else source.skeleton
+        for r in spec.retargeters:
+            retargeters[r.name] = _build("retargeter", r, ctx)
+        sinks = [_build("sink", s, ctx) for s in spec.sinks]
+    except BaseException:  # Ctrl-C while waiting for the device included
+        source.close()
+        raise
+    return BuiltPipeline(spec, robot, source, retargeters, sinks, ctx)
+
+
+__all__ = ["BuiltPipeline", "PipelineSpec", "StageSpec", "build_pipeline", "load_pipeline", "parse_pipeline"]

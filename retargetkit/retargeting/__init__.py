@@ -1,0 +1,1 @@
+"""Retargeting machinery every retargeter shares: scaled-human targets, IK, velocity limits."""

@@ -1,0 +1,318 @@
+"""``retargetkit robot init``: a pip-installable robot bundle drafted from an MJCF or URDF.
+
+The folder it writes::
+
+    OUT/pyproject.toml                      distribution retargetkit-robot-NAME, entry point
+    OUT/README.md                           what was guessed and what to confirm
+    OUT/retargetkit_robot_NAME/__init__.py  registers the bundle (pluggy hook)
+    OUT/retargetkit_robot_NAME/robot.yaml   frames, limits, the intermediate skeleton
+    OUT/retargetkit_robot_NAME/NAME.xml     the upper-body MJCF (fixed base, legs frozen)
+    OUT/retargetkit_robot_NAME/meshes/      the mesh files that exist (for the viewer)
+    OUT/retargetkit_robot_NAME/LICENSE.*    the description's licence files, kept
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from retargetkit.errors import ConfigError
+from retargetkit.robots.generator.model import add_position_actuators, add_primitive_geometry, has_position_servos, exclude_touching_pairs, freeze_joints, load_model, robot_bodies_with_collision
+from retargetkit.robots.generator.skeleton import GeneratedSkeleton, intermediate_skeleton, neutral, round_in_range, solve_tpose, vertical_extent
+from retargetkit.robots.generator.tree import BodyPlan, ModelTreeError, plan_upper_body
+
+NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
+DEFAULT_VELOCITY = 3.0      # rad/s where the model gives none
+DEFAULT_ACCELERATION = 15.0  # rad/s^2
+
+
+class RobotInitError(ConfigError):
+    """The model cannot be made into a bundle (the message says why)."""
+
+
+@dataclass
+class DraftedBundle:
+    """What :func:`draft_bundle` made; ``write`` puts it on disk."""
+
+    name: str
+    source: Path
+    spec: object
+    robot_yaml: dict
+    plan_text: list[str]
+    notes: list[str] = field(default_factory=list)
+    mesh_files: dict[str, Path] = field(default_factory=dict)
+    licence_files: list[Path] = field(default_factory=list)
+
+
+def _one_line(e: BaseException) -> str:
+    """MuJoCo's multi-line parse and compile messages, on one line."""
+    return " ".join(str(e).split())[:400]
+
+
+def _compile(spec, source: Path):
+    try:
+        return spec.compile()
+    except Exception as e:  # mujoco raises ValueError with a multi-line message
+        raise RobotInitError(f"MuJoCo cannot compile the model: {_one_line(e)}", str(source)) from None
+
+
+def _licence(source: Path) -> tuple[str, list[Path]]:
+    files = sorted(p for p in source.parent.iterdir() if p.is_file() and p.name.upper().startswith(("LICENSE", "LICENCE", "COPYING", "NOTICE")))
+    text = " ".join(p.read_text(errors="replace")[:400] for p in files)
+    spdx = None
+    for pat, ident in (("BSD 3-Clause", "BSD-3-Clause"), ("BSD-3-Clause", "BSD-3-Clause"), ("Apache License", "Apache-2.0"),
+                       ("MIT License", "MIT"), ("BSD 2-Clause", "BSD-2-Clause")):
+        if pat.lower() in text.lower():
+            spdx = ident
+            break
+    if spdx:
+        return f"{spdx}, from {source.name}'s licence ({', '.join(p.name for p in files)}, kept in this package)", files
+    if files:
+        return f"see {', '.join(p.name for p in files)} (kept in this package)", files
+    return f"unknown: no licence file next to {source.name}; confirm before you share this bundle", files
+
+
+def draft_bundle(model_path: str | Path, name: str) -> DraftedBundle:
+    """Read the model, find the upper body, the T-pose and the skeleton; build the bundle's model."""
+    source = Path(model_path).resolve()
+    if not NAME_RE.match(name):
+        raise RobotInitError(f"robot name {name!r}: expected lower case letters, digits and _ (a Python identifier)", key="--name")
+    if not source.is_file():
+        raise RobotInitError(f"model file {source} not found")
+    if source.suffix.lower() not in (".xml", ".mjcf", ".urdf"):
+        raise RobotInitError(f"expected an MJCF (.xml) or URDF (.urdf) file, got {source.name}")
+    try:
+        loaded = load_model(source)
+    except Exception as e:
+        raise RobotInitError(f"cannot read the model: {_one_line(e)}", str(source)) from None
+    spec = loaded.spec
+    notes = list(loaded.notes)
+    model = _compile(spec, source)
+    try:
+        plan = plan_upper_body(model)
+    except ModelTreeError as e:
+        raise RobotInitError(str(e), str(source)) from None
+    frozen = [model.joint(j).name for j in plan.frozen]
+    if frozen:
+        freeze_joints(spec, frozen, model)
+        notes.append(f"{len(frozen)} joints outside the upper body's hinges frozen at 0 (legs stand straight): {', '.join(frozen)}")
+        model = _compile(spec, source)
+        plan = plan_upper_body(model)
+    for side, arm in plan.arms.items():
+        if not 4 <= len(arm.joints) <= 7:
+            notes.append(f"the {side} arm has {len(arm.joints)} hinges (4-7 tested)")
+    tpose = solve_tpose(model, plan)
+    skel = intermediate_skeleton(model, plan, tpose)
+    notes += skel.notes
+
+    # collision geometry
+    structure = {plan.base_body, plan.chest_body} | {int(model.jnt_bodyid[j]) for j in plan.upper_joints()}
+    bodies_without = sorted(structure - robot_bodies_with_collision(model))  # the bodies the hinges move
+    if bodies_without:
+        points = _rest_points(model, skel, plan)
+        n = add_primitive_geometry(spec, model, plan, points)
+        notes.append(f"{len(bodies_without)} of the {len(structure)} moving bodies had no collision geometry: "
+                     f"built {n} primitive capsules between the joint origins")
+        model = _compile(spec, source)
+    if not has_position_servos(model):
+        had = model.nu
+        n = add_position_actuators(spec, model)
+        notes.append(f"the model has no position servos ({had} other actuators): {n} position servos (kp 100, kv 10, "
+                     "armature 0.1) for the physics mode instead (confirm the gains)")
+        model = _compile(spec, source)
+    home_q = {j: neutral(model, j) for j in plan.upper_joints()}
+    poses = []
+    for q in (home_q, tpose):
+        qpos = model.qpos0.copy()
+        for j, v in q.items():
+            qpos[model.jnt_qposadr[j]] = v
+        poses.append(qpos)
+    excluded = exclude_touching_pairs(spec, model, poses)
+    if excluded:
+        notes.append(f"{len(excluded)} body pairs touching at home or the T-pose excluded from contacts")
+        model = _compile(spec, source)
+    bottom, top = vertical_extent(model, {})
+    height = top - min(bottom, 0.0)  # above the floor (z = 0), or above the lowest point where that is lower
+
+    jname = lambda j: model.joint(j).name
+    joints = [jname(j) for j in range(model.njnt)]
+    vel = {"default": DEFAULT_VELOCITY}
+    from_model = {n: v for n, v in loaded.velocity_limits.items() if n in joints}
+    vel.update({n: round(v, 4) for n, v in from_model.items()})
+    if len(from_model) < len(joints):
+        notes.append(f"velocity limits: {len(from_model)} of {len(joints)} from the model, the others {DEFAULT_VELOCITY} rad/s (confirm)")
+    licence, licence_files = _licence(source)
+    ee = {"head": "head", "left_hand": "left_hand", "right_hand": "right_hand"}
+    home = {jname(j): round_in_range(model, j, v) for j, v in home_q.items() if v != 0}
+    data = {
+        "name": name,
+        "model": f"{name}.xml",
+        "license": licence,
+        "description": (f"{name}: upper body drafted by `retargetkit robot init` from {source.name}: "
+                        f"{len(plan.waist.joints)} waist, {len(plan.head.joints)} head and 2 x {len(plan.arms['left'].joints)} "
+                        f"arm hinges ({model.njnt} in all) on a fixed base. Faces +x, left = +y, z up."),
+        "height": round(height, 4),
+        "base_body": model.body(plan.base_body).name,
+        "velocity_limits": vel,
+        "acceleration_limits": {"default": DEFAULT_ACCELERATION},
+        "home": home,
+        "frames": skel.frames,
+        "end_effectors": ee,
+        "intermediate_skeleton": skel.block,
+    }
+    text = _plan_lines(model, plan, tpose, skel, height)
+    return DraftedBundle(name, source, spec, data, text, notes, loaded.mesh_files, licence_files)
+
+
+def _rest_points(model, skel: GeneratedSkeleton, plan: BodyPlan) -> dict[str, np.ndarray]:
+    """World points at q = 0 the primitive geometry is built around."""
+    import mujoco
+
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+
+    def frame(name: str) -> np.ndarray:
+        f = skel.frames[name]
+        b = model.body(f["body"]).id
+        return d.xpos[b] + d.xmat[b].reshape(3, 3) @ np.asarray(f.get("pos", [0.0, 0.0, 0.0]))
+
+    return {
+        "left_shoulder": d.xanchor[plan.arms["left"].joints[0]].copy(),
+        "right_shoulder": d.xanchor[plan.arms["right"].joints[0]].copy(),
+        "chest": frame("torso"), "head": frame("head"),
+        "left_hand": frame("left_hand"), "right_hand": frame("right_hand"),
+    }
+
+
+def _plan_lines(model, plan: BodyPlan, tpose: dict[int, float], skel: GeneratedSkeleton, height: float) -> list[str]:
+    jn = lambda js: ", ".join(model.joint(j).name for j in js) or "(none)"
+    lines = [
+        f"base body    {model.body(plan.base_body).name} (fixed)",
+        f"waist        {jn(plan.waist.joints)}",
+        f"chest body   {model.body(plan.chest_body).name}",
+        f"head         {jn(plan.head.joints)}",
+        f"left arm     {jn(plan.arms['left'].joints)}",
+        f"right arm    {jn(plan.arms['right'].joints)}",
+        "T-pose       " + (", ".join(f"{model.joint(j).name} {v:+.4f}" for j, v in tpose.items() if v) or "q = 0"),
+        "roles        " + ", ".join(f"{k}={v}" for k, v in skel.block["roles"].items()),
+        "frames       " + ", ".join(f"{k}={v['body']}" for k, v in skel.frames.items()),
+        f"height       {height:.3f} m (top of the geometry at q = 0 above z = 0, or above its lowest point)",
+    ]
+    return lines
+
+
+def _dump_robot_yaml(data: dict, header: list[str]) -> str:
+    """robot.yaml: block style, one flow line per skeleton joint."""
+    flow = lambda x: yaml.safe_dump(x, default_flow_style=True, width=10_000, sort_keys=False).strip()
+    out = [f"# {h}" if h else "#" for h in header]
+    for key, value in data.items():
+        if key == "intermediate_skeleton":
+            out.append("intermediate_skeleton:")
+            for k, v in value.items():
+                if k == "joints":
+                    out.append("  joints:")
+                    out += [f"    - {flow(j)}" for j in v]
+                elif k == "axes_from_robot":
+                    out.append(f"  axes_from_robot: {flow(v)}   # BVH = M @ robot: Y up, facing +Z, robot's left = +X")
+                else:
+                    out.append("  " + yaml.safe_dump({k: v}, sort_keys=False, width=10_000).strip().replace("\n", "\n  "))
+        elif key == "frames":
+            out.append("frames:                     # body + offset in the body frame (m)")
+            out += [f"  {k}: {flow(v)}" for k, v in value.items()]
+        else:
+            out.append(yaml.safe_dump({key: value}, sort_keys=False, width=100).strip())
+    return "\n".join(out) + "\n"
+
+
+PYPROJECT = """[build-system]
+requires = ["setuptools>=77", "wheel"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "retargetkit-robot-{dist}"
+version = "0.1.0"
+description = "{name} robot bundle for retargetkit (drafted by retargetkit robot init from {source})."
+requires-python = ">=3.10"
+dependencies = ["retargetkit>=0.1"]
+
+[project.entry-points.retargetkit]
+{name} = "{pkg}"
+
+[tool.setuptools.packages.find]
+include = ["{pkg}*"]
+
+[tool.setuptools.package-data]
+{pkg} = ["*.yaml", "*.xml", "*.json", "*.safetensors", "LICENSE*", "meshes/*", "models/*"]
+"""
+
+INIT = '''"""{name} robot bundle for retargetkit (drafted by ``retargetkit robot init`` from {source})."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from retargetkit.hookspecs import hookimpl
+
+BUNDLE_DIR = Path(__file__).parent
+
+
+@hookimpl
+def retargetkit_register_robots(register):
+    register("{name}", BUNDLE_DIR / "robot.yaml", description={description!r})
+'''
+
+
+def write_bundle(draft: DraftedBundle, out: str | Path, force: bool = False) -> Path:
+    """Write the package folder; refuses to overwrite a non-empty folder unless ``force``."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise RobotInitError(f"{out} is a file, expected a folder to write the package into", key="--out")
+    if out.exists() and any(out.iterdir()) and not force:
+        raise RobotInitError(f"output folder {out} is not empty (use --force to overwrite)", key="--out")
+    try:
+        return _write(draft, out)
+    except OSError as e:
+        raise RobotInitError(f"cannot write the package: {e.strerror or e} ({e.filename or out})", key="--out") from None
+
+
+def _write(draft: DraftedBundle, out: Path) -> Path:
+    pkg_name = f"retargetkit_robot_{draft.name}"
+    pkg = out / pkg_name
+    pkg.mkdir(parents=True, exist_ok=True)
+    spec = draft.spec
+    if draft.mesh_files:
+        (pkg / "meshes").mkdir(exist_ok=True)
+        spec.meshdir = "meshes"
+        for m in spec.meshes:
+            src = draft.mesh_files[m.name]
+            shutil.copy2(src, pkg / "meshes" / src.name)
+            m.file = src.name
+    (pkg / f"{draft.name}.xml").write_text(spec.to_xml())
+    for f in draft.licence_files:
+        shutil.copy2(f, pkg / (f.name if f.name.upper().startswith("LICENSE") else f"LICENSE.{f.name}"))
+    header = [f"{draft.name} robot bundle for retargetkit. Schema: retargetkit/robot.py.",
+              f"Drafted by `retargetkit robot init {draft.source.name} --name {draft.name}`: what it guessed is",
+              "listed in ../README.md; check it with `retargetkit robot check` after any edit.", ""]
+    (pkg / "robot.yaml").write_text(_dump_robot_yaml(draft.robot_yaml, header))
+    desc = draft.robot_yaml["description"].split(":")[0]
+    (pkg / "__init__.py").write_text(INIT.format(name=draft.name, source=draft.source.name, description=desc))
+    (out / "pyproject.toml").write_text(PYPROJECT.format(dist=draft.name.replace("_", "-"), name=draft.name, pkg=pkg_name,
+                                                         source=draft.source.name))
+    (out / "README.md").write_text(readme(draft))
+    return out
+
+
+def readme(draft: DraftedBundle) -> str:
+    lines = [f"# retargetkit-robot-{draft.name.replace('_', '-')}", "",
+             f"Drafted by `retargetkit robot init` from `{draft.source.name}`.", "",
+             "## What was guessed", "", "```", *draft.plan_text, "```", "",
+             "## Confirm", "", *[f"- {n}" for n in draft.notes],
+             "- the frames' offsets (the hand frame is one segment beyond the last arm joint, not the palm centre)",
+             "- the velocity and acceleration limits", "",
+             "## Use", "", "```", f"retargetkit robot check {'.'}", "pip install .", f"retargetkit robots   # lists {draft.name}", "```", ""]
+    return "\n".join(lines)

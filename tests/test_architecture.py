@@ -1,0 +1,123 @@
+"""The house rules, checked on the source: no import loops in the core, no plugin importing another
+plugin, no core module naming a plugin's module."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ROOT / "retargetkit"
+PLUGINS = ROOT / "plugins"
+
+
+def _module_name(path: Path, base: Path) -> str:
+    parts = list(path.relative_to(base).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _imports(path: Path, module: str) -> set[str]:
+    """Every module ``path`` imports, at any depth in the file (function-local imports count too; those
+    under ``if TYPE_CHECKING:`` do not run)."""
+    is_pkg = path.name == "__init__.py"
+    out: set[str] = set()
+    tree = ast.parse(path.read_text(), str(path))
+    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                   and isinstance(block.test, ast.Name) and block.test.id == "TYPE_CHECKING"
+                   for stmt in block.body for n in ast.walk(stmt)}
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = module.split(".") if is_pkg else module.split(".")[:-1]
+                base = base[: len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            out.add(target)
+            out.update(f"{target}.{a.name}" for a in node.names)  # `from pkg import submodule`
+    return out
+
+
+def _core_graph() -> dict[str, set[str]]:
+    files = {_module_name(p, ROOT): p for p in CORE.rglob("*.py")}
+    graph = {}
+    for name, path in files.items():
+        deps = {d for d in _imports(path, name) if d in files and d != name}
+        graph[name] = {d for d in deps if not name.startswith(d + ".")}  # a package's own __init__ is not a loop
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_core_has_no_import_loops():
+    graph = _core_graph()
+    assert len(graph) > 40  # the walk saw the core
+    assert _cycles(graph) == []
+
+
+def test_the_loop_checker_finds_a_loop():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def _plugin_packages() -> list[str]:
+    return sorted(p.name for p in PLUGINS.iterdir() if (p / "__init__.py").exists())
+
+
+def test_no_plugin_imports_another_plugin():
+    names = _plugin_packages()
+    assert len(names) >= 10
+    offences = []
+    for name in names:
+        for path in (PLUGINS / name).rglob("*.py"):
+            mod = _module_name(path, PLUGINS)
+            for dep in _imports(path, mod):
+                top = dep.split(".")[0]
+                if top in names and top != name:
+                    offences.append(f"{path.relative_to(ROOT)} imports {dep}")
+    assert offences == []
+
+
+def test_core_never_imports_a_plugin():
+    names = set(_plugin_packages())
+    offences = [f"{p.relative_to(ROOT)} imports {d}" for p in CORE.rglob("*.py")
+                for d in _imports(p, _module_name(p, ROOT)) if d.split(".")[0] in names]
+    assert offences == []
