@@ -69,39 +69,39 @@ def robot_subset(robot_data: Path, fraction: float, out: Path) -> tuple[Path, in
     return dest, n
 
 
-def run_cell(base_cfg: dict, hf: float, rf: float, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+def run_cell(base_cfg, hf: float, rf: float, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """Train one cell for the budget and validate it once."""
     import copy
 
-    from retargetkit_gan.data import load_split
+    from retargetkit_gan.data import DEFAULT_SPLIT, load_split
     from retargetkit_gan.robot_data import resolve_config_path
-    from retargetkit_gan.train import DEFAULT_SPLIT, Trainer
+    from retargetkit_gan.training.trainer import Trainer
 
     cfg = copy.deepcopy(base_cfg)
-    cfg_dir = Path(cfg["_config_path"]).parent
-    hc = cfg["human"]
-    split = load_split(resolve_config_path(hc["split"], cfg_dir) if hc["split"] else DEFAULT_SPLIT)
+    cfg_dir = cfg.base
+    hc = cfg.human
+    split = load_split(resolve_config_path(hc.split, cfg_dir) if hc.split else DEFAULT_SPLIT)
     n_train = len(split["human_train"])
-    hc["max_clips"] = None if hf >= 1.0 else max(1, round(hf * n_train))
-    rdata, n_robot = robot_subset(resolve_config_path(cfg["robot_data"], cfg_dir), rf, out)
-    cfg["robot_data"] = str(rdata.resolve())
-    cfg["name"] = f"ablation_h{hf:g}_r{rf:g}"
-    cfg["run_dir"] = str(out / f"h{hf:g}_r{rf:g}")
-    cfg["train"].update(steps=args.steps, max_minutes=args.max_minutes)
+    hc.max_clips = None if hf >= 1.0 else max(1, round(hf * n_train))
+    rdata, n_robot = robot_subset(resolve_config_path(cfg.robot_data, cfg_dir), rf, out)
+    cfg.robot_data = str(rdata.resolve())
+    cfg.name = f"ablation_h{hf:g}_r{rf:g}"
+    cfg.run_dir = str(out / f"h{hf:g}_r{rf:g}")
+    cfg.train.steps, cfg.train.max_minutes = args.steps, args.max_minutes
     if args.batch:
-        cfg["train"]["batch"] = args.batch
-    cfg["validate"]["every"] = 10 ** 9  # validated once, below, after the budget
-    cfg["checkpoint"]["every"] = 10 ** 9
+        cfg.train.batch = args.batch
+    cfg.validate.every = 10 ** 9  # validated once, below, after the budget
+    cfg.checkpoint.every = 10 ** 9
     t0 = time.time()
     tr = Trainer(cfg, progress=False)
     t_data = time.time() - t0
     tr.run()
     v = tr.validate()
-    return {"human_fraction": hf, "robot_fraction": rf, "human_clips": hc["max_clips"] or n_train,
+    return {"human_fraction": hf, "robot_fraction": rf, "human_clips": hc.max_clips or n_train,
             "robot_clips": n_robot, "human_windows": len(tr.human_train), "robot_windows": len(tr.robot_train),
             "steps": tr.step, "cycle_mm": v["cycle_mm"], "cycle_raw_mm": v["cycle_raw_mm"], "ae_mm": v["ae_mm"],
             "limb_cm": v["limb_cm"], "beyond": v["beyond"], "data_s": t_data, "wall_s": time.time() - t0,
-            "run_dir": cfg["run_dir"]}
+            "run_dir": cfg.run_dir}
 
 
 def table(cells: list[dict[str, Any]], fractions: list[float]) -> str:
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the cells as JSON")
     a = p.parse_args(argv)
     from retargetkit.errors import RetargetkitError
-    from retargetkit_gan.train import load_config
+    from retargetkit_gan.training.config import load_config
 
     fractions = [float(x) for x in a.fractions.split(",") if x.strip()]
     if not fractions or not all(0 < f <= 1 for f in fractions) or a.steps < 1:
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         from retargetkit_gan.robot_data import resolve_config_path
 
         cfg = load_config(a.config)
-        hdir = resolve_config_path(cfg["human"]["dir"], Path(a.config).parent)
+        hdir = resolve_config_path(cfg.human.dirs[0], Path(a.config).parent)
         if not hdir.is_dir():
             print(f"skipped: human clips {hdir} not found (../shared is absent)", file=sys.stderr)
             return 0

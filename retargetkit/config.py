@@ -71,6 +71,10 @@ class Checker:
     def error(self, message: str, key: str | None = None) -> ConfigError:
         return self.error_cls(message, self.path, key if key is not None else (self.key or None))
 
+    def key_of(self, key: str | int) -> str:
+        """The full key path of ``key`` below this mapping (for :meth:`error`)."""
+        return join_key(self.key, key)
+
     def child(self, key: str | int, data: Any) -> "Checker":
         return Checker(data, self.path, join_key(self.key, key), self.error_cls)
 
@@ -208,57 +212,43 @@ class Config:
     :meth:`parse` is the one place where a mapping is checked: unknown keys are refused, and
     each field is read by its annotation with the bounds and choices in its ``metadata``:
 
-    - ``str``, ``bool``, ``int``, ``float``, each optionally ``| None``; ``minimum``,
-      ``maximum`` and ``choices`` bound them;
-    - ``list[T]`` / ``tuple[T, ...]`` of those (``length`` fixes the length);
+    - ``str``, ``bool``, ``int``, ``float``, ``Path``, each optionally ``| None``; ``minimum``,
+      ``maximum`` and ``choices`` bound them (``choices`` may be a callable returning them,
+      for choices known only when the config is read);
+    - a union of those (``str | bool``): the value must be one of the types;
+    - ``list[T]`` / ``tuple[T, ...]`` (``length`` fixes the length);
     - ``dict[str, T]`` (``keys`` lists the allowed keys; with ``merge`` the given entries
       update the default mapping instead of replacing it);
-    - another :class:`Config` subclass: a nested mapping, read the same way;
+    - another :class:`Config` subclass, alone or as ``T`` of a list or dict: a nested
+      mapping, read the same way;
     - anything else is taken as it is.
 
-    A field without a default is required. Errors carry the file and the key path
-    (``file.yaml: train.lr: expected a number in [0.0, None], got 'x'``). Checks that span
-    fields go in :meth:`check`. The YAML key of a field is its name, or ``metadata["key"]``.
+    A field without a default is required; a field with ``init=False`` is not a key (it is
+    derived, in :meth:`check`). The YAML key of a field is its name, or ``metadata["key"]``.
+    Checks that span fields go in :meth:`check`. Errors carry the file and the key path
+    (``file.yaml: train.lr: expected a number in [0.0, None], got 'x'``).
     """
 
     #: keys accepted besides the fields (a plugin stage's ``type`` and ``name``)
     COMMON_KEYS: tuple[str, ...] = ()
 
-    #: the YAML keys where they are not the fields (a class that overrides :meth:`from_checker`)
-    YAML_KEYS: tuple[str, ...] | None = None
-
     @classmethod
     def keys(cls) -> tuple[str, ...]:
+        """The YAML keys of the fields, in field order."""
         import dataclasses
 
-        if cls.YAML_KEYS is not None:
-            return tuple(cls.YAML_KEYS)
-        return tuple(f.metadata.get("key", f.name) for f in dataclasses.fields(cls)) if dataclasses.is_dataclass(cls) else ()
+        if not dataclasses.is_dataclass(cls):
+            return ()
+        return tuple(f.metadata.get("key", f.name) for f in dataclasses.fields(cls) if f.init)
 
     @classmethod
     def parse(cls, c: "Checker", context: Any = None) -> "Config":
         """The validated config from ``c`` (a :class:`Checker` on the mapping)."""
-        c.mapping()
-        c.only(cls.COMMON_KEYS + cls.keys())
-        return cls.from_checker(c, context)
-
-    @classmethod
-    def from_data(cls, data: Any, path: str | os.PathLike | None = None, key: str = "",
-                  context: Any = None, error_cls: type[ConfigError] = ConfigError) -> "Config":
-        """The validated config from plain data (``None`` is an empty mapping); errors name ``path``
-        and key paths below ``key``."""
-        return cls.parse(Checker({} if data is None else data, str(path) if path else None, key, error_cls), context)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike, overrides: Sequence[str] = (), context: Any = None) -> "Config":
-        """Read a YAML file, apply ``--set`` overrides and validate it."""
-        return cls.from_data(apply_overrides(load_yaml(path), overrides), path, context=context)
-
-    @classmethod
-    def from_checker(cls, c: "Checker", context: Any = None) -> "Config":
         import dataclasses
         import typing
 
+        c.mapping()
+        c.only(cls.COMMON_KEYS + cls.keys())
         hints = typing.get_type_hints(cls)
         values: dict[str, Any] = {}
         for f in dataclasses.fields(cls):
@@ -272,13 +262,32 @@ class Config:
         out.check(c, context)
         return out
 
+    @classmethod
+    def from_data(cls, data: Any, path: str | os.PathLike | None = None, key: str = "",
+                  context: Any = None, error_cls: type[ConfigError] = ConfigError) -> "Config":
+        """The validated config from plain data (``None`` is an empty mapping); errors name ``path``
+        and key paths below ``key``."""
+        return cls.parse(Checker({} if data is None else data, str(path) if path else None, key, error_cls), context)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, overrides: Sequence[str] = (), context: Any = None) -> "Config":
+        """Read a YAML file, apply ``--set`` overrides and validate it."""
+        return cls.from_data(apply_overrides(load_yaml(path), overrides), path, context=context)
+
     def check(self, c: "Checker", context: Any = None) -> None:
-        """Cross-field checks (raise ``c.error(message, key)``); nothing by default."""
+        """Cross-field checks and derived fields; raise ``c.error(message, c.key_of(field))``.
+        Nothing by default."""
 
     def to_dict(self) -> dict[str, Any]:
         import dataclasses
 
         return dataclasses.asdict(self)
+
+
+def bounds(minimum: float | None = None, maximum: float | None = None, **more: Any) -> dict[str, Any]:
+    """A field's ``metadata`` with its bounds: ``field(default=0.5, metadata=bounds(0.0, 1.0))``;
+    ``more`` adds the other metadata (``keys``, ``merge``, ``length``, ...)."""
+    return {"minimum": minimum, "maximum": maximum, **more}
 
 
 class PluginConfig(Config):
@@ -291,21 +300,43 @@ class PluginConfig(Config):
     COMMON_KEYS = ("type", "name")
 
 
+_SCALARS = (str, bool, int, float, Path)
+_NOUNS = {float: "numbers", int: "integers", str: "strings"}
+
+
 def _split_optional(hint: Any) -> tuple[Any, bool]:
+    """``(T, True)`` for ``T | None``; a union of several scalar types stays a union."""
     import types
     import typing
 
     args = typing.get_args(hint)
     if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
         rest = [a for a in args if a is not type(None)]
-        return (rest[0] if len(rest) == 1 else Any), True
+        return (rest[0] if len(rest) == 1 else typing.Union[tuple(rest)]), True
     return hint, False
 
 
-def _scalar(c: "Checker", key: str, base: Any, default: Any, meta: Mapping[str, Any]) -> Any:
-    """One scalar field of the mapping ``c`` by its type."""
+def _union_types(hint: Any) -> tuple[type, ...] | None:
+    """The runtime types of a union of scalars and containers (``str | list[str]``), else None."""
+    import types
+    import typing
+
+    if typing.get_origin(hint) not in (typing.Union, types.UnionType):
+        return None
+    out = tuple(typing.get_origin(a) or a for a in typing.get_args(hint))
+    return out if all(t in _SCALARS or t in (list, dict) for t in out) else None
+
+
+def _scalar(c: "Checker", key: str | int, base: Any, default: Any, meta: Mapping[str, Any], context: Any = None) -> Any:
+    """One value of the mapping ``c`` by its type (a nested :class:`Config` included)."""
+    if isinstance(base, type) and issubclass(base, Config):
+        return base.parse(c.sub(key), context)
     if "choices" in meta:
-        return c.choice(key, tuple(meta["choices"]), default)
+        choices = meta["choices"]() if callable(meta["choices"]) else meta["choices"]
+        return c.choice(key, tuple(choices), default)
+    union = _union_types(base)
+    if union is not None:
+        return c.get(key, default, types=union)
     if base is bool:
         return c.get(key, default, types=bool)
     if base is int:
@@ -319,7 +350,6 @@ def _scalar(c: "Checker", key: str, base: Any, default: Any, meta: Mapping[str, 
 
 
 def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[str, Any], context: Any = None) -> Any:
-    import dataclasses
     import typing
 
     base, optional = _split_optional(hint)
@@ -329,17 +359,15 @@ def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[s
     if key not in m and default is not ...:
         return default
     origin = typing.get_origin(base)
-    if isinstance(base, type) and issubclass(base, Config):
-        return base.parse(c.sub(key), context)
     if origin in (list, tuple):
         item = typing.get_args(base)[0] if typing.get_args(base) else Any
         v = c.get(key, default)
         n = meta.get("length")
         if not isinstance(v, (list, tuple)) or (n is not None and len(v) != n):
-            what = f"a list of {n}" if n is not None else "a list"
-            raise c.error(f"expected {what}, got {v!r}", join_key(c.key, key))
+            what = f"a list of {n} {_NOUNS.get(item, 'items')}" if n is not None else "a list"
+            raise c.error(f"expected {what}, got {v!r}", c.key_of(key))
         lc = c.child(key, {i: x for i, x in enumerate(v)})
-        out = [_scalar(lc, i, item, ..., meta) for i in range(len(v))]
+        out = [_scalar(lc, i, item, ..., meta, context) for i in range(len(v))]
         return tuple(out) if origin is tuple else out
     if origin is dict:
         item = typing.get_args(base)[1] if len(typing.get_args(base)) == 2 else Any
@@ -349,6 +377,6 @@ def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[s
             sub.only(meta["keys"])
         out = dict(default) if meta.get("merge") and isinstance(default, Mapping) else {}
         for k in sub.mapping():
-            out[k] = _scalar(sub, k, item, ..., meta)
+            out[k] = _scalar(sub, k, item, ..., meta, context)
         return out
-    return _scalar(c, key, base, default, meta)
+    return _scalar(c, key, base, default, meta, context)

@@ -67,6 +67,20 @@ class MotionSource(ABC):
         self.close()
 
 
+class ClipSource(MotionSource):
+    """An offline source that holds its whole motion, read when it is built (a file, a recording)."""
+
+    def __init__(self, motion: Motion):
+        self._motion = motion
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return self._motion.skeleton
+
+    def read(self) -> Motion:
+        return self._motion
+
+
 class LiveSource(MotionSource):
     """A real-time source (a device, a network stream) as the teleoperation loop uses it.
 

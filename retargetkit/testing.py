@@ -473,11 +473,12 @@ def check_live_source(make_source: Callable[[], Any], feed: Callable[[Any, Motio
 def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, config: Mapping[str, Any] | None = None, *,
                clip: Motion | None = None, seconds: float = 2.0, strict: bool = True) -> ContractReport:
     """The RobotSink contract: built through its registered factory (or ``sink(config, context)``),
-    it takes ``open``, an offline ``write_result`` (the IK's result on ``clip``), live ``send``
-    commands and ``close``; ``outputs()`` lists paths that exist; ``close(error)`` after a failure
-    leaves no finished-looking result behind and raises nothing."""
+    it takes ``open``, an offline result as the runner hands it over (``metrics`` returns a mapping
+    of new keys, merged, then ``write_result``), live ``send`` commands and ``close``; ``outputs()``
+    lists paths that exist; ``close(error)`` after a failure leaves no finished-looking result
+    behind and raises nothing."""
     from retargetkit.evaluation.metrics import evaluate
-    from retargetkit.sink import RetargetResult, RobotSink
+    from retargetkit.sink import RetargetResult, RobotSink, sink_metrics
     from retargetkit.trajectory import JointCommand
 
     bundle, report, motion, build = _subject("sink", sink, robot, config, clip, seconds)
@@ -499,12 +500,16 @@ def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, 
         s = make()
         traj = trajectory()
         s.open(bundle, ["contract"])
-        s.write_result(RetargetResult("contract", traj, motion, bundle, evaluate(bundle, traj, None)))
+        result = RetargetResult("contract", traj, motion, bundle, evaluate(bundle, traj, None))
+        declared = sink_metrics([s], result)  # a mapping of keys the evaluation does not have
+        assert all(isinstance(k, str) for k in declared), f"metrics() keys must be strings: {list(declared)[:3]}"
+        result.metrics.update(declared)
+        s.write_result(result)
         s.close(None)
         outs = s.outputs()
         missing = [o for o in outs if "://" not in o and not Path(o).exists()]
         assert not missing, f"outputs() lists paths that do not exist: {missing[:3]}"
-        return f"outputs: {', '.join(outs) or '(none)'}"
+        return f"outputs: {', '.join(outs) or '(none)'}" + (f"; metrics: {', '.join(declared)}" if declared else "")
 
     def live() -> str:
         s = make()
@@ -520,7 +525,7 @@ def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, 
         s.close(RuntimeError("the run failed"))
         return ""
 
-    report.run("open / write_result / close, outputs() exist", offline)
+    report.run("open / metrics / write_result / close, outputs() exist", offline)
     report.run("open / send x 10 / close", live)
     report.run("close(error) after a failed run raises nothing", failed_run)
     return report.raise_for_failures() if strict else report

@@ -38,27 +38,82 @@ def shared_dir() -> Path:
     return shared_path()
 
 
-@pytest.fixture(scope="session")
-def mocopi_files() -> list[Path]:
-    d = shared_path("data", "human", "mocopi")
+def shared_bvh_files(folder: str, what: str) -> list[Path]:
+    """The BVH files of ``../shared/data/human/FOLDER``, sorted; skips the calling test when there are none."""
+    d = shared_path("data", "human", folder)
     files = sorted(d.glob("*.bvh"))
     if not files:
-        pytest.skip(f"../shared not found: no mocopi BVH files in {d}")
+        pytest.skip(f"../shared not found: no {what} BVH files in {d}")
     return files
+
+
+@pytest.fixture(scope="session")
+def mocopi_files() -> list[Path]:
+    return shared_bvh_files("mocopi", "mocopi")
 
 
 @pytest.fixture(scope="session")
 def bandai_files() -> list[Path]:
-    d = shared_path("data", "human", "bandai2")
-    files = sorted(d.glob("*.bvh"))
-    if not files:
-        pytest.skip(f"../shared not found: no Bandai BVH files in {d}")
-    return files
+    return shared_bvh_files("bandai2", "Bandai")
 
 
 @pytest.fixture(scope="session")
 def chair_bvh() -> Path:
     return shared_path("data", "human", "mocopi", "chair.bvh")
+
+
+def shared_clip(rel: str, seconds: float):
+    """The first ``seconds`` of ``../shared/data/human/REL`` (``bandai2/NAME.bvh``), with its profile;
+    skips the calling test when the file is absent."""
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
+
+    motion = read_bvh(shared_path("data", "human", *rel.split("/")))
+    motion = motion.with_skeleton(with_profile(motion.skeleton))
+    return motion.slice(0, int(round(seconds * motion.fps)))
+
+
+def load_robot(name: str = "torobo"):
+    """The robot bundle ``name``: an installed robot (``torobo``, ``g1``: shipped in robots/) or a bundle
+    folder / ``robot.yaml``. A bundle that does not load fails the test, so a broken loader cannot pass for
+    a missing package; the only skip is for a bundle under ``../shared`` that is absent there."""
+    from retargetkit.robots.bundle import get_robot, is_bundle_path
+
+    if is_bundle_path(name):
+        p, shared = Path(name).resolve(), SHARED.resolve()
+        if shared in p.parents and not p.exists():
+            shared_path(*p.relative_to(shared).parts)  # skips, naming the absent path
+    return get_robot(name)
+
+
+@pytest.fixture(scope="session")
+def robot(request):
+    """The shipped Torobo bundle (see :func:`load_robot`: never skipped). Another robot for one test:
+    ``@pytest.mark.parametrize("robot", ["g1"], indirect=True)``."""
+    return load_robot(getattr(request, "param", "torobo"))
+
+
+def bvh_text(root: tuple, frame_time: str, frames: list[str]) -> str:
+    """A BVH file's text, tab-indented. ``root`` and each joint below it is ``(name, offset, channels,
+    below)``: the offset and channel names as written (``"0 10 0"``, ``"Zrotation Xrotation Yrotation"``),
+    ``below`` a list of joints, or the offset of the joint's End Site."""
+    lines = ["HIERARCHY"]
+
+    def joint(j: tuple, depth: int) -> None:
+        name, offset, channels, below = j
+        pad = "\t" * depth
+        lines.extend([f"{pad}{'JOINT' if depth else 'ROOT'} {name}", pad + "{", f"{pad}\tOFFSET {offset}",
+                      f"{pad}\tCHANNELS {len(channels.split())} {channels}"])
+        if isinstance(below, str):
+            lines.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {below}", f"{pad}\t}}"])
+        else:
+            for child in below:
+                joint(child, depth + 1)
+        lines.append(pad + "}")
+
+    joint(root, 0)
+    lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {frame_time}", *frames]
+    return "\n".join(lines) + "\n"
 
 
 def sample_evenly(items: list, n: int) -> list:

@@ -121,3 +121,32 @@ def test_core_never_imports_a_plugin():
     offences = [f"{p.relative_to(ROOT)} imports {d}" for p in CORE.rglob("*.py")
                 for d in _imports(p, _module_name(p, ROOT)) if d.split(".")[0] in names]
     assert offences == []
+
+
+def test_old_import_paths_give_the_moved_modules():
+    import importlib
+    import warnings
+
+    from retargetkit._moved import MOVED
+
+    for old, new in MOVED.items():
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            module = importlib.import_module(old)
+        assert module is importlib.import_module(new), old
+        assert module.__spec__.name == new  # the module keeps its own identity
+    from retargetkit.ik.config import IKConfig  # a submodule through an aliased package
+    from retargetkit.retargeting.ik.config import IKConfig as Same
+    from retargetkit.evaluation import run_evaluation  # names of the former module, from the package
+    from retargetkit.evaluation.runner import run_evaluation as same_eval
+    from retargetkit.pipeline import run_offline  # noqa: F401
+
+    assert IKConfig is Same and run_evaluation is same_eval
+
+
+def test_moved_table_covers_no_module_that_exists_at_its_old_path():
+    from retargetkit._moved import MOVED
+
+    for old in MOVED:
+        rel = Path(*old.split("."))
+        assert not (ROOT / rel).with_suffix(".py").exists() and not (ROOT / rel / "__init__.py").exists(), old

@@ -38,7 +38,7 @@ def make_clips(folder: Path, n: int, frames: int = 50, corrupt: bool = False) ->
 def pipeline(tmp_path) -> Path:
     p = tmp_path / "batch.yaml"
     p.write_text("source: {type: bvh, path: any.bvh}\nrobot: torobo\nretargeters: [{type: mink}]\n"
-                 "sinks: [{type: mujoco}]\n")  # the sinks are replaced by the batch's files sink
+                 "sinks: [{type: mujoco}]\n")  # the sinks are dropped: the batch writes the run folders itself
     return p
 
 
@@ -145,3 +145,15 @@ def test_bad_arguments_are_one_line(tmp_path, pipeline):
     bad.write_text("source: {type: bvh}\nrobot: torobo\nretargeters: [{type: nope}]\n")
     r = run_cli("batch", str(bad), "--inputs", str(tmp_path / "a"), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "retargeters[0].type: unknown retargeter 'nope'" in r.stderr
+
+
+def test_the_batch_writes_run_folders_without_the_files_plugin(tmp_path, pipeline):
+    """The core names no plugin: the run folders are written by the core's run-folder writer."""
+    make_clips(tmp_path / "clips", 1)
+    out = tmp_path / "out"
+    r = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(out),
+                env={"RETARGETKIT_LOAD_PLUGINS": "humans,bvh,mink,mujoco,retargetkit-robot-torobo"})
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (out / "clip00" / "mink").iterdir()) == [
+        "ee.csv", "joints.csv", "metrics.json", "motion.bvh", "targets.csv"]
+    assert_complete(out)

@@ -13,7 +13,7 @@ from retargetkit.errors import BVHError
 from retargetkit.kinematics.motion import Motion
 from retargetkit.kinematics.skeleton import Skeleton
 
-from conftest import random_quats, run_cli, sample_evenly
+from conftest import bvh_text, random_quats, run_cli, sample_evenly
 
 N_SAMPLE = 40
 
@@ -65,11 +65,12 @@ def test_bandai_layout(bandai_files):
 
 
 def test_every_real_file_reads(bandai_files, mocopi_files):
-    """All 1,187 files parse (6-9 s on two cores)."""
-    frames = 0
-    for path in list(bandai_files) + list(mocopi_files):
-        frames += read_bvh(path).n_frames
-    assert frames > 0
+    """All 1,187 files parse, each with frames: 160,938 in all (6-9 s on two cores)."""
+    paths = list(bandai_files) + list(mocopi_files)
+    frames = {path.name: read_bvh(path).n_frames for path in paths}
+    assert (len(bandai_files), len(mocopi_files)) == (1185, 2)
+    assert [name for name, n in frames.items() if n == 0] == []
+    assert sum(frames.values()) == 160938
 
 
 @pytest.mark.slow
@@ -89,27 +90,12 @@ def axis_matrix(axis: str, deg: float) -> np.ndarray:
     }[axis]
 
 
-SIMPLE = """HIERARCHY
-ROOT Hips
-{
-\tOFFSET 1 2 3
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT Spine
-\t{
-\t\tOFFSET 0 10 0
-\t\tCHANNELS 3 Zrotation Xrotation Yrotation
-\t\tEnd Site
-\t\t{
-\t\t\tOFFSET 0 5 0
-\t\t}
-\t}
-}
-MOTION
-Frames: 2
-Frame Time: 0.033333
-0 0 0 0 0 0 0 0 0
-10 20 30 90 0 0 0 0 90
-"""
+# Hips (at 1 2 3) -> Spine (10 up) -> End Site (5 up), two frames. Its lines: 4 and 5 Hips' OFFSET and
+# CHANNELS, 6 JOINT Spine, 7 its "{", 8 and 9 its OFFSET and CHANNELS, 10 End Site, 16 MOTION, 17 Frames,
+# 18 Frame Time, 19 and 20 the frames.
+SIMPLE = bvh_text(("Hips", "1 2 3", "Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+                   [("Spine", "0 10 0", "Zrotation Xrotation Yrotation", "0 5 0")]),
+                  "0.033333", ["0 0 0 0 0 0 0 0 0", "10 20 30 90 0 0 0 0 90"])
 
 
 def test_simple_hand_computed():
@@ -349,38 +335,43 @@ def _lines(*edits, keep=None):
     return "\n".join(lines) + "\n"
 
 
+def _edit(lineno: int, new: str, words: str) -> tuple[str, int, str]:
+    """A bad file whose error is on the line it changes: GOOD with line ``lineno`` (1-based) replaced by ``new``."""
+    return _lines((lineno, new)), lineno, words
+
+
 BAD_FILES = {
-    # name: (text, line, words expected in the message)
+    # name: (text, line, words expected in the message); _edit(line, new text of that line, words)
     "truncated_hierarchy": (_lines(keep=9), 9, "end of file"),
     "truncated_hierarchy_midline": ("\n".join(GOOD[:7] + ["\t\tOFFSET 0 10"]), 8, "3 numbers"),
     "truncated_motion": (_lines(keep=19), 19, "truncated"),
     "truncated_motion_midline": ("\n".join(GOOD[:19] + ["10 20 30 9"]), 20, "values"),
     "truncated_after_motion": (_lines(keep=16), 16, "end of file"),
-    "value_count_mismatch": (_lines((20, "10 20 30 90 0 0 0 0")), 20, "expected 9 values"),
-    "value_count_too_many": (_lines((19, "0 0 0 0 0 0 0 0 0 0")), 19, "expected 9 values"),
-    "nan_in_data": (_lines((20, "10 20 30 nan 0 0 0 0 90")), 20, "not finite"),
-    "inf_in_data": (_lines((19, "0 0 0 0 0 -inf 0 0 0")), 19, "not finite"),
-    "overflow_in_data": (_lines((20, "10 20 30 1e999 0 0 0 0 90")), 20, "not finite"),
-    "non_numeric_value": (_lines((20, "10 20 30 90 abc 0 0 0 90")), 20, "expected a number"),
-    "non_numeric_offset": (_lines((8, "\t\tOFFSET 0 ten 0")), 8, "expected a number"),
-    "nan_offset": (_lines((4, "\tOFFSET 1 nan 3")), 4, "not finite"),
+    "value_count_mismatch": _edit(20, "10 20 30 90 0 0 0 0", "expected 9 values"),
+    "value_count_too_many": _edit(19, "0 0 0 0 0 0 0 0 0 0", "expected 9 values"),
+    "nan_in_data": _edit(20, "10 20 30 nan 0 0 0 0 90", "not finite"),
+    "inf_in_data": _edit(19, "0 0 0 0 0 -inf 0 0 0", "not finite"),
+    "overflow_in_data": _edit(20, "10 20 30 1e999 0 0 0 0 90", "not finite"),
+    "non_numeric_value": _edit(20, "10 20 30 90 abc 0 0 0 90", "expected a number"),
+    "non_numeric_offset": _edit(8, "\t\tOFFSET 0 ten 0", "expected a number"),
+    "nan_offset": _edit(4, "\tOFFSET 1 nan 3", "not finite"),
     "missing_motion": (_lines(keep=15), 15, "MOTION"),
-    "misspelt_motion": (_lines((16, "MOTON")), 16, "MOTION"),
-    "missing_frame_time": (_lines((18, "0 0 0 0 0 0 0 0 0")), 18, "Frame Time"),
-    "bad_frame_time": (_lines((18, "Frame Time: 0")), 18, "positive"),
-    "tiny_frame_time": (_lines((18, "Frame Time: 1e-320")), 18, "too small"),
-    "bad_frames_value": (_lines((17, "Frames: two")), 17, "integer"),
-    "negative_frames": (_lines((17, "Frames: -1")), 17, "negative"),
+    "misspelt_motion": _edit(16, "MOTON", "MOTION"),
+    "missing_frame_time": _edit(18, "0 0 0 0 0 0 0 0 0", "Frame Time"),
+    "bad_frame_time": _edit(18, "Frame Time: 0", "positive"),
+    "tiny_frame_time": _edit(18, "Frame Time: 1e-320", "too small"),
+    "bad_frames_value": _edit(17, "Frames: two", "integer"),
+    "negative_frames": _edit(17, "Frames: -1", "negative"),
     "frames_more_than_data": (_lines((17, "Frames: 3")), 20, "declares 3 frames"),
-    "duplicate_joint": (_lines((6, "\tJOINT Hips")), 6, "duplicate joint name 'Hips'"),
-    "bad_channels_count": (_lines((9, "\t\tCHANNELS 4 Zrotation Xrotation Yrotation")), 9, "declares 4"),
-    "non_integer_channels_count": (_lines((9, "\t\tCHANNELS three Zrotation Xrotation Yrotation")), 9, "integer"),
-    "unknown_channel": (_lines((9, "\t\tCHANNELS 3 Zrotation Wrotation Yrotation")), 9, "unknown channel 'Wrotation'"),
-    "repeated_channel": (_lines((9, "\t\tCHANNELS 3 Zrotation Zrotation Yrotation")), 9, "repeated"),
-    "missing_brace": (_lines((7, "\t\tOFFSET 0 10 0")), 7, "'{'"),
-    "unexpected_keyword": (_lines((10, "\t\tEndSite")), 10, "expected JOINT"),
-    "two_roots": (_lines((16, "ROOT Other")), 16, "more than one ROOT"),
-    "no_hierarchy": (_lines((1, "HIERARCH")), 1, "HIERARCHY"),
+    "duplicate_joint": _edit(6, "\tJOINT Hips", "duplicate joint name 'Hips'"),
+    "bad_channels_count": _edit(9, "\t\tCHANNELS 4 Zrotation Xrotation Yrotation", "declares 4"),
+    "non_integer_channels_count": _edit(9, "\t\tCHANNELS three Zrotation Xrotation Yrotation", "integer"),
+    "unknown_channel": _edit(9, "\t\tCHANNELS 3 Zrotation Wrotation Yrotation", "unknown channel 'Wrotation'"),
+    "repeated_channel": _edit(9, "\t\tCHANNELS 3 Zrotation Zrotation Yrotation", "repeated"),
+    "missing_brace": _edit(7, "\t\tOFFSET 0 10 0", "'{'"),
+    "unexpected_keyword": _edit(10, "\t\tEndSite", "expected JOINT"),
+    "two_roots": _edit(16, "ROOT Other", "more than one ROOT"),
+    "no_hierarchy": _edit(1, "HIERARCH", "HIERARCHY"),
     "empty": ("", 1, "empty"),
     "whitespace_only": ("  \n\t\n\r\n", 1, "empty"),
 }

@@ -12,38 +12,15 @@ from retargetkit.formats.bvh import parse_bvh
 from retargetkit.errors import BVHError
 from retargetkit.kinematics.motion import Motion
 
-VALID = """HIERARCHY
-ROOT Hips
-{
-\tOFFSET 0.0 90.0 0.0
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT Spine
-\t{
-\t\tOFFSET 0 10 0
-\t\tCHANNELS 3 Zrotation Xrotation Yrotation
-\t\tJOINT Head
-\t\t{
-\t\t\tOFFSET 0 5 1
-\t\t\tCHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation
-\t\t\tEnd Site
-\t\t\t{
-\t\t\t\tOFFSET 0 3 0
-\t\t\t}
-\t\t}
-\t}
-\tJOINT Leg
-\t{
-\t\tOFFSET 5 -10 0
-\t\tCHANNELS 1 Xrotation
-\t}
-}
-MOTION
-Frames: 3
-Frame Time: 0.0333333
-0 90 0 0 0 0 1 2 3 0 5 1 10 20 30 45
-1 91 0 10 0 0 1 2 3 0 5 1 10 20 30 -45
-2 92 0 20 0 90 1 2 3 0 5 1 10 20 30 90
-"""
+from conftest import bvh_text
+
+# Hips -> Spine -> Head (position channels too, another rotation order) -> End Site; Hips -> Leg (one channel)
+VALID = bvh_text(("Hips", "0.0 90.0 0.0", "Xposition Yposition Zposition Zrotation Xrotation Yrotation", [
+    ("Spine", "0 10 0", "Zrotation Xrotation Yrotation", [
+        ("Head", "0 5 1", "Xposition Yposition Zposition Yrotation Xrotation Zrotation", "0 3 0")]),
+    ("Leg", "5 -10 0", "Xrotation", []),
+]), "0.0333333", ["0 90 0 0 0 0 1 2 3 0 5 1 10 20 30 45", "1 91 0 10 0 0 1 2 3 0 5 1 10 20 30 -45",
+                  "2 92 0 20 0 90 1 2 3 0 5 1 10 20 30 90"])
 VALID_LINES = VALID.splitlines()
 VALID_TOKENS = VALID.split()
 
@@ -69,6 +46,15 @@ def physical_lines(text: str) -> int:
     text = text.replace("\r\n", "\n")
     sep = "\n" if "\n" in text or "\r" not in text else "\r"
     return max(1, len(text.split(sep)) - (1 if text.endswith(sep) else 0))
+
+
+def mutations(data, items: list, most: int, kinds: list[str]):
+    """1 to ``most`` mutations to make to ``items`` (changed in place between them): ``(index, kind)``
+    pairs drawn by hypothesis, until ``items`` is empty."""
+    for _ in range(data.draw(st.integers(1, most), label="n_mutations")):
+        if not items:
+            return
+        yield data.draw(st.integers(0, len(items) - 1), label="index"), data.draw(st.sampled_from(kinds), label="kind")
 
 
 def check(text: str) -> None:
@@ -115,11 +101,7 @@ def test_token_mutations(data):
     for i, tok in enumerate(tokens):
         pos = VALID.index(tok, pos) + len(tok)
         seps[i] = "\n" if VALID[pos:pos + 1] == "\n" else " "
-    for _ in range(data.draw(st.integers(1, 6), label="n_mutations")):
-        if not tokens:
-            break
-        i = data.draw(st.integers(0, len(tokens) - 1), label="index")
-        kind = data.draw(st.sampled_from(["delete", "duplicate", "insert", "replace", "number"]), label="kind")
+    for i, kind in mutations(data, tokens, 6, ["delete", "duplicate", "insert", "replace", "number"]):
         if kind == "delete":
             del tokens[i], seps[i]
         elif kind == "duplicate":
@@ -139,11 +121,7 @@ def test_token_mutations(data):
 @given(st.data())
 def test_line_mutations(data):
     lines = list(VALID_LINES)
-    for _ in range(data.draw(st.integers(1, 4), label="n_mutations")):
-        if not lines:
-            break
-        i = data.draw(st.integers(0, len(lines) - 1), label="index")
-        kind = data.draw(st.sampled_from(["delete", "duplicate", "swap", "insert", "truncate"]), label="kind")
+    for i, kind in mutations(data, lines, 4, ["delete", "duplicate", "swap", "insert", "truncate"]):
         if kind == "delete":
             del lines[i]
         elif kind == "duplicate":
@@ -154,7 +132,8 @@ def test_line_mutations(data):
         elif kind == "insert":
             lines.insert(i, data.draw(st.sampled_from(VALID_LINES) | st.text(max_size=30), label="line"))
         else:
-            lines = lines[:i] + [lines[i][: data.draw(st.integers(0, len(lines[i])), label="cut")]]
+            lines[i] = lines[i][: data.draw(st.integers(0, len(lines[i])), label="cut")]
+            del lines[i + 1:]
     check("\n".join(lines) + data.draw(st.sampled_from(["", "\n", "\r\n"]), label="end"))
 
 

@@ -149,3 +149,16 @@ def test_a_broken_retargeter_fails_with_the_reason():
         check_retargeter(lambda cfg, ctx: NaNRetargeter(ctx.robot, ctx.human), "torobo", seconds=1.0)
     report = check_retargeter(lambda cfg, ctx: NaNRetargeter(ctx.robot, ctx.human), "torobo", seconds=1.0, strict=False)
     assert not report.ok and any("outside the joint range" in c.detail for c in report.failures)
+
+
+def test_a_sink_whose_metrics_are_not_a_mapping_fails_with_the_reason(tmp_path):
+    from retargetkit.sink import RobotSink
+
+    class ListMetrics(RobotSink):
+        def metrics(self, result):
+            return [1.0]
+
+    with pytest.raises(ContractError, match=r"metrics\(\) returned list, not a mapping"):
+        check_sink(lambda cfg, ctx: ListMetrics(), "torobo", seconds=1.0)
+    report = check_sink(lambda cfg, ctx: RobotSink(), "torobo", seconds=1.0)  # the old ABC alone: no metrics
+    assert report.ok

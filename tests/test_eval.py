@@ -51,17 +51,12 @@ def arm_motion(sk: Skeleton, frames: int, seed: int) -> Motion:
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tmp_path_factory, robot):
     """A tiny trained checkpoint, two BVH clips and an evaluation file naming gan + mink."""
     from retargetkit.formats.bvh import write_bvh
-    from retargetkit.robots.bundle import get_robot
     from retargetkit_gan.human import build_upper_body
-    from retargetkit_gan.train import Trainer
+    from retargetkit_gan.training.trainer import Trainer
 
-    try:
-        robot = get_robot("torobo")
-    except Exception as e:  # the bundle is a separate distribution
-        pytest.skip(f"torobo bundle not installed: {e}")
     tmp = tmp_path_factory.mktemp("eval")
     sk = bandai_like()
     upper = build_upper_body(sk, tpose_reference(sk))
@@ -108,13 +103,14 @@ def test_eval_json_end_to_end(setup, capsys, tmp_path):
         assert s["clips"] == 2 and s["frames"] == 110
         assert set(s["ee_error_cm"]) == set(ROLES) and set(s["ee_target_error_cm"]) == set(ROLES)
         assert all(math.isfinite(v) and 0.0 <= v < bound[k] for k, v in s["ee_error_cm"].items()), (name, s)
-        assert all(math.isfinite(v) and 0.0 <= v < 300.0 for v in s["ee_target_error_cm"].values()), (name, s)
+        # measured: at most 15.0 cm (gan, right hand; mink 12.7 cm): twice that
+        assert all(math.isfinite(v) and 0.0 <= v < 30.0 for v in s["ee_target_error_cm"].values()), (name, s)
         assert s["joint_limit_violations"] == 0 and s["nan_values"] == 0
         assert math.isfinite(s["jerk_rms"]) and s["jerk_rms"] >= 0 and s["ms_per_frame"] > 0
         assert [c["clip"] for c in r["clips"]] == ["clip_0.bvh", "clip_1.bvh"]
     # only the gan can map its robot motion back to the human
     gan, mink = res["retargeters"]["gan"]["summary"], res["retargeters"]["mink"]["summary"]
-    assert 0.0 < gan["cycle_error_mm"] < 1000.0
+    assert 0.0 < gan["cycle_error_mm"] < 120.0  # measured 57.7 mm after the two training steps: about twice that
     assert mink["cycle_error_mm"] is None
     assert all(c["cycle_error_mm"] is None for c in res["retargeters"]["mink"]["clips"])
     # the clip-length-weighted mean of the per-clip cycle errors
@@ -138,7 +134,7 @@ def test_cycle_error_is_the_trainers_validation_cycle(setup):
 
     tr = setup["trainer"]
     clips = [f for _, f in tr.val_clips]
-    with tr._averaged_weights():  # validation uses the averaged weights (train.ema)
+    with tr.averaged_weights():  # validation uses the averaged weights (train.ema)
         per = window_cycle_errors_mm(tr.setup, clips)
     n = [len(f) for f in clips]
     assert np.dot(per, n) / sum(n) == pytest.approx(tr.validate()["cycle_mm"], rel=1e-5)

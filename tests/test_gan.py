@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -71,16 +72,6 @@ def tpose_reference(sk: Skeleton, noise: float = 0.1, seed: int = 0) -> Motion:
 def upper():
     sk = bandai_like()
     return build_upper_body(sk, tpose_reference(sk))
-
-
-@pytest.fixture(scope="module")
-def robot():
-    from retargetkit.robots.bundle import get_robot
-
-    try:
-        return get_robot("torobo")
-    except Exception as e:  # the bundle is a separate distribution
-        pytest.skip(f"torobo bundle not installed: {e}")
 
 
 # -- topology -------------------------------------------------------------------------
@@ -272,9 +263,9 @@ def _tiny_datasets(upper, robot, rng):
 
 
 def _tiny_config(tmp_path):
-    from retargetkit_gan.train import DEFAULTS, _merge
+    from retargetkit_gan.training.config import TrainConfig
 
-    cfg = _merge(DEFAULTS, {
+    cfg = TrainConfig.from_data({
         "run_dir": str(tmp_path / "run"),
         "train": {"steps": 12, "batch": 4, "lr": 1e-3, "seed": 0, "history": 4, "threads": 1, "device": "cpu",
                   "ema": 0.9},
@@ -288,7 +279,7 @@ def _tiny_config(tmp_path):
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory, upper, robot):
-    from retargetkit_gan.train import Trainer
+    from retargetkit_gan.training.trainer import Trainer
 
     tmp = tmp_path_factory.mktemp("gan")
     cfg = _tiny_config(tmp)
@@ -316,7 +307,7 @@ def test_tiny_training_loss_falls(trained):
 
 def test_checkpoint_roundtrip_and_resume(trained):
     from retargetkit_gan import checkpoint as ckpt
-    from retargetkit_gan.train import Trainer
+    from retargetkit_gan.training.trainer import Trainer
 
     tr, cfg, data, _, _ = trained
     last = tr.run_dir / "checkpoints" / "last.safetensors"
@@ -467,16 +458,15 @@ def test_split_is_disjoint_and_test_excludes_validation():
 
 def test_learning_rate_schedule(trained):
     tr = trained[0]
-    tc = dict(tr.cfg["train"])
+    tc = tr.cfg.train
     try:
-        tr.cfg["train"].update(lr=1e-3, steps=100, lr_decay_start=0.5, lr_final=0.1)
+        tr.cfg.train = dataclasses.replace(tc, lr=1e-3, steps=100, lr_decay_start=0.5, lr_final=0.1)
         assert tr.lr_at(0) == tr.lr_at(50) == pytest.approx(1e-3)
         assert tr.lr_at(75) == pytest.approx(0.55e-3) and tr.lr_at(100) == pytest.approx(1e-4)
-        tr.cfg["train"]["lr_decay_start"] = None
+        tr.cfg.train.lr_decay_start = None
         assert tr.lr_at(100) == pytest.approx(1e-3)
     finally:
-        tr.cfg["train"].clear()
-        tr.cfg["train"].update(tc)
+        tr.cfg.train = tc
 
 
 @pytest.mark.parametrize("item, message", [("train.ema=abc", "train.ema: expected a number"),
@@ -491,9 +481,9 @@ def test_learning_rate_schedule(trained):
                                            ("train.reverse_p=2", "train.reverse_p: expected a number in")])
 def test_training_schedule_keys_checked(item, message):
     from retargetkit.errors import ConfigError
-    from retargetkit_gan.train import load_config
+    from retargetkit_gan.training.config import load_config
 
     cfg = Path(__file__).parents[1] / "examples" / "gan" / "train.yaml"
     with pytest.raises(ConfigError, match=message):
         load_config(cfg, [item])
-    assert load_config(cfg, ["train.lr=5e-5"])["train"]["lr"] == 5e-5  # a YAML 1.2 float, not a string
+    assert load_config(cfg, ["train.lr=5e-5"]).train.lr == 5e-5  # a YAML 1.2 float, not a string

@@ -26,6 +26,7 @@ if not (dist.is_available() and dist.is_gloo_available()):  # pragma: no cover
 from retargetkit.kinematics import rotations as rot  # noqa: E402
 from retargetkit.kinematics.motion import Motion  # noqa: E402
 from retargetkit.kinematics.skeleton import Skeleton  # noqa: E402
+from conftest import load_robot  # noqa: E402
 from test_gan import bandai_like, tpose_reference  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,15 +47,11 @@ def bandai_full() -> Skeleton:
 def _write_tiny_files(tmp: Path) -> Path:
     """Human BVH clips, robot joints.csv clips, a split and a config; returns the config path."""
     from retargetkit.formats.bvh import write_bvh
-    from retargetkit.robots.bundle import get_robot
     from retargetkit.trajectory import JointTrajectory
-    from retargetkit_files import write_joints_csv
+    from retargetkit.formats.runfolder import write_joints_csv
     from retargetkit_gan.robot_data import random_joint_motion
 
-    try:
-        robot = get_robot("torobo")
-    except Exception as e:  # the bundle is a separate distribution
-        pytest.skip(f"torobo bundle not installed: {e}")
+    robot = load_robot("torobo")
     rng = np.random.default_rng(0)
     sk = bandai_full()
     base = tpose_reference(sk, noise=0.05).rotations[0]  # (J, 4) local rotations near a T-pose

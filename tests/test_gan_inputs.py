@@ -15,7 +15,7 @@ from retargetkit.formats.bvh import read_bvh  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
 from retargetkit.errors import CheckpointError  # noqa: E402
 from retargetkit.humans.profiles import with_profile  # noqa: E402
-from test_gan import _tiny_config, _tiny_datasets, bandai_like, robot, upper  # noqa: E402,F401  (fixtures)
+from test_gan import _tiny_config, _tiny_datasets, bandai_like, upper  # noqa: E402,F401  (fixtures)
 
 DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 
@@ -23,7 +23,7 @@ DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
 @pytest.fixture(scope="module")
 def model(tmp_path_factory, upper, robot):
     """An untrained model of the test Bandai-layout human (weights do not matter here), saved for inference."""
-    from retargetkit_gan.train import Trainer
+    from retargetkit_gan.training.trainer import Trainer
 
     cfg = _tiny_config(tmp_path_factory.mktemp("gan_inputs"))
     tr = Trainer(cfg, progress=False, datasets=_tiny_datasets(upper, robot, np.random.default_rng(1)))

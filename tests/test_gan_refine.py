@@ -19,13 +19,6 @@ DEMO = REPO / "retargetkit" / "data" / "demo.bvh"
 
 
 @pytest.fixture(scope="module")
-def robot():
-    from retargetkit.robots.bundle import get_robot
-
-    return get_robot("torobo")
-
-
-@pytest.fixture(scope="module")
 def demo():
     from retargetkit_gan.data import read_human_clip
 
@@ -94,7 +87,8 @@ def test_training_reads_folders_augments_and_adapts(tmp_path):
 
     from test_gan_ddp import _write_tiny_files
 
-    from retargetkit_gan.train import Trainer, load_config
+    from retargetkit_gan.training.config import load_config
+    from retargetkit_gan.training.trainer import Trainer
 
     cfg_path = _write_tiny_files(tmp_path)
     base = load_config(cfg_path)
@@ -128,7 +122,8 @@ def test_training_reads_folders_augments_and_adapts(tmp_path):
 def test_training_with_the_collision_term(tmp_path):
     from test_gan_ddp import _write_tiny_files
 
-    from retargetkit_gan.train import Trainer, load_config
+    from retargetkit_gan.training.config import load_config
+    from retargetkit_gan.training.trainer import Trainer
 
     cfg = load_config(_write_tiny_files(tmp_path), ["loss.collision=2000", "train.steps=2"])
     tr = Trainer(cfg, progress=False)
@@ -260,7 +255,7 @@ def test_shipped_model_chosen_by_input_profile(tmp_path, caplog):
 @pytest.mark.parametrize("human, message", [
     ("{dir: 5}", "human.dir: expected str or list, got 5"),
     ("{dir: []}", "human.dir: expected a folder or a non-empty list of folders"),
-    ("{augment: {time_scale: [0]}}", "human.augment.time_scale: expected a list of speed factors in [0.1, 10]"),
+    ("{augment: {time_scale: [0]}}", "human.augment.time_scale[0]: expected a number in [0.1, 10], got 0"),
     ("{augment: {mirorr: true}}", "human.augment.mirorr: unknown key"),
     ("{extra: [{pth: a.bvh}]}", "human.extra[0].pth: unknown key (allowed: path, profile)"),
     ("{skeleton: {profile: mocopi}}", "human.skeleton.path: missing required key"),

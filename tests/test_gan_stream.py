@@ -11,7 +11,7 @@ torch = pytest.importorskip("torch")
 
 from retargetkit.kinematics import rotations as rot  # noqa: E402
 from retargetkit.kinematics.motion import Motion  # noqa: E402
-from test_gan import bandai_like, robot, tpose_reference, upper  # noqa: E402,F401  (fixtures)
+from test_gan import bandai_like, tpose_reference, upper  # noqa: E402,F401  (fixtures)
 
 TOL = 1e-4  # rad
 # float32 rounding (~1e-6 in the network's quaternions, in either path) moves a twist angle by about

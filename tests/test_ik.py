@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import shared_path
+from conftest import shared_clip, shared_path
 
 pytest.importorskip("mink")
 pytest.importorskip("placo")
@@ -15,7 +15,6 @@ pytest.importorskip("placo")
 from retargetkit.formats.bvh import read_bvh  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
 from retargetkit.errors import ConfigError  # noqa: E402
-from retargetkit.humans.profiles import with_profile  # noqa: E402
 from retargetkit.retargeting.targets import REQUIRED_ROLES  # noqa: E402
 
 EE = ("head", "left_hand", "right_hand")
@@ -29,20 +28,8 @@ CHAIR = "mocopi/chair.bvh"
 BACKENDS = ("mink", "placo")
 
 
-@pytest.fixture(scope="module")
-def robot():
-    from retargetkit.robots.bundle import get_robot
-
-    try:
-        return get_robot("torobo")
-    except Exception as e:  # noqa: BLE001 - the bundle is a separate package
-        pytest.skip(f"robot bundle torobo not installed: {e}")
-
-
 def load_clip(rel: str, seconds: float = 10.0):
-    motion = read_bvh(shared_path("data", "human", *rel.split("/")))
-    motion = motion.with_skeleton(with_profile(motion.skeleton))
-    return motion.slice(0, int(round(seconds * motion.fps)))
+    return shared_clip(rel, seconds)
 
 
 def build(name: str, robot, human, config=None, key: str = "retargeters[0]"):

@@ -8,31 +8,28 @@ import json
 import numpy as np
 import pytest
 
-from conftest import shared_path
+from conftest import shared_clip, shared_path
 
 pytest.importorskip("mink")
 pytest.importorskip("placo")
 
-from retargetkit.formats.bvh import read_bvh  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
-from retargetkit.humans.profiles import with_profile  # noqa: E402
 from retargetkit.retargeting.targets import HEADINGS, HeadingTracker, TargetBuilder  # noqa: E402
 
 WAVE = "bandai2/dataset-2_wave-both-hands_normal_001.bvh"
 BACKENDS = ("mink", "placo")
 
 
-@pytest.fixture(scope="module")
-def robot():
-    from retargetkit.robots.bundle import get_robot
-
-    return get_robot("torobo")
-
-
 def load(rel: str, seconds: float = 4.0):
-    m = read_bvh(shared_path("data", "human", *rel.split("/")))
-    m = m.with_skeleton(with_profile(m.skeleton))
-    return m.slice(0, int(round(seconds * m.fps)))
+    return shared_clip(rel, seconds)
+
+
+def hands_error_cm(robot, motion, ref, traj) -> float:
+    """Both hands' mean limb-relative error (cm) of ``traj`` against the human's world positions ``ref``."""
+    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+
+    e = limb_relative_errors_cm(ref, human_limbs(motion.skeleton), robot_positions_m(robot, traj), robot_limbs(robot))
+    return (e["left_hand"] + e["right_hand"]) / 2
 
 
 def build(name, robot, human, config=None):
@@ -109,15 +106,12 @@ def test_shoulder_relative_arms_follow_the_human_better(robot, name, clip):
     """The limb-relative hand error (the human's hands relative to the shoulders at the robot's
     proportions), both hands' mean, is lower with shoulder-relative arm tasks than with world points
     (measured: 6.1 -> 4.2 and 8.6 -> 6.6 cm)."""
-    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
-
     motion = load(clip, 10.0)
     ref = TargetBuilder(robot, motion.skeleton).human_world(motion)
     err = {}
     for arms in ("world", "shoulder"):
         traj = build(name, robot, motion.skeleton, {"arm_tasks": arms}).retarget(motion)
-        e = limb_relative_errors_cm(ref, human_limbs(motion.skeleton), robot_positions_m(robot, traj), robot_limbs(robot))
-        err[arms] = (e["left_hand"] + e["right_hand"]) / 2
+        err[arms] = hands_error_cm(robot, motion, ref, traj)
     assert err["shoulder"] < 0.95 * err["world"], err
 
 
@@ -173,7 +167,6 @@ def test_offline_clips_do_not_lag_behind_a_fast_motion(robot, name):
     """On a walk with fast arm swings the causal loop rides its velocity limits a quarter period
     late; offline_velocity: nearest cuts the swing instead: lower limb-relative error, and still no
     velocity, joint-limit or self-collision violations (measured: hands 15.1 / 15.9 -> 9.8 / 10.2 cm)."""
-    from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
     from retargetkit.evaluation.metrics import limit_violations, self_collisions
 
     motion = load("bandai2/dataset-2_walk_active_001.bvh", 7.0)
@@ -181,8 +174,7 @@ def test_offline_clips_do_not_lag_behind_a_fast_motion(robot, name):
     err = {}
     for mode in ("causal", "nearest"):
         traj = build(name, robot, motion.skeleton, {"offline_velocity": mode}).retarget(motion)
-        e = limb_relative_errors_cm(ref, human_limbs(motion.skeleton), robot_positions_m(robot, traj), robot_limbs(robot))
-        err[mode] = (e["left_hand"] + e["right_hand"]) / 2
+        err[mode] = hands_error_cm(robot, motion, ref, traj)
         lim = limit_violations(robot, traj)
         assert lim["velocity_limit_violations"] == 0 and lim["joint_limit_violations"] == 0, (mode, lim)
         assert self_collisions(robot, traj)["self_collision_frames"] == 0

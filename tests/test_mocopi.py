@@ -28,7 +28,7 @@ from retargetkit_mocopi.convert import (
 from retargetkit_mocopi.sender import MocopiReplay, MocopiSender, parse_address, stream
 from retargetkit_mocopi.source import STAT_KEYS, FrameOrder, MocopiSource
 
-from conftest import run_cli, shared_path
+from conftest import SHARED, run_cli, shared_path
 
 # The parent table of shared/reference/mocopi-protocol.md section 6, typed from the doc.
 DOC_PARENTS = {
@@ -262,19 +262,33 @@ def test_malformed_values_and_layout():
 
 
 # == protocol: fuzzing (bounded: a few seconds in all) ======================================
-def _valid_datagrams() -> list[bytes]:
+#: the two datagrams captured from a real mocopi app (../shared/data/protocol/mocopi)
+REAL_SAMPLES = ("sample_skdf.bin", "sample_fram.bin")
+REAL_DIR = SHARED / "data" / "protocol" / "mocopi"
+
+
+def _synthetic_datagrams() -> list[bytes]:
     m = synthetic_motion(n=3)
     r = MocopiReplay(m, rate=50.0)
-    out = [r.definition_datagram(), r.frame_datagram(0, 1, T0), r.frame_datagram(1, 2, None)]
-    try:
-        out += [sample("sample_skdf.bin"), sample("sample_fram.bin")]
-    except pytest.skip.Exception:
-        pass
-    return out
+    return [r.definition_datagram(), r.frame_datagram(0, 1, T0), r.frame_datagram(1, 2, None)]
 
 
-VALID = _valid_datagrams()
+def _real_datagrams() -> list[bytes]:
+    """The captured datagrams, read at collection (no skip can drop them); none only where the shared
+    data is absent, which test_fuzz_corpus_holds_the_real_datagrams reports as its skip."""
+    return [(REAL_DIR / name).read_bytes() for name in REAL_SAMPLES if (REAL_DIR / name).is_file()]
+
+
+REAL = _real_datagrams()
+VALID = _synthetic_datagrams() + REAL  # the corpus the mutation fuzzer draws from
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+
+
+def test_fuzz_corpus_holds_the_real_datagrams():
+    for name in REAL_SAMPLES:
+        shared_path("data", "protocol", "mocopi", name)  # skips, naming the file, only where it is absent
+    assert REAL == [sample(name) for name in REAL_SAMPLES] and VALID[-len(REAL):] == REAL
+    assert [type(P.decode(raw)) for raw in REAL] == [P.SkeletonDefinition, P.FrameMessage]
 
 
 @FUZZ
@@ -701,8 +715,8 @@ def test_source_is_registered_and_built_from_config():
     ({"bind": "0.0.0.0"}, "source.allow", "required when bind is not a loopback"),
     ({"allow": []}, "source.allow", "at least one"),
     ({"allow": ["127.0.0.1", "nope"]}, "source.allow[1]", "IPv4 address or network"),
-    ({"port": 70000}, "source.port", "0..65535"),
-    ({"port": "12351"}, "source.port", "expected int"),
+    ({"port": 70000}, "source.port", "expected an integer in [0, 65535]"),
+    ({"port": "12351"}, "source.port", "expected an integer"),
     ({"bind": "localhost"}, "source.bind", "IPv4"),
     ({"timeout": -1}, "source.timeout", "expected a number"),
     ({"colour": 1}, "source.colour", "unknown key"),

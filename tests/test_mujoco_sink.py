@@ -13,23 +13,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from retargetkit import registry  # noqa: E402
 from retargetkit.context import BuildContext  # noqa: E402
 from retargetkit.errors import ConfigError, RetargetkitError  # noqa: E402
-from retargetkit.sink import RetargetResult  # noqa: E402
+from retargetkit.sink import RetargetResult, sink_metrics  # noqa: E402
 from retargetkit.trajectory import JointCommand, JointTrajectory  # noqa: E402
 
 W, H = 320, 240
 FPS = 30.0
 DURATION = 3.0
 DEMO = Path(__file__).resolve().parents[1] / "retargetkit" / "data" / "demo.bvh"
-
-
-@pytest.fixture(scope="module")
-def robot():
-    from retargetkit.robots.bundle import get_robot
-
-    try:
-        return get_robot("torobo")
-    except Exception as e:  # the bundle is a separate distribution
-        pytest.skip(f"Torobo bundle not installed (pip install -e robots/torobo): {e}")
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +55,12 @@ def build(config, key="sinks[1]"):
     return registry.build("sink", "mujoco", config, BuildContext(robot=get_robot("torobo"), key=key))
 
 
+def hand_over(sink, result: RetargetResult) -> None:
+    """What the offline runner does with a result: the sinks' declared metrics merged in, then write_result."""
+    result.metrics.update(sink_metrics([sink], result))
+    sink.write_result(result)
+
+
 def human_and_targets(robot, duration=DURATION):
     """The demo clip's first seconds at 30 fps and their targets, or (None, None) without the clip."""
     if not DEMO.is_file():
@@ -87,7 +83,7 @@ def rendered(robot, gl, tmp_path_factory):
     sink.open(robot, ["smooth"])
     human, targets = human_and_targets(robot)
     result = RetargetResult("smooth", smooth_trajectory(robot), human, robot, {}, targets)
-    sink.write_result(result)
+    hand_over(sink, result)
     sink.close()
     return out, sink, result
 
@@ -165,6 +161,9 @@ def test_physics_is_fast_for_a_long_clip(robot):
     sink.open(robot, ["long"])
     traj = smooth_trajectory(robot, duration=10.0)
     result = RetargetResult("long", traj, None, robot)
+    declared = sink.metrics(result)
+    assert set(declared) == {"mujoco"} and result.metrics == {}  # declared, not written into the result
+    result.metrics.update(declared)
     sink.write_result(result)
     sink.close()
     m = result.metrics["mujoco"]
@@ -201,7 +200,7 @@ def test_self_collision_frames_are_counted(robot):
     sink = build({"mode": "kinematic"})
     sink.open(robot, ["hit"])
     result = RetargetResult("hit", traj, None, robot)
-    sink.write_result(result)
+    hand_over(sink, result)
     sink.close()
     m = result.metrics["mujoco"]
     assert m["self_collision_frames"] == 4
@@ -230,7 +229,7 @@ def test_failed_render_leaves_no_partial_files(robot, gl, tmp_path, monkeypatch)
     monkeypatch.setattr(render, "label", failing_label)
     result = RetargetResult("broken", smooth_trajectory(robot, duration=1.0), None, robot)
     with pytest.raises(Boom) as info:
-        sink.write_result(result)
+        hand_over(sink, result)
     sink.close(info.value)
     folder = tmp_path / "broken"
     assert not folder.exists() or list(folder.iterdir()) == []
@@ -253,7 +252,7 @@ def test_close_with_error_removes_pending_files(robot, tmp_path):
     ({"render": "out/video.avi"}, "sinks[1].render", ".mp4"),
     ({"mode": "dynamic"}, "sinks[1].mode", "kinematic"),
     ({"width": 321}, "sinks[1].width", "even"),
-    ({"frames": 0}, "sinks[1].frames", "number"),
+    ({"frames": 0}, "sinks[1].frames", "integer"),
     ({"command_rate": "fast"}, "sinks[1].command_rate", "number"),
     ({"show_human": "yes"}, "sinks[1].show_human", "bool"),
 ])
@@ -301,8 +300,20 @@ def test_physics_mode_sheet_shows_the_simulated_robot(robot, gl, tmp_path):
                   "width": 160, "height": 120})
     sink.open(robot, ["sim"])
     result = RetargetResult("sim", smooth_trajectory(robot, duration=1.0), None, robot)
-    sink.write_result(result)
+    hand_over(sink, result)
     sink.close()
     assert sink.outputs() == [str(tmp_path / "sim" / "sheet.png")]
     assert result.metrics["mujoco"]["mode"] == "physics"
     assert result.metrics["mujoco"]["tracking_rms_rad"] < 0.05
+
+
+def test_write_result_alone_still_makes_the_outputs(robot, gl, tmp_path):
+    """A caller that does not ask for metrics() first (code written before it) still gets the files."""
+    sink = build({"contact_sheet": str(tmp_path / "sheet.png"), "mode": "kinematic", "frames": 2,
+                  "width": 160, "height": 120})
+    sink.open(robot, ["alone"])
+    result = RetargetResult("alone", smooth_trajectory(robot, duration=0.5), None, robot)
+    sink.write_result(result)
+    sink.close()
+    assert sink.outputs() == [str(tmp_path / "alone" / "sheet.png")]
+    assert result.metrics == {}

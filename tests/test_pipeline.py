@@ -154,3 +154,81 @@ def test_failed_run_leaves_no_result(tmp_path):
         run_offline(built, show_progress=False)
     assert not (out / "mink").exists()
     assert not any(out.glob(".retargetkit-partial*"))
+
+
+def _built_with_files(out: Path):
+    from retargetkit.pipeline import build_pipeline, parse_pipeline
+
+    spec = parse_pipeline({"source": {"type": "bvh", "path": str(DEMO), "stop": 1.0}, "robot": "torobo",
+                           "retargeters": [{"type": "mink"}], "sinks": [{"type": "files", "dir": str(out)}]})
+    return build_pipeline(spec)
+
+
+def test_sink_metrics_are_declared_and_reach_every_sink(tmp_path):
+    """A sink's metrics() are merged before any write_result: a sink after the files sink still gets its figures
+    into metrics.json, and every sink's write_result sees the merged metrics."""
+    from retargetkit.pipeline import run_offline
+    from retargetkit.sink import RobotSink
+
+    seen = []
+
+    class Measuring(RobotSink):
+        def metrics(self, result):
+            assert "measuring" not in result.metrics  # declared, the runner merges
+            return {"measuring": {"frames": result.trajectory.n_frames}}
+
+        def write_result(self, result):
+            seen.append(dict(result.metrics))
+
+    out = tmp_path / "out"
+    built = _built_with_files(out)
+    built.sinks.append(Measuring())  # after the files sink
+    results = run_offline(built, show_progress=False)
+    m = json.loads((out / "mink" / "metrics.json").read_text())
+    assert m["measuring"] == {"frames": 50} == results[0].metrics["measuring"]
+    assert "ee_error_cm" in m and list(m)[-1] == "measuring"
+    assert len(seen) == 1 and seen[0]["measuring"] == {"frames": 50}
+
+
+def test_a_metrics_key_two_sinks_claim_is_an_error(tmp_path):
+    from retargetkit.errors import RetargetkitError
+    from retargetkit.pipeline import run_offline
+    from retargetkit.sink import RobotSink
+
+    class Claims(RobotSink):
+        def __init__(self, key):
+            self.key = key
+
+        def metrics(self, result):
+            return {self.key: 1}
+
+    out = tmp_path / "out"
+    built = _built_with_files(out)
+    built.sinks += [Claims("x"), Claims("x")]
+    with pytest.raises(RetargetkitError, match=r"'x' of result 'mink' is claimed by both sinks\[1\] \(Claims\) and "
+                                               r"sinks\[2\] \(Claims\)"):
+        run_offline(built, show_progress=False)
+    assert not (out / "mink").exists()
+    built = _built_with_files(out)
+    built.sinks.append(Claims("ee_error_cm"))  # the evaluation's own key
+    with pytest.raises(RetargetkitError, match="claimed by both the evaluation and sinks"):
+        run_offline(built, show_progress=False)
+
+
+def test_a_sink_of_the_old_abc_keeps_working(tmp_path):
+    """A sink written before metrics() existed: only write_result; figures it adds there stay in the results
+    (with a DeprecationWarning), and the files sink before it is unaffected."""
+    from retargetkit.pipeline import run_offline
+    from retargetkit.sink import RobotSink
+
+    class OldStyle(RobotSink):
+        def write_result(self, result):
+            result.metrics["old"] = 1
+
+    out = tmp_path / "out"
+    built = _built_with_files(out)
+    built.sinks.append(OldStyle())
+    with pytest.warns(DeprecationWarning, match=r"OldStyle.write_result added metrics \['old'\]"):
+        results = run_offline(built, show_progress=False)
+    assert results[0].metrics["old"] == 1
+    assert (out / "mink" / "joints.csv").is_file() and "ee_error_cm" in json.loads((out / "mink" / "metrics.json").read_text())

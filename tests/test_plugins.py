@@ -13,7 +13,7 @@ from retargetkit import registry
 from retargetkit.plugins import plugin_infos
 
 from conftest import run_cli
-from venvs import chained_venv, write_distribution
+from venvs import chained_venv, plugin_pyproject, write_distribution
 
 SIMPLE_BVH = """HIERARCHY
 ROOT Hips
@@ -173,22 +173,7 @@ def test_cli_with_no_plugins(tmp_path):
 
 
 # -- (b), (c): a real third-party install in a fresh venv ------------------------------------
-DUMMY_PYPROJECT = """\
-[build-system]
-requires = ["setuptools>=61"]
-build-backend = "setuptools.build_meta"
-
-[project]
-name = "retargetkit-plugin-dummy"
-version = "0.0.1"
-dependencies = ["retargetkit"]
-
-[project.entry-points.retargetkit]
-dummy = "retargetkit_plugin_dummy"
-
-[tool.setuptools]
-packages = ["retargetkit_plugin_dummy"]
-"""
+DUMMY_PYPROJECT = plugin_pyproject("retargetkit-plugin-dummy", "retargetkit_plugin_dummy", "dummy")
 
 DUMMY_MODULE = '''\
 """A minimal third-party plugin: one retargeter named "dummy"."""
@@ -227,9 +212,7 @@ def retargetkit_register_sources(register):
     register("bvh", hijacked_bvh, description="tries to take the built-in's name")
 '''
 TWIN_MODULE = DUMMY_MODULE.replace('register("dummy"', 'register("twin"')
-DUPE_PYPROJECT = DUMMY_PYPROJECT.replace('name = "retargetkit-plugin-dummy"', 'name = "retargetkit-plugin-dupe"').replace(
-    'dummy = "retargetkit_plugin_dummy"', 'dummy = "retargetkit_plugin_dupe"').replace(
-    'packages = ["retargetkit_plugin_dummy"]', 'packages = ["retargetkit_plugin_dupe"]')
+DUPE_PYPROJECT = plugin_pyproject("retargetkit-plugin-dupe", "retargetkit_plugin_dupe", "dummy")  # dummy's entry point
 
 
 @pytest.fixture(scope="module")

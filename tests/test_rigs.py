@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from retargetkit.formats.bvh import parse_bvh, read_bvh
-from retargetkit.errors import ProfileError
+from retargetkit.errors import BVHError, ProfileError
 from retargetkit.humans.profiles import load_profile, profile_motion
 from retargetkit.humans.rigs import detect_axes_and_units, match_rig, split_name, units_for_height
 
@@ -40,57 +40,37 @@ def _sided(left: dict, right_of) -> dict:
     return out
 
 
+#: the roles a family below names, in the order of its names
+FAMILY_ROLES = ("pelvis", "spine", "chest", "neck", "head", "left_shoulder", "left_upper_arm", "left_forearm", "left_hand",
+                "left_upper_leg", "left_lower_leg", "left_foot")
+
+
+def _family(names: str, right_of=lambda n: n.replace("Left", "Right"), prefix: str = "") -> dict:
+    """role -> joint name: ``prefix`` + ``names`` (one per role of FAMILY_ROLES), the right side's
+    names ``right_of`` the left's."""
+    return _sided(dict(zip(FAMILY_ROLES, (prefix + n for n in names.split()), strict=True)), right_of)
+
+
 FAMILIES = {
-    "cmu": _sided({"pelvis": "Hips", "spine": "LowerBack", "chest": "Spine1", "neck": "Neck", "head": "Head",
-                   "left_shoulder": "LeftShoulder", "left_upper_arm": "LeftArm", "left_forearm": "LeftForeArm",
-                   "left_hand": "LeftHand", "left_upper_leg": "LeftUpLeg", "left_lower_leg": "LeftLeg",
-                   "left_foot": "LeftFoot"}, lambda n: n.replace("Left", "Right")),
-    "mixamo": _sided({"pelvis": "mixamorig:Hips", "spine": "mixamorig:Spine", "chest": "mixamorig:Spine2",
-                      "neck": "mixamorig:Neck", "head": "mixamorig:Head", "left_shoulder": "mixamorig:LeftShoulder",
-                      "left_upper_arm": "mixamorig:LeftArm", "left_forearm": "mixamorig:LeftForeArm",
-                      "left_hand": "mixamorig:LeftHand", "left_upper_leg": "mixamorig:LeftUpLeg",
-                      "left_lower_leg": "mixamorig:LeftLeg", "left_foot": "mixamorig:LeftFoot"},
-                     lambda n: n.replace("Left", "Right")),
-    "lafan1": _sided({"pelvis": "Hips", "spine": "Spine", "chest": "Spine2", "neck": "Neck", "head": "Head",
-                      "left_shoulder": "LeftShoulder", "left_upper_arm": "LeftArm", "left_forearm": "LeftForeArm",
-                      "left_hand": "LeftHand", "left_upper_leg": "LeftUpLeg", "left_lower_leg": "LeftLeg",
-                      "left_foot": "LeftFoot"}, lambda n: n.replace("Left", "Right")),
-    "xsens": _sided({"pelvis": "Pelvis", "spine": "L5", "chest": "T8", "neck": "Neck", "head": "Head",
-                     "left_shoulder": "LeftShoulder", "left_upper_arm": "LeftUpperArm", "left_forearm": "LeftForeArm",
-                     "left_hand": "LeftHand", "left_upper_leg": "LeftUpperLeg", "left_lower_leg": "LeftLowerLeg",
-                     "left_foot": "LeftFoot"}, lambda n: n.replace("Left", "Right")),
-    "neuron": _sided({"pelvis": "Hips", "spine": "Spine", "chest": "Spine3", "neck": "Neck", "head": "Head",
-                      "left_shoulder": "LeftShoulder", "left_upper_arm": "LeftArm", "left_forearm": "LeftForeArm",
-                      "left_hand": "LeftHand", "left_upper_leg": "LeftUpLeg", "left_lower_leg": "LeftLeg",
-                      "left_foot": "LeftFoot"}, lambda n: n.replace("Left", "Right")),
-    "rokoko": _sided({"pelvis": "Hips", "spine": "Spine1", "chest": "Spine4", "neck": "Neck", "head": "Head",
-                      "left_shoulder": "LeftShoulder", "left_upper_arm": "LeftArm", "left_forearm": "LeftForeArm",
-                      "left_hand": "LeftHand", "left_upper_leg": "LeftThigh", "left_lower_leg": "LeftShin",
-                      "left_foot": "LeftFoot"}, lambda n: n.replace("Left", "Right")),
-    "optitrack": _sided({"pelvis": "Hips", "spine": "Ab", "chest": "Chest", "neck": "Neck", "head": "Head",
-                         "left_shoulder": "LShoulder", "left_upper_arm": "LUArm", "left_forearm": "LFArm",
-                         "left_hand": "LHand", "left_upper_leg": "LThigh", "left_lower_leg": "LShin",
-                         "left_foot": "LFoot"}, lambda n: "R" + n[1:]),
-    "mocapbank": _sided({"pelvis": "Hips", "spine": "Chest", "chest": "Chest2", "neck": "Neck", "head": "Head",
-                         "left_shoulder": "LeftCollar", "left_upper_arm": "LeftShoulder", "left_forearm": "LeftElbow",
-                         "left_hand": "LeftWrist", "left_upper_leg": "LeftHip", "left_lower_leg": "LeftKnee",
-                         "left_foot": "LeftAnkle"}, lambda n: n.replace("Left", "Right")),
-    "prefix_L_": _sided({"pelvis": "pelvis", "spine": "spine_01", "chest": "spine_03", "neck": "neck_01",
-                         "head": "head", "left_shoulder": "L_clavicle", "left_upper_arm": "L_upperarm",
-                         "left_forearm": "L_lowerarm", "left_hand": "L_hand", "left_upper_leg": "L_thigh",
-                         "left_lower_leg": "L_calf", "left_foot": "L_foot"}, lambda n: "R" + n[1:]),
-    "suffix_L": _sided({"pelvis": "pelvis", "spine": "spine_01", "chest": "spine_02", "neck": "neck",
-                        "head": "head", "left_shoulder": "clavicle_l", "left_upper_arm": "upperarm_l",
-                        "left_forearm": "lowerarm_l", "left_hand": "hand_l", "left_upper_leg": "thigh_l",
-                        "left_lower_leg": "calf_l", "left_foot": "foot_l"}, lambda n: n[:-1] + "r"),
-    "dot_L": _sided({"pelvis": "hips", "spine": "spine", "chest": "chest", "neck": "neck", "head": "head",
-                     "left_shoulder": "shoulder.L", "left_upper_arm": "upper_arm.L", "left_forearm": "forearm.L",
-                     "left_hand": "hand.L", "left_upper_leg": "thigh.L", "left_lower_leg": "shin.L",
-                     "left_foot": "foot.L"}, lambda n: n[:-1] + "R"),
-    "daz_l": _sided({"pelvis": "hip", "spine": "abdomen", "chest": "chest", "neck": "neck", "head": "head",
-                     "left_shoulder": "lCollar", "left_upper_arm": "lShldr", "left_forearm": "lForeArm",
-                     "left_hand": "lHand", "left_upper_leg": "lThigh", "left_lower_leg": "lShin",
-                     "left_foot": "lFoot"}, lambda n: "r" + n[1:]),
+    "cmu": _family("Hips LowerBack Spine1 Neck Head LeftShoulder LeftArm LeftForeArm LeftHand LeftUpLeg LeftLeg LeftFoot"),
+    "mixamo": _family("Hips Spine Spine2 Neck Head LeftShoulder LeftArm LeftForeArm LeftHand LeftUpLeg LeftLeg LeftFoot",
+                      prefix="mixamorig:"),
+    "lafan1": _family("Hips Spine Spine2 Neck Head LeftShoulder LeftArm LeftForeArm LeftHand LeftUpLeg LeftLeg LeftFoot"),
+    "xsens": _family("Pelvis L5 T8 Neck Head LeftShoulder LeftUpperArm LeftForeArm LeftHand LeftUpperLeg LeftLowerLeg "
+                     "LeftFoot"),
+    "neuron": _family("Hips Spine Spine3 Neck Head LeftShoulder LeftArm LeftForeArm LeftHand LeftUpLeg LeftLeg LeftFoot"),
+    "rokoko": _family("Hips Spine1 Spine4 Neck Head LeftShoulder LeftArm LeftForeArm LeftHand LeftThigh LeftShin "
+                      "LeftFoot"),
+    "optitrack": _family("Hips Ab Chest Neck Head LShoulder LUArm LFArm LHand LThigh LShin LFoot", lambda n: "R" + n[1:]),
+    "mocapbank": _family("Hips Chest Chest2 Neck Head LeftCollar LeftShoulder LeftElbow LeftWrist LeftHip LeftKnee "
+                         "LeftAnkle"),
+    "prefix_L_": _family("pelvis spine_01 spine_03 neck_01 head L_clavicle L_upperarm L_lowerarm L_hand L_thigh L_calf "
+                         "L_foot", lambda n: "R" + n[1:]),
+    "suffix_L": _family("pelvis spine_01 spine_02 neck head clavicle_l upperarm_l lowerarm_l hand_l thigh_l calf_l "
+                        "foot_l", lambda n: n[:-1] + "r"),
+    "dot_L": _family("hips spine chest neck head shoulder.L upper_arm.L forearm.L hand.L thigh.L shin.L foot.L",
+                     lambda n: n[:-1] + "R"),
+    "daz_l": _family("hip abdomen chest neck head lCollar lShldr lForeArm lHand lThigh lShin lFoot", lambda n: "r" + n[1:]),
 }
 FAMILIES["mixamo7"] = {k: v.replace("mixamorig:", "mixamorig7:") for k, v in FAMILIES["mixamo"].items()}
 # (up axis, a rotation taking the Y-up / +Z-forward body to it)
@@ -277,7 +257,7 @@ def test_every_humanoid_external_file_is_profiled(shared_dir):
     for f in sorted(d.rglob("*.bvh")):
         try:
             motion = read_bvh(f)
-        except Exception:
+        except BVHError:
             continue  # the malformed ones are tested by test_bvh
         names = " ".join(motion.skeleton.names).lower()
         if not ("hand" in names or "wrist" in names):

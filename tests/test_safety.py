@@ -6,15 +6,9 @@ import numpy as np
 import pytest
 
 from retargetkit.errors import ConfigError
-from retargetkit.robots.bundle import get_robot
 from retargetkit.live.safety import SafetyConfig, SafetyFilter
 
 DT = 0.04
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return get_robot("torobo")
 
 
 def run(f: SafetyFilter, targets, t0=0.0, age=0.0):
@@ -116,6 +110,6 @@ def test_stale_input_counts_as_no_input(robot):
 
 def test_config_errors_name_keys():
     with pytest.raises(ConfigError, match="safety.margn: unknown key"):
-        SafetyConfig.from_mapping({"margn": 0.1})
+        SafetyConfig.from_data({"margn": 0.1}, key="safety")
     with pytest.raises(ConfigError, match="safety.velocity_scale"):
-        SafetyConfig.from_mapping({"velocity_scale": 3})
+        SafetyConfig.from_data({"velocity_scale": 3}, key="safety")

@@ -19,17 +19,18 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
 
 
+def mink_pipeline(path: Path, source: str, sinks: str = "[]", teleop: str = "") -> Path:
+    """A pipeline file: ``source`` (a YAML flow mapping), Torobo, mink, ``sinks``, and a ``teleop`` section if given."""
+    path.write_text(f"source: {source}\nrobot: torobo\nretargeters: [{{type: mink}}]\n"
+                    + (f"teleop: {teleop}\n" if teleop else "") + f"sinks: {sinks}\n")
+    return path
+
+
 def test_teleop_replay_at_25hz(tmp_path):
     rec = tmp_path / "rec.jsonl"
     out = tmp_path / "out"
-    p = tmp_path / "teleop.yaml"
-    p.write_text(f"""
-source: {{type: bvh, path: {DEMO}, stop: 6}}
-robot: torobo
-retargeters: [{{type: mink}}]
-teleop: {{rate: 25}}
-sinks: [{{type: files, dir: {out}}}]
-""")
+    p = mink_pipeline(tmp_path / "teleop.yaml", f"{{type: bvh, path: {DEMO}, stop: 6}}", f"[{{type: files, dir: {out}}}]",
+                      teleop="{rate: 25}")
     r = subprocess.run([sys.executable, "-m", "retargetkit.cli", "teleop", str(p), "--duration", "4", "--record", str(rec),
                         "--json", "--quiet"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -48,13 +49,7 @@ sinks: [{{type: files, dir: {out}}}]
 
 def test_killed_recording_replays_to_last_whole_frame(tmp_path):
     rec = tmp_path / "rec.jsonl"
-    p = tmp_path / "teleop.yaml"
-    p.write_text(f"""
-source: {{type: bvh, path: {DEMO}}}
-robot: torobo
-retargeters: [{{type: mink}}]
-sinks: []
-""")
+    p = mink_pipeline(tmp_path / "teleop.yaml", f"{{type: bvh, path: {DEMO}}}")
     proc = subprocess.Popen([sys.executable, "-m", "retargetkit.cli", "teleop", str(p), "--record", str(rec), "--quiet"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
@@ -69,13 +64,7 @@ sinks: []
     assert motion is not None and motion.n_frames == n_lines
     # and `retargetkit run` replays it offline
     out = tmp_path / "out"
-    p2 = tmp_path / "replay.yaml"
-    p2.write_text(f"""
-source: {{type: recording, path: {rec}}}
-robot: torobo
-retargeters: [{{type: mink}}]
-sinks: [{{type: files, dir: {out}}}]
-""")
+    p2 = mink_pipeline(tmp_path / "replay.yaml", f"{{type: recording, path: {rec}}}", f"[{{type: files, dir: {out}}}]")
     r = subprocess.run([sys.executable, "-m", "retargetkit.cli", "run", str(p2)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     rows = (out / "mink" / "joints.csv").read_text().splitlines()

@@ -13,12 +13,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from retargetkit.formats.bvh import read_bvh
 from retargetkit.evaluation.metrics import self_collisions
 from retargetkit.retargeter import Retargeter
-from retargetkit.robots.bundle import get_robot
 from retargetkit.live.safety import SafetyConfig, SafetyFilter
 from retargetkit.sink import RobotSink
 from retargetkit.source import MotionSource
@@ -89,11 +87,6 @@ class Raising(Retargeter):
 
     def step(self, motion):
         raise ValueError("no solution for this frame")
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return get_robot("torobo")
 
 
 def run_loop(robot, retargeter, seconds=4.0, sink=None, safety=None, max_failures=10):

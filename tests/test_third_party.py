@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from synthetic_robots import Humanoid
-from venvs import chained_venv, write_distribution
+from venvs import chained_venv, plugin_pyproject, write_distribution
 
 from retargetkit.robots.generator.bundle import draft_bundle, write_bundle
 
@@ -100,19 +100,9 @@ def test_third_party_robot_and_retargeter_pass_in_a_fresh_venv(fresh_python, tmp
     src.write_text(Humanoid(arm_dof=6, waist=1, head=1, scale=0.8).xml())
     robot_pkg = write_bundle(draft_bundle(src, "acmebot"), tmp_path / "retargetkit-robot-acmebot")
     # the retargeter: its own distribution with an entry point
-    rt_pkg = write_distribution(tmp_path / "acme-retargeter", textwrap.dedent('''
-        [build-system]
-        requires = ["setuptools>=61"]
-        build-backend = "setuptools.build_meta"
-        [project]
-        name = "acme-retargeter"
-        version = "1.0"
-        dependencies = ["retargetkit"]
-        [project.entry-points.retargetkit]
-        acme = "acme_retargeter"
-        [tool.setuptools]
-        packages = ["acme_retargeter"]
-    '''), "acme_retargeter", textwrap.dedent(RETARGETER_PY))
+    rt_pkg = write_distribution(tmp_path / "acme-retargeter",
+                                plugin_pyproject("acme-retargeter", "acme_retargeter", "acme", version="1.0"),
+                                "acme_retargeter", textwrap.dedent(RETARGETER_PY))
     r = _run(fresh_python, "-m", "pip", "install", "--no-deps", "--no-build-isolation", "-q", str(robot_pkg), str(rt_pkg))
     assert r.returncode == 0, r.stderr[-2000:]
     # found through entry points in the fresh venv, not here

@@ -1,4 +1,5 @@
-"""The meshcat viewer (`retargetkit compare`) and the run report (`retargetkit report`), in real headless Chromium.
+"""The meshcat viewer (`retargetkit compare`) and the run report (`retargetkit report`, the core's
+retargetkit.evaluation.report), in real headless Chromium.
 
 Chromium (Debian package ``chromium``, listed in .ci/apt-packages.txt) is
 driven over the DevTools protocol: pages are loaded, the viewer's
@@ -540,7 +541,7 @@ def test_bad_input_one_clear_line(tmp_path):
 
 def test_report_cycle_error_column_and_partial_outputs(run_dir, tmp_path):
     """A gan-like folder with a cycle error in metrics.json and no targets.csv / ee.csv."""
-    from retargetkit_meshcat.report import write_report
+    from retargetkit.evaluation.report import write_report
 
     run = tmp_path / "run"
     shutil.copytree(run_dir / "mink", run / "mink")
@@ -575,3 +576,25 @@ def test_compare_on_the_g1_bundle_renders(tmp_path):
         fig = b.wait_for(FIGURES_JS)
         assert sorted(fig["names"]) == ["floor", "human", "robot_mink", "robot_placo"]
         assert fig["meshes"]["robot_mink"] == fig["meshes"]["robot_placo"] > 20
+
+
+def test_report_reads_live_joints_and_keeps_its_old_import_path(run_dir, tmp_path):
+    """A live recording's joints.csv (a last seq column) is read by the one run-folder reader; the report's
+    former home in the meshcat plugin still imports, as the core's package."""
+    import warnings
+
+    from retargetkit.evaluation import report
+    from retargetkit.evaluation.report import load_run
+
+    run = tmp_path / "live"
+    shutil.copytree(run_dir / "mink", run / "mink")
+    lines = (run / "mink" / "joints.csv").read_text().splitlines()
+    (run / "mink" / "joints.csv").write_text(
+        "\n".join([lines[0] + ",seq"] + [f"{row},{i}" for i, row in enumerate(lines[1:])]) + "\n")
+    (entry,) = load_run(run)
+    assert "seq" not in entry.joint_names and entry.q.shape == (150, len(entry.joint_names))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from retargetkit_meshcat.report import load_run as old
+
+    assert old is load_run is report.load_run

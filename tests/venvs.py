@@ -24,6 +24,27 @@ def chained_venv(venv: Path) -> Path:
     return python
 
 
+def plugin_pyproject(name: str, package: str, entry_point: str, version: str = "0.0.1") -> str:
+    """The ``pyproject.toml`` of a one-package setuptools distribution ``name`` that depends on retargetkit
+    and names ``package`` as the retargetkit entry point ``entry_point``."""
+    return f"""\
+[build-system]
+requires = ["setuptools>=61"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "{name}"
+version = "{version}"
+dependencies = ["retargetkit"]
+
+[project.entry-points.retargetkit]
+{entry_point} = "{package}"
+
+[tool.setuptools]
+packages = ["{package}"]
+"""
+
+
 def write_distribution(root: Path, pyproject: str, package: str, module: str) -> Path:
     """A one-package distribution folder: ``pyproject.toml`` and ``package/__init__.py``."""
     (root / package).mkdir(parents=True)

@@ -9,13 +9,11 @@ from retargetkit.config import PluginConfig, join_key
 from retargetkit.errors import ConfigError, ProfileError
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.kinematics.motion import Motion
 from retargetkit.humans.profiles import is_profile_path, profile_motion
-from retargetkit.kinematics.skeleton import Skeleton
-from retargetkit.source import MotionSource
+from retargetkit.source import ClipSource
 
 
-class BVHFileSource(MotionSource):
+class BVHFileSource(ClipSource):
     """A BVH file, optionally cut (``start``/``stop`` seconds) and resampled (``fps``)."""
 
     def __init__(self, path: str, profile: str | None = None, start: float = 0.0, stop: float | None = None,
@@ -26,15 +24,8 @@ class BVHFileSource(MotionSource):
             motion = motion.resample(fps)
         a = int(round(start * motion.fps))
         b = None if stop is None else int(round(stop * motion.fps))
-        self._motion = motion.slice(a, b)
+        super().__init__(motion.slice(a, b))
         self.path = path
-
-    @property
-    def skeleton(self) -> Skeleton:
-        return self._motion.skeleton
-
-    def read(self) -> Motion:
-        return self._motion
 
 
 @dataclass

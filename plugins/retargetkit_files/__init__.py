@@ -7,82 +7,29 @@ world), which ``retargetkit report`` plots.
 
 These file names and the CSV columns (``time`` in seconds, then one column
 per robot joint in radians, named as in the robot model) are a public
-contract. Offline results are written into a hidden staging folder and moved
-into place when the run succeeds, so a failed run never leaves a
-half-written result where a finished one is expected.
+contract, read and written by the core's :mod:`retargetkit.formats.runfolder`.
+Offline results (``metrics.json`` included: the runner has merged every
+sink's declared metrics before ``write_result``) are written into a hidden
+staging folder and moved into place when the run succeeds, so a failed run
+never leaves a half-written result where a finished one is expected.
 """
 
 from __future__ import annotations
 
-import csv
 import os
-import json
 import shutil
-from pathlib import Path
 from dataclasses import dataclass
-from typing import Any, Mapping
+from pathlib import Path
 
-import numpy as np
-
-from retargetkit.formats.bvh import write_bvh
 from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
+from retargetkit.formats import runfolder
+# re-exported: the names this plugin had before the run folder moved to the core
+from retargetkit.formats.runfolder import read_joints_csv, write_joints_csv, write_positions_csv  # noqa: F401
 from retargetkit.hookspecs import hookimpl
-from retargetkit.kinematics.motion import Motion
 from retargetkit.robots.bundle import RobotBundle
 from retargetkit.sink import RetargetResult, RobotSink
-from retargetkit.trajectory import JointCommand, JointTrajectory
-
-
-def write_joints_csv(path: Path, traj: JointTrajectory) -> None:
-    """``time,<joint...>`` rows, radians, 6 decimals."""
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["time", *traj.joint_names])
-        for t, row in zip(traj.times, traj.q):
-            w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
-
-
-def write_positions_csv(path: Path, times: np.ndarray, names: list[str], positions: np.ndarray | None) -> None:
-    """``time,<name>_x,<name>_y,<name>_z...`` rows (metres, 6 decimals); nothing if ``positions`` is None."""
-    if positions is None:
-        return
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["time", *(f"{n}_{a}" for n in names for a in "xyz")])
-        for t, row in zip(times, positions.reshape(len(positions), -1)):
-            w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
-
-
-def _target_positions(result: RetargetResult):
-    targets = result.targets
-    if targets is None or not hasattr(targets, "positions"):
-        return result.trajectory.times, [], None
-    return result.trajectory.times, list(targets.frames), np.asarray(targets.positions)
-
-
-def _ee_positions(result: RetargetResult):
-    robot, traj = result.robot, result.trajectory
-    roles = list(robot.end_effectors)
-    if not roles:
-        return traj.times, [], None
-    q = np.tile(robot.home, (traj.n_frames, 1))
-    for i, n in enumerate(traj.joint_names):
-        q[:, robot.joint_index(n)] = traj.q[:, i]
-    return traj.times, roles, robot.kinematics.trajectory(q, [robot.end_effectors[r] for r in roles])
-
-
-def read_joints_csv(path: str | Path) -> JointTrajectory:
-    """Read a ``joints.csv`` back."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    header, data = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
-    return JointTrajectory(tuple(header[1:]), data[:, 0], data[:, 1:])
-
-
-def robot_motion(robot: RobotBundle, traj: JointTrajectory, fps: float) -> Motion:
-    """The trajectory as a motion of the robot's intermediate BVH skeleton (:meth:`RobotBundle.trajectory_motion`)."""
-    return robot.trajectory_motion(traj, fps)
+from retargetkit.trajectory import JointCommand
 
 
 class FilesSink(RobotSink):
@@ -92,9 +39,9 @@ class FilesSink(RobotSink):
         self.dir = directory
         self.bvh = bvh
         self._staging = self.dir / ".retargetkit-partial"
-        self._results: list[RetargetResult] = []
+        self._results: list[str] = []
         self._written: list[str] = []
-        self._live: dict[str, Any] = {}
+        self._live: dict[str, runfolder.LiveJointsWriter] = {}
 
     def open(self, robot: RobotBundle, retargeters: list[str]) -> None:
         self.robot = robot
@@ -103,44 +50,31 @@ class FilesSink(RobotSink):
         self._staging.mkdir(parents=True)
 
     def write_result(self, result: RetargetResult) -> None:
-        folder = self._staging / result.name
-        folder.mkdir(parents=True, exist_ok=True)
-        write_joints_csv(folder / "joints.csv", result.trajectory)
-        write_positions_csv(folder / "targets.csv", *_target_positions(result))
-        write_positions_csv(folder / "ee.csv", *_ee_positions(result))
-        if self.bvh:
-            write_bvh(robot_motion(result.robot, result.trajectory, result.human.fps), folder / "motion.bvh")
-        self._results.append(result)
+        runfolder.write_result(self._staging / result.name, result, bvh=self.bvh)
+        self._results.append(result.name)
 
     # -- live -------------------------------------------------------------------
     def send(self, name: str, command: JointCommand) -> None:
-        entry = self._live.get(name)
-        if entry is None:
+        writer = self._live.get(name)
+        if writer is None:
             folder = self.dir / name
             folder.mkdir(parents=True, exist_ok=True)
-            f = open(folder / "joints.csv", "w", newline="")
-            w = csv.writer(f)
-            w.writerow(["time", *command.joint_names, "seq"])
-            entry = self._live[name] = (f, w)
-            self._written.append(str(folder / "joints.csv"))
-        f, w = entry
-        w.writerow([f"{command.time:.6f}", *(f"{v:.6f}" for v in command.q), command.seq])
-        f.flush()
+            writer = self._live[name] = runfolder.LiveJointsWriter(folder / runfolder.JOINTS_CSV, command.joint_names)
+            self._written.append(str(writer.path))
+        writer.write(command)
 
     def close(self, error: BaseException | None = None) -> None:
-        for f, _ in self._live.values():
-            f.close()
+        for writer in self._live.values():
+            writer.close()
         self._live.clear()
         if not self._staging.exists():
             return
         if error is not None:
             shutil.rmtree(self._staging, ignore_errors=True)
             return
-        for result in self._results:
-            folder = self._staging / result.name
-            with open(folder / "metrics.json", "w") as f:
-                json.dump(_jsonable(result.metrics), f, indent=2)
-            final = self.dir / result.name
+        for name in self._results:
+            folder = self._staging / name
+            final = self.dir / name
             final.mkdir(parents=True, exist_ok=True)  # other sinks may write there too
             for item in sorted(folder.iterdir()):
                 os.replace(item, final / item.name)
@@ -149,18 +83,6 @@ class FilesSink(RobotSink):
 
     def outputs(self) -> list[str]:
         return list(self._written)
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 @dataclass

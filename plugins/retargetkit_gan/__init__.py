@@ -9,10 +9,30 @@ from __future__ import annotations
 from retargetkit.hookspecs import hookimpl
 
 
-def build_gan_retargeter(config, context):
-    from .retargeter import build_gan_retargeter as build
+def build_gan_retargeter(cfg, context):
+    """Factory registered as retargeter ``gan`` (with :class:`~.config.GANConfig`): the checkpoint given,
+    else the bundle's shipped model for the input's profile (:func:`.retargeter.default_checkpoint`)."""
+    from retargetkit.errors import CheckpointError, ConfigError
 
-    return build(config, context)
+    if context.robot is None or context.human is None:
+        raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
+    import torch
+
+    from .retargeter import SHIPPED_MODEL, GANRetargeter, default_checkpoint
+
+    if cfg.checkpoint is None:
+        p = default_checkpoint(context.robot, context.human)
+        if p is None:
+            raise CheckpointError(
+                f"no checkpoint given and robot bundle {context.robot.name!r} ships no GAN model "
+                f"({'/'.join(SHIPPED_MODEL)}); train one with 'retargetkit train' and set checkpoint:"
+            )
+    else:
+        p = context.resolve(cfg.checkpoint)
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    return GANRetargeter(context.robot, context.human, p, device=cfg.device, stride=int(cfg.stride), stream=cfg.stream,
+                         velocity_scale=float(cfg.velocity_scale), refine=cfg.refine, stream_refine=cfg.stream_refine)
 
 
 @hookimpl
@@ -27,10 +47,10 @@ def validate_robot_section(section, where):
     """robot.yaml ``plugins: {gan: {checkpoint: models/x.safetensors}}``: the bundle's default model."""
     from retargetkit.config import Checker
 
-    c = Checker(section, where, "")
-    c.mapping()
-    c.only(("checkpoint",))
-    return {"checkpoint": c.get("checkpoint", types=str)} if "checkpoint" in section else {}
+    from .config import RobotSection
+
+    cfg = RobotSection.parse(Checker(section, where))
+    return {"checkpoint": cfg.checkpoint} if "checkpoint" in section else {}
 
 
 @hookimpl

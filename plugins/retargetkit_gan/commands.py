@@ -10,10 +10,10 @@ def cmd_robot_data(args: argparse.Namespace) -> int:
 
     cfg = parse_config(args.config, args.set or [])
     if args.out:
-        cfg["out"] = args.out
+        cfg.out = args.out
     s = build_robot_data(cfg, progress=not args.quiet)
     ik = s.get("ik", {})
-    print(f"robot data for {s['robot']} in {cfg['out']}: {s['random']['clips']} random clips "
+    print(f"robot data for {s['robot']} in {cfg.out}: {s['random']['clips']} random clips "
           f"({s['random']['frames']} frames), {ik.get('clips', 0)} IK clips"
           + (f" ({ik['new_frames']} new frames, {ik['ms_per_frame']:.1f} ms/frame)" if ik.get("ms_per_frame") else ""))
     return 0

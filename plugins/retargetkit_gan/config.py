@@ -1,11 +1,11 @@
-"""The gan retargeter's configuration class (light: no torch import until a model is built)."""
+"""The gan retargeter's configuration classes (light: no torch import until a model is built)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
 
-from retargetkit.config import Checker, PluginConfig, join_key
+from retargetkit.config import Checker, Config, PluginConfig, join_key
 from retargetkit.errors import ConfigError
 
 #: streaming modes of the gan retargeter's step() (see retargeter.py)
@@ -38,3 +38,9 @@ class GANConfig(PluginConfig):
             raise c.error(e.reason, join_key(c.key, e.key)) from None
 
 
+@dataclass
+class RobotSection(Config):
+    """robot.yaml's ``plugins: {gan: {checkpoint: models/x.safetensors}}``: the bundle's default model
+    (a path in the bundle)."""
+
+    checkpoint: str = ""

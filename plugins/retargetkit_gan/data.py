@@ -31,6 +31,8 @@ import numpy as np
 from retargetkit.kinematics import rotations as rot
 
 SPLIT_NAMES = ("human_train", "robot_source", "eval")
+#: the split used when a config names none
+DEFAULT_SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
 
 
 # -- split ---------------------------------------------------------------------------

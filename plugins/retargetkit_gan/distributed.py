@@ -6,13 +6,14 @@ The ordinary command, started by torchrun, trains on every process::
     torchrun --standalone --nproc_per_node=2 $(which retargetkit) train CONFIG.yaml   # the same
 
 :func:`retargetkit_gan.train.train_from_config` sees torchrun's ``RANK`` /
-``WORLD_SIZE`` / ``LOCAL_RANK`` (world > 1) and comes here. Per process:
+``WORLD_SIZE`` / ``LOCAL_RANK`` (world > 1) and runs one worker with the helpers
+here (this module knows nothing of the trainer but its attributes). Per process:
 
 * the process group: ``nccl`` with device ``cuda:LOCAL_RANK`` when the
   config's device is CUDA (``auto`` with a GPU), else ``gloo`` on the CPU;
   torn down at the end, also on an error or Ctrl-C (SIGTERM from torchrun
   becomes ``SystemExit`` so the same clean-up runs);
-* the :class:`~retargetkit_gan.train.Trainer` with its rank and world: seed
+* the :class:`~retargetkit_gan.training.trainer.Trainer` with its rank and world: seed
   ``seed + rank`` (different windows per process), rank 0 reads the data
   first (and writes the feature cache), the others then read the cache;
 * G and D wrapped in ``DistributedDataParallel`` (rank 0's weights broadcast at
@@ -39,7 +40,6 @@ import hashlib
 import json
 import os
 import signal
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Mapping
@@ -92,6 +92,29 @@ def rank0_first() -> Iterator[None]:
         dist.barrier()
 
 
+def mean_over_ranks(row: dict[str, float], world: int, device: torch.device) -> dict[str, float]:
+    """The means of ``row`` over the ranks (every rank calls this at the same steps); ``row`` alone."""
+    if world <= 1:
+        return row
+    import torch.distributed as dist
+
+    keys = sorted(row)
+    t = torch.tensor([row[k] for k in keys], dtype=torch.float64, device=device)
+    dist.all_reduce(t)
+    return dict(zip(keys, (t / world).tolist()))
+
+
+def agree(flag: bool, world: int, device: torch.device) -> bool:
+    """Rank 0's decision on every rank (stopping on time: every rank stops at the same step)."""
+    if world <= 1:
+        return flag
+    import torch.distributed as dist
+
+    t = torch.tensor([1 if flag else 0], dtype=torch.int32, device=device)
+    dist.broadcast(t, 0)
+    return bool(t.item())
+
+
 def tensor_digest(tensors: Mapping[str, torch.Tensor]) -> str:
     """SHA-256 (16 hex digits) over names and exact bytes, in name order."""
     h = hashlib.sha256()
@@ -112,10 +135,15 @@ def stats_digest(trainer) -> str:
     return tensor_digest({f"{k}.{i}": s[k][i] for k in s for i in (0, 1)})
 
 
+def pick_device(name: str) -> torch.device:
+    """``train.device``: ``auto`` is CUDA when there is a GPU, else the CPU; any other torch device name."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
 def pick(cfg_device: str, env: Env) -> tuple[torch.device, str]:
     """(device, backend) for this process."""
-    from .train import pick_device
-
     dev = pick_device(cfg_device)
     if dev.type == "cuda":
         n = torch.cuda.device_count()
@@ -209,22 +237,3 @@ def write_report(trainer, last: dict) -> None:
     tmp = p / f"rank{trainer.rank}.json.tmp"
     tmp.write_text(json.dumps(rep, indent=1))
     tmp.replace(p / f"rank{trainer.rank}.json")
-
-
-def train_distributed(cfg: dict, env: Env, resume: bool = False, progress: bool = True):
-    """One torchrun worker: process group, Trainer, DDP, the loop, clean-up. Returns ``(trainer, rank 0's
-    last validation or {})``."""
-    from .train import Trainer, announce
-
-    device, backend = pick(cfg["train"]["device"], env)
-    with process_group(env, backend, device):
-        trainer = Trainer(cfg, resume=resume, progress=progress, rank=env.rank, world=env.world, device=device)
-        wrap(trainer)
-        check_consistent(trainer)
-        if env.rank == 0:
-            announce(trainer, cfg, resume, extra=f", {env.world} processes ({backend}), "
-                                                 f"global batch {int(cfg['train']['batch']) * env.world}")
-        v = trainer.run()
-        write_report(trainer, v)
-        print(f"rank {env.rank}/{env.world}: finished at step {trainer.step}", file=sys.stderr, flush=True)
-    return trainer, v

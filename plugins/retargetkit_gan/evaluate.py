@@ -1,4 +1,4 @@
-"""The GAN's part of ``retargetkit eval``: its cycle error, and the old ``python -m`` entry as a thin alias.
+"""The GAN's part of ``retargetkit eval``: its cycle error, and a ``python -m`` entry that runs the core evaluation.
 
 ``retargetkit eval CONFIG.yaml`` (core, :mod:`retargetkit.evaluation.runner`) compares
 retargeters on held-out clips; it calls ``cycle_error_mm(motion, trajectory)`` on any
@@ -25,12 +25,14 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from .data import DEFAULT_SPLIT
+
 if TYPE_CHECKING:
     from retargetkit.kinematics.motion import Motion
 
     from .model import GANSetup
 
-SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
+SPLIT = DEFAULT_SPLIT
 
 
 def window_cycle_errors_mm(setup: "GANSetup", clips: Sequence[np.ndarray], executable: bool = True) -> list[float]:
@@ -104,7 +106,7 @@ def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, trajectory: Any) -> f
         return float((d * mask).sum() / mask.sum().clamp_min(1.0)) * 1000.0
 
 
-# -- the old entry point ------------------------------------------------------------------
+# -- python -m retargetkit_gan.evaluate ----------------------------------------------------
 def eval_config(checkpoint: str | Path, names: list[str] | None, clips: int, human_dir: str | Path,
                 baseline: str | None = "mink", profile: str = "bandai", split: str | Path = SPLIT) -> dict:
     """The ``retargetkit eval`` mapping for one checkpoint next to an IK baseline."""

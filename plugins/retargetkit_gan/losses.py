@@ -31,16 +31,20 @@ collision  self-collision of the executable x_hr: squared shortfall (m) of every
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
+
+from retargetkit.config import Config
 
 PAPER_WEIGHTS = {"rec1": 5.0, "rec2": 2000.0, "rec3": 1000.0, "ltc": 5.0, "adv": 3.5, "ee": 225.0}
 
 
 @dataclass
-class LossConfig:
+class LossConfig(Config):
+    """``loss:`` the weight of every term (the table above) and the end-effector velocity form."""
+
     rec1: float = 5.0
     rec2: float = 2000.0
     rec3: float = 1000.0
@@ -54,10 +58,6 @@ class LossConfig:
     ee_velocity: str = "per_frame"
     ee_normalise: str = "chain"
     rec3_on_retargeted: bool = False
-
-    @classmethod
-    def keys(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
 
     def weight_terms(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "limits", "cycle",

@@ -12,7 +12,8 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
-from retargetkit.errors import CheckpointError, ConfigError
+from retargetkit.config import Checker, Config
+from retargetkit.errors import CheckpointError
 
 from .angles import JointMap
 from .checkpoint import skeleton_hash
@@ -24,28 +25,24 @@ from .topology import check_common_primal
 
 
 @dataclass
-class ModelConfig:
+class ModelConfig(Config):
+    """``model:`` of a training file, and ``model`` in a checkpoint's metadata (the network it holds).
+
+    ``window`` frames per window (divisible by 2^len(pools)), ``kernel`` temporal kernel, one
+    ``pools`` entry (``pair`` / ``collapse``) per encoder level, ``static_scale`` weight of the static
+    input, ``root``: ``none`` or ``window`` (human root channels relative to the window's first frame;
+    the fixed-base robot has none), ``fps`` the model's frame rate."""
+
     window: int = 64
     kernel: int = 15
     pools: tuple[str, ...] = ("pair", "pair", "collapse")
     static_scale: float = 1.0
-    root: str = "none"  # none | window (human root channels; the fixed-base robot has none)
+    root: str = field(default="none", metadata={"choices": ("none", "window")})
     fps: float = 30.0
 
-    @classmethod
-    def from_mapping(cls, m: Mapping[str, Any] | None) -> "ModelConfig":
-        m = dict(m or {})
-        unknown = set(m) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ConfigError(f"unknown model keys {sorted(unknown)} (allowed: {', '.join(cls.__dataclass_fields__)})")
-        if "pools" in m:
-            m["pools"] = tuple(m["pools"])
-        cfg = cls(**m)
-        if cfg.root not in ("none", "window"):
-            raise ConfigError(f"model.root must be none or window, got {cfg.root!r}")
-        if cfg.window % (2 ** len(cfg.pools)) != 0:
-            raise ConfigError(f"model.window {cfg.window} must be divisible by 2^{len(cfg.pools)}")
-        return cfg
+    def check(self, c: Checker, context: Any = None) -> None:
+        if self.window % (2 ** len(self.pools)) != 0:
+            raise c.error(f"{self.window} must be divisible by 2^{len(self.pools)}", c.key_of("window"))
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -65,7 +65,6 @@ import numpy as np
 import torch
 
 from retargetkit.kinematics import rotations as rot
-from retargetkit.context import BuildContext
 from retargetkit.errors import CheckpointError, ConfigError
 from retargetkit.kinematics.motion import Motion
 from retargetkit.retargeter import Retargeter
@@ -76,7 +75,7 @@ from retargetkit.trajectory import JointTrajectory
 from . import checkpoint as ckpt
 from .refine import RefineConfig, Refiner
 from .angles import limit_velocity
-from .config import STREAM_MODES, GANConfig
+from .config import STREAM_MODES
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
 from .inputs import HumanInput
@@ -152,7 +151,7 @@ class GANRetargeter(Retargeter):
                 f"{self.checkpoint}: checkpoint was trained on human joints {', '.join(want)}; "
                 f"this skeleton gives {', '.join(self.upper.skeleton.names)}"
             )
-        self.cfg = ModelConfig.from_mapping(meta.get("model", {}))
+        self.cfg = ModelConfig.from_data(meta.get("model", {}), self.checkpoint, key="model")
         self.setup = GANSetup(robot, self.upper, self.cfg, dev, with_discriminators=False)
         ckpt.load_module_state("G", self.setup.G, tensors, str(self.checkpoint))
         try:
@@ -334,22 +333,3 @@ class GANRetargeter(Retargeter):
             progress(motion.n_frames)
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=np.full(motion.n_frames, dt),
                                info={**info, "beyond_limits_before_clamp": int(self._beyond)})
-
-
-def build_gan_retargeter(cfg: GANConfig, context: BuildContext) -> GANRetargeter:
-    """Factory registered as retargeter ``gan`` (with :class:`GANConfig`)."""
-    if context.robot is None or context.human is None:
-        raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
-    if cfg.checkpoint is None:
-        p = default_checkpoint(context.robot, context.human)
-        if p is None:
-            raise CheckpointError(
-                f"no checkpoint given and robot bundle {context.robot.name!r} ships no GAN model "
-                f"({'/'.join(SHIPPED_MODEL)}); train one with 'retargetkit train' and set checkpoint:"
-            )
-    else:
-        p = context.resolve(cfg.checkpoint)
-    if cfg.threads:
-        torch.set_num_threads(int(cfg.threads))
-    return GANRetargeter(context.robot, context.human, p, device=cfg.device, stride=int(cfg.stride), stream=cfg.stream,
-                         velocity_scale=float(cfg.velocity_scale), refine=cfg.refine, stream_refine=cfg.stream_refine)

@@ -38,17 +38,15 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
-from retargetkit.config import Checker, apply_overrides, load_yaml
+from retargetkit.config import Checker, Config
 from retargetkit.errors import ConfigError
 from retargetkit.trajectory import JointTrajectory
-
-DEFAULT_SPLIT = Path(__file__).parent / "splits" / "bandai2.json"
-
 
 def min_jerk(s: np.ndarray) -> np.ndarray:
     return s ** 3 * (10 - 15 * s + 6 * s ** 2)
@@ -91,7 +89,7 @@ def random_joint_motion(lo: np.ndarray, hi: np.ndarray, vmax: np.ndarray, home: 
 
 def _write_clip(folder: Path, robot, traj: JointTrajectory, fps: float) -> None:
     from retargetkit.formats.bvh import write_bvh
-    from retargetkit_files import write_joints_csv
+    from retargetkit.formats.runfolder import write_joints_csv
 
     tmp = folder.with_name(folder.name + ".partial")
     tmp.mkdir(parents=True, exist_ok=True)
@@ -106,7 +104,7 @@ def _write_clip(folder: Path, robot, traj: JointTrajectory, fps: float) -> None:
 
 def load_robot_clips(root: str | Path, robot) -> tuple[list[np.ndarray], list[str]]:
     """Every ``joints.csv`` under ``root`` as ``(T, n)`` arrays in the robot's joint order."""
-    from retargetkit_files import read_joints_csv
+    from retargetkit.formats.runfolder import read_joints_csv
 
     clips, names = [], []
     for csv in sorted(Path(root).glob("*/*/joints.csv")):
@@ -117,42 +115,66 @@ def load_robot_clips(root: str | Path, robot) -> tuple[list[np.ndarray], list[st
     return clips, names
 
 
-def parse_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
-    """Read and check a robot-data YAML, after ``--set`` ``overrides`` (the one parser every YAML command uses)."""
-    data = apply_overrides(load_yaml(path), overrides)
-    c = Checker(data, str(path))
-    c.mapping()
-    c.only(("robot", "out", "human_dir", "profile", "split", "ik", "random"))
-    base = Path(path).parent
-    ik = c.sub("ik", {})
-    ik.only(("enabled", "retargeter", "config", "max_clips"))
-    rnd = c.sub("random", {})
-    rnd.only(("clips", "seconds", "fps", "seed", "velocity_scale", "margin", "home_fraction", "home_sigma"))
-    cfg = {
-        "robot": c.get("robot", "torobo", types=str),
-        "out": c.get("out", types=str),
-        "human_dir": c.get("human_dir", "../shared/data/human/bandai2", types=(str, list)),
-        "profile": c.get("profile", "bandai", types=str),
-        "split": c.get("split", None),
-        "ik": {
-            "enabled": bool(ik.get("enabled", True, types=bool)),
-            "retargeter": ik.get("retargeter", "mink", types=str),
-            "config": dict(ik.get("config", {}, types=dict)),
-            "max_clips": ik.get("max_clips", None),
-        },
-        "random": {
-            "clips": int(rnd.number("clips", 60, minimum=0)),
-            "seconds": rnd.number("seconds", 8.0, minimum=0.5),
-            "fps": rnd.number("fps", 30.0, minimum=1.0),
-            "seed": int(rnd.number("seed", 0)),
-            "velocity_scale": rnd.number("velocity_scale", 0.5, minimum=0.01, maximum=1.0),
-            "margin": rnd.number("margin", 0.05, minimum=0.0),
-            "home_fraction": rnd.number("home_fraction", 0.5, minimum=0.0, maximum=1.0),
-            "home_sigma": rnd.number("home_sigma", 0.25, minimum=0.0),
-        },
-        "_base": str(base),
-    }
-    return cfg
+@dataclass
+class IKClips(Config):
+    """``ik:`` the robot-source clips of the split retargeted by ``retargeter`` with ``config``."""
+
+    enabled: bool = True
+    retargeter: str = "mink"
+    config: dict[str, Any] = field(default_factory=dict)
+    max_clips: int | None = None
+
+
+@dataclass
+class RandomClips(Config):
+    """``random:`` smooth random joint motions (module docstring). ``clips`` and ``seed`` are read as
+    numbers and their whole part is used."""
+
+    clips: float = field(default=60, metadata={"minimum": 0})
+    seconds: float = field(default=8.0, metadata={"minimum": 0.5})
+    fps: float = field(default=30.0, metadata={"minimum": 1.0})
+    seed: float = 0
+    velocity_scale: float = field(default=0.5, metadata={"minimum": 0.01, "maximum": 1.0})
+    margin: float = field(default=0.05, metadata={"minimum": 0.0})
+    home_fraction: float = field(default=0.5, metadata={"minimum": 0.0, "maximum": 1.0})
+    home_sigma: float = field(default=0.25, metadata={"minimum": 0.0})
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        self.clips, self.seed = int(self.clips), int(self.seed)
+
+
+@dataclass
+class RobotDataConfig(Config):
+    """A ``retargetkit robot-data`` file (the module docstring)."""
+
+    out: str
+    robot: str = "torobo"
+    human_dir: str | list = "../shared/data/human/bandai2"  # a folder or a list of folders
+    profile: str = "bandai"
+    split: Any = None
+    ik: IKClips = field(default_factory=IKClips)
+    random: RandomClips = field(default_factory=RandomClips)
+
+    #: the file this config was read from (None: built from data)
+    source: ClassVar[str | None] = None
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        self.source = c.path
+
+    @property
+    def base(self) -> Path:
+        """The folder relative paths of the file are also looked up from."""
+        return Path(self.source or ".").parent
+
+    def record(self) -> dict[str, Any]:
+        """The settings as written to ``manifest.json``."""
+        d = self.to_dict()
+        return {k: d[k] for k in ("robot", "out", "human_dir", "profile", "split", "ik", "random")}
+
+
+def parse_config(path: str | Path, overrides: Sequence[str] = ()) -> RobotDataConfig:
+    """Read and check a robot-data YAML, after ``--set`` ``overrides``."""
+    return RobotDataConfig.load(path, overrides)
 
 
 def resolve_config_path(p: str | None, base: str | Path) -> Path | None:
@@ -169,7 +191,7 @@ def resolve_config_path(p: str | None, base: str | Path) -> Path | None:
     return q
 
 
-def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
+def build_robot_data(cfg: RobotDataConfig, progress: bool = True) -> dict:
     from tqdm import tqdm
 
     from retargetkit import registry
@@ -178,40 +200,40 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
     from retargetkit.humans.profiles import with_profile
     from retargetkit.robots.bundle import get_robot
 
-    from .data import load_split
+    from .data import DEFAULT_SPLIT, load_split
 
-    robot = get_robot(cfg["robot"])
-    out = Path(cfg["out"])
+    robot = get_robot(cfg.robot)
+    out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {"robot": robot.name, "joint_names": list(robot.joint_names), "ik": {}, "random": {}}
 
     # (b) random smooth joint-space motions
-    r = cfg["random"]
-    rng = np.random.default_rng(r["seed"])
+    r = cfg.random
+    rng = np.random.default_rng(r.seed)
     lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
-    n_frames = int(round(r["seconds"] * r["fps"]))
+    n_frames = int(round(r.seconds * r.fps))
     frames = 0
-    for i in tqdm(range(r["clips"]), desc="random motions", disable=not progress):
-        q = random_joint_motion(lo, hi, robot.velocity_limits, robot.home, n_frames, r["fps"], rng,
-                                r["velocity_scale"], r["margin"], r["home_fraction"], r["home_sigma"])
+    for i in tqdm(range(r.clips), desc="random motions", disable=not progress):
+        q = random_joint_motion(lo, hi, robot.velocity_limits, robot.home, n_frames, r.fps, rng,
+                                r.velocity_scale, r.margin, r.home_fraction, r.home_sigma)
         folder = out / "random" / f"random_{i:04d}"
         if not (folder / "joints.csv").exists():
-            traj = JointTrajectory(robot.joint_names, np.arange(n_frames) / r["fps"], q)
-            _write_clip(folder, robot, traj, r["fps"])
+            traj = JointTrajectory(robot.joint_names, np.arange(n_frames) / r.fps, q)
+            _write_clip(folder, robot, traj, r.fps)
         frames += n_frames
-    summary["random"] = {"clips": r["clips"], "frames": frames}
+    summary["random"] = {"clips": r.clips, "frames": frames}
 
     # (a) IK of the robot-source clips
-    if cfg["ik"]["enabled"]:
-        split = load_split(resolve_config_path(cfg["split"], cfg["_base"]) if cfg["split"] else DEFAULT_SPLIT)
-        hd = cfg["human_dir"]
-        human_dirs = [resolve_config_path(str(d), cfg["_base"]) for d in ([hd] if isinstance(hd, str) else hd)]
+    if cfg.ik.enabled:
+        split = load_split(resolve_config_path(cfg.split, cfg.base) if cfg.split else DEFAULT_SPLIT)
+        hd = cfg.human_dir
+        human_dirs = [resolve_config_path(str(d), cfg.base) for d in ([hd] if isinstance(hd, str) else hd)]
         names = split["robot_source"]
-        if cfg["ik"]["max_clips"] is not None:
-            names = names[: int(cfg["ik"]["max_clips"])]
+        if cfg.ik.max_clips is not None:
+            names = names[: int(cfg.ik.max_clips)]
         for human_dir in human_dirs:
             if not human_dir.is_dir():
-                raise ConfigError(f"human clip folder {human_dir} not found", cfg.get("_path"), "human_dir")
+                raise ConfigError(f"human clip folder {human_dir} not found", cfg.source, "human_dir")
 
         def locate(name: str) -> Path:
             from retargetkit.evaluation.splits import find_clip
@@ -219,7 +241,7 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
             found = find_clip(name, human_dirs)
             if found is None:
                 raise ConfigError(f"robot-source clip {name} is in none of {', '.join(map(str, human_dirs))}",
-                                  cfg.get("_path"), "human_dir")
+                                  cfg.source, "human_dir")
             return found
         retargeter = None
         frames, seconds = 0, 0.0
@@ -228,10 +250,10 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
             if (folder / "joints.csv").exists():
                 continue
             m = read_bvh(str(locate(name)))
-            m = m.with_skeleton(with_profile(m.skeleton, cfg["profile"]))
+            m = m.with_skeleton(with_profile(m.skeleton, cfg.profile))
             if retargeter is None:
                 ctx = BuildContext(robot=robot, human=m.skeleton, fps=m.fps, key="ik")
-                retargeter = registry.build("retargeter", cfg["ik"]["retargeter"], dict(cfg["ik"]["config"]), ctx)
+                retargeter = registry.build("retargeter", cfg.ik.retargeter, dict(cfg.ik.config), ctx)
             t0 = time.perf_counter()
             traj = retargeter.retarget(m)
             seconds += time.perf_counter() - t0
@@ -239,7 +261,7 @@ def build_robot_data(cfg: Mapping[str, Any], progress: bool = True) -> dict:
             _write_clip(folder, robot, JointTrajectory(traj.joint_names, traj.times, traj.q), m.fps)
         summary["ik"] = {"clips": len(names), "new_frames": frames,
                          "ms_per_frame": 1000 * seconds / frames if frames else None,
-                         "retargeter": cfg["ik"]["retargeter"]}
+                         "retargeter": cfg.ik.retargeter}
     with open(out / "manifest.json", "w") as f:
-        json.dump({"config": {k: v for k, v in cfg.items() if not k.startswith("_")}, **summary}, f, indent=2)
+        json.dump({"config": cfg.record(), **summary}, f, indent=2)
     return summary

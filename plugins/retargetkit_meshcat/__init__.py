@@ -1,10 +1,10 @@
-"""meshcat viewer and HTML report: ``retargetkit compare`` and ``retargetkit report``.
+"""meshcat viewer: ``retargetkit compare``.
 
 ``compare PIPELINE.yaml`` runs a pipeline's retargeters on its source and
 shows the human and one robot per retargeter side by side in meshcat (live,
-served on 127.0.0.1 only, or ``--static FILE.html``); ``report RUN_DIR``
-turns a run's output folder into an HTML and markdown report with tables and
-plots. See docs/viewer.md.
+served on 127.0.0.1 only, or ``--static FILE.html``). See docs/viewer.md.
+The HTML and markdown report of a run folder (``retargetkit report``) uses no
+meshcat and is the core's (:mod:`retargetkit.evaluation.report`).
 """
 
 from retargetkit.hookspecs import hookimpl
@@ -12,7 +12,6 @@ from retargetkit.hookspecs import hookimpl
 
 @hookimpl
 def retargetkit_register_commands(subparsers):
-    from . import compare, report
+    from . import compare
 
     compare.add_parser(subparsers)
-    report.add_parser(subparsers)

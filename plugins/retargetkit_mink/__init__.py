@@ -6,35 +6,36 @@ Registered as retargeter ``mink``. Its configuration is documented in
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import ClassVar
+from dataclasses import dataclass, field
 
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.retargeting.ik.config import COMMON_KEYS, IKConfig
+from retargetkit.retargeting.ik.config import IKConfig, build_ik_retargeter
+
+
+def _solvers() -> tuple[str, ...]:
+    from .retargeter import available_solvers
+
+    return available_solvers()
 
 
 @dataclass
 class MinkConfig(IKConfig):
-    """The IK settings (:mod:`retargetkit.retargeting.ik.config`) plus mink's QP ``solver``."""
+    """The IK settings (:mod:`retargetkit.retargeting.ik.config`) plus mink's QP ``solver``
+    (one of the qpsolvers back ends installed)."""
 
-    YAML_KEYS: ClassVar[tuple[str, ...] | None] = COMMON_KEYS + ("solver",)
+    solver: str = field(default="daqp", metadata={"choices": _solvers})
 
-    @classmethod
-    def solvers(cls) -> tuple[str, ...]:
-        from .retargeter import available_solvers
 
-        return available_solvers()
+def _retargeter_class():
+    from .retargeter import MinkRetargeter
+
+    return MinkRetargeter
 
 
 def build_mink_retargeter(cfg: MinkConfig, context: BuildContext):
     """Factory: the retargeter from its checked config."""
-    from retargetkit.retargeting.ik.config import build_with_key, require_context
-
-    from .retargeter import MinkRetargeter
-
-    robot, human = require_context(context, "mink")
-    return build_with_key(lambda: MinkRetargeter(robot, human, cfg, fps=context.fps), context)
+    return build_ik_retargeter("mink", _retargeter_class, cfg, context)
 
 
 @hookimpl

@@ -23,10 +23,10 @@ import socket
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Iterator, Sequence
 
-from retargetkit.config import Checker, PluginConfig, join_key
+from retargetkit.config import Checker, PluginConfig, bounds, join_key
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError, ProfileError, RetargetkitError, SourceNotReady
 from retargetkit.humans.profiles import HumanProfile, get_profile
@@ -392,43 +392,32 @@ class MocopiSourceConfig(PluginConfig):
     needs an allow-list: the mocopi stream is unauthenticated."""
 
     bind: str = "127.0.0.1"
-    port: int = DEFAULT_PORT
-    allow: list | None = None
-    timeout: float | None = None
+    port: int = field(default=DEFAULT_PORT, metadata=bounds(0, 65535))
+    #: sender addresses or networks; None: the bind address (a loopback one)
+    allow: list[str] | None = None
+    timeout: float | None = field(default=None, metadata=bounds(0.0))
     profile: str = PROFILE
-    fps: float = 50.0
-    queue: int = 256
+    fps: float = field(default=50.0, metadata=bounds(1.0))
+    queue: int = field(default=256, metadata=bounds(1))
 
-    @classmethod
-    def from_checker(cls, c: Checker, context: Any = None) -> "MocopiSourceConfig":
-        bind = c.get("bind", "127.0.0.1", types=str)
+    def check(self, c: Checker, context: Any = None) -> None:
         try:
-            ip = _parse_ipv4(bind, "bind")
+            ip = _parse_ipv4(self.bind, "bind")
         except ValueError:
-            raise c.error(f"expected an IPv4 address such as 127.0.0.1 (mocopi needs an IPv4 literal), got {bind!r}",
-                          join_key(c.key, "bind")) from None
-        port = c.get("port", DEFAULT_PORT, types=int)
-        if not 0 <= port <= 65535:
-            raise c.error(f"expected a UDP port 0..65535, got {port}", join_key(c.key, "port"))
-        allow = c.get("allow", None, types=list)
-        if allow is None:
+            raise c.error(f"expected an IPv4 address such as 127.0.0.1 (mocopi needs an IPv4 literal), got {self.bind!r}",
+                          c.key_of("bind")) from None
+        if self.allow is None:
             if not ip.is_loopback:
                 raise c.error("required when bind is not a loopback address: list the senders' IPv4 addresses "
-                              "(the mocopi stream is unauthenticated)", join_key(c.key, "allow"))
-            allow = [bind]
-        if not allow:
-            raise c.error("list at least one sender address", join_key(c.key, "allow"))
-        for i, a in enumerate(allow):
+                              "(the mocopi stream is unauthenticated)", c.key_of("allow"))
+            self.allow = [self.bind]
+        if not self.allow:
+            raise c.error("list at least one sender address", c.key_of("allow"))
+        for i, a in enumerate(self.allow):
             try:
                 _parse_network(a)
             except ValueError as e:
-                raise c.error(str(e), join_key(join_key(c.key, "allow"), i)) from None
-        timeout = c.get("timeout", None)
-        timeout = None if timeout is None else c.number("timeout", minimum=0.0)
-        queue = c.get("queue", 256, types=int)
-        if queue < 1:
-            raise c.error(f"expected a positive integer, got {queue}", join_key(c.key, "queue"))
-        return cls(bind, port, list(allow), timeout, c.get("profile", PROFILE, types=str), c.number("fps", 50.0, minimum=1.0), queue)
+                raise c.error(str(e), join_key(c.key_of("allow"), i)) from None
 
 
 def build_mocopi_source(cfg: MocopiSourceConfig, context: BuildContext) -> MocopiSource:

@@ -8,7 +8,8 @@ Pipeline use::
         mode: both                  # kinematic video + physics tracking metrics
         command_rate: 25            # Hz, commands held between samples
 
-Per result it adds ``result.metrics["mujoco"]``: ``self_collision_frames``
+Per result it declares ``metrics()["mujoco"]`` (merged by the runner into
+``result.metrics`` and so into ``metrics.json``): ``self_collision_frames``
 (frames of the trajectory where two robot bodies touch; floor and world
 excluded) and ``self_collision_pairs``; with physics (``mode: physics`` or
 ``both``) ``tracking_rms_rad``, ``tracking_max_rad``, ``per_joint_rms_rad``

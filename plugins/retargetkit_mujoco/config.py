@@ -1,16 +1,14 @@
-"""Configuration of the ``mujoco`` sink (validated with :class:`retargetkit.config.Checker`)."""
+"""Configuration of the ``mujoco`` sink (read by :class:`retargetkit.config.PluginConfig`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Mapping
+from typing import Any, Mapping
 
-from retargetkit.config import Checker, PluginConfig
+from retargetkit.config import Checker, PluginConfig, bounds
 from retargetkit.context import BuildContext
 
-KEYS = ("render", "contact_sheet", "frames", "width", "height", "fps", "mode", "command_rate",
-        "show_human", "viewer")
 MODES = ("kinematic", "physics", "both")
 #: Where ``render: true`` / ``contact_sheet: true`` put their files (``out/<retargeter>/...``).
 DEFAULT_DIR = Path("out")
@@ -21,45 +19,39 @@ MAX_DEFAULT_FPS = 30.0
 
 @dataclass(frozen=True)
 class MujocoSinkConfig(PluginConfig):
-    """Parsed settings (the sink's registered config class; YAML keys :data:`KEYS`).
+    """Parsed settings (the sink's registered config class).
 
-    ``video`` / ``sheet`` are template paths (None = not written); the file a
-    retargeter gets is ``template.parent / <retargeter> / template.name``.
+    ``render``: a ``.mp4`` path, or true (``out/render.mp4``); ``contact_sheet``: a ``.png`` path,
+    or true (next to the video, else ``out/contact_sheet.png``); by default there is a sheet when
+    there is a video. ``video`` / ``sheet`` are the template paths they give (None = not
+    written); the file a retargeter gets is ``template.parent / <retargeter> / template.name``.
     """
 
-    YAML_KEYS: ClassVar[tuple[str, ...] | None] = KEYS
-
-    video: Path | None = None
-    sheet: Path | None = None
-    frames: int = 8
-    width: int = 640
-    height: int = 480
-    fps: float | None = None
-    mode: str = "both"
-    command_rate: float = 25.0
+    render: str | bool = False
+    contact_sheet: str | bool = False
+    frames: int = field(default=8, metadata=bounds(1, 100))
+    width: int = field(default=640, metadata=bounds(16, 4096))
+    height: int = field(default=480, metadata=bounds(16, 4096))
+    fps: float | None = field(default=None, metadata=bounds(0.1, 240.0))
+    mode: str = field(default="both", metadata={"choices": MODES})
+    command_rate: float = field(default=25.0, metadata=bounds(0.1, 10000.0))
     show_human: bool = True
     viewer: bool = False
+    video: Path | None = field(default=None, init=False)
+    sheet: Path | None = field(default=None, init=False)
 
-    @classmethod
-    def from_checker(cls, c: Checker, context: Any = None) -> "MujocoSinkConfig":
+    def check(self, c: Checker, context: Any = None) -> None:
         context = context or BuildContext()
-        video = _path_or_flag(c, "render", DEFAULT_VIDEO, False, context, (".mp4",))
-        sheet = _path_or_flag(c, "contact_sheet", DEFAULT_SHEET, video is not None, context, (".png",))
-        if video is not None and c.get("contact_sheet", True) is True:
+        for key in ("width", "height"):
+            if getattr(self, key) % 2:
+                raise c.error(f"expected an even number (H.264 video), got {getattr(self, key)}", c.key_of(key))
+        video = _path_or_flag(c, "render", self.render, DEFAULT_VIDEO, context, (".mp4",))
+        sheet_flag = self.contact_sheet if "contact_sheet" in c.mapping() else video is not None
+        sheet = _path_or_flag(c, "contact_sheet", sheet_flag, DEFAULT_SHEET, context, (".png",))
+        if video is not None and sheet_flag is True:
             sheet = video.parent / DEFAULT_SHEET  # ``true`` (or the default): next to the video
-        fps = c.number("fps", None, minimum=0.1, maximum=240.0)
-        return cls(
-            video=video,
-            sheet=sheet,
-            frames=_int(c, "frames", 8, 1, 100),
-            width=_int(c, "width", 640, 16, 4096, even=True),
-            height=_int(c, "height", 480, 16, 4096, even=True),
-            fps=None if fps is None else float(fps),
-            mode=c.choice("mode", MODES, "both"),
-            command_rate=float(c.number("command_rate", 25.0, minimum=0.1, maximum=10000.0)),
-            show_human=c.get("show_human", True, types=bool),
-            viewer=c.get("viewer", False, types=bool),
-        )
+        object.__setattr__(self, "video", video)
+        object.__setattr__(self, "sheet", sheet)
 
     @property
     def kinematic(self) -> bool:
@@ -83,36 +75,24 @@ class MujocoSinkConfig(PluginConfig):
         return min(trajectory_fps, MAX_DEFAULT_FPS)
 
 
-def _path_or_flag(c: Checker, key: str, default_name: str, default: bool, context: BuildContext,
+def _path_or_flag(c: Checker, key: str, value: str | bool, default_name: str, context: BuildContext,
                   suffixes: tuple[str, ...]) -> Path | None:
-    value = c.get(key, default, types=(str, bool))
     if value is False:
         return None
     if value is True:
         return DEFAULT_DIR / default_name
     if not value.strip():
-        raise c.error("expected a file path or true/false, got an empty string", f"{c.key}.{key}" if c.key else key)
+        raise c.error("expected a file path or true/false, got an empty string", c.key_of(key))
     p = context.resolve(value)
     if p.suffix.lower() not in suffixes:
-        raise c.error(f"expected a {' or '.join(suffixes)} file name, got {value!r}", f"{c.key}.{key}" if c.key else key)
+        raise c.error(f"expected a {' or '.join(suffixes)} file name, got {value!r}", c.key_of(key))
     return p
-
-
-def _int(c: Checker, key: str, default: int, minimum: int, maximum: int, even: bool = False) -> int:
-    v = c.number(key, default, minimum=minimum, maximum=maximum)
-    full = f"{c.key}.{key}" if c.key else key
-    if int(v) != v:
-        raise c.error(f"expected a whole number, got {v!r}", full)
-    if even and int(v) % 2:
-        raise c.error(f"expected an even number (H.264 video), got {int(v)}", full)
-    return int(v)
 
 
 def parse_config(config: Mapping[str, Any], context: BuildContext) -> MujocoSinkConfig:
     """Validate the sink's mapping as the registry does; unknown or ill-typed keys raise ConfigError
     with their key path."""
-    c = Checker(dict(config or {}), str(context.config_path) if context.config_path else None, context.key)
-    return MujocoSinkConfig.parse(c, context)
+    return MujocoSinkConfig.from_data(config, context.config_path, context.key, context)
 
 
 def build_mujoco_sink(cfg: MujocoSinkConfig, context: BuildContext):

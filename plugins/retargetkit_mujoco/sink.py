@@ -48,6 +48,7 @@ class MujocoSink(RobotSink):
         self._viewers: dict[str, object] = {}
         self._viewer_noted = False
         self.timings: dict[str, float] = {}
+        self._shown: dict[str, tuple[JointTrajectory, np.ndarray]] = {}  # per result, from metrics() to write_result()
 
     # -- lifecycle ------------------------------------------------------------------------------
     def open(self, robot: RobotBundle, retargeters: list[str]) -> None:
@@ -74,6 +75,7 @@ class MujocoSink(RobotSink):
                 pass
         self._viewers.clear()
         self._live.clear()
+        self._shown.clear()
         if self._renderer is not None:
             try:
                 self._renderer.close()
@@ -85,7 +87,12 @@ class MujocoSink(RobotSink):
         return [str(p) for p in self._written]
 
     # -- offline --------------------------------------------------------------------------------
-    def write_result(self, result: RetargetResult) -> None:
+    def metrics(self, result: RetargetResult) -> dict:
+        """``{"mujoco": ...}``: self-collisions, physics tracking and the render (its frame count and timing).
+
+        The video and contact sheet are made here, since their figures are part of what the sink reports;
+        :meth:`write_result` plays the result in the viewer.
+        """
         cfg = self.config
         rm = self._model(result.robot)
         traj = result.trajectory
@@ -114,13 +121,19 @@ class MujocoSink(RobotSink):
                 metrics.update(phys)
                 if cfg.mode == "physics":  # the video shows what the simulated robot did
                     shown = JointTrajectory(traj.joint_names, cmd_times, actual)
-        result.metrics["mujoco"] = metrics
-
         video, sheet = cfg.video_path(result.name), cfg.sheet_path(result.name)
         if video is not None or sheet is not None:
             self._render(result, shown, qpos_adr, data, video, sheet, metrics)
-        if cfg.viewer:
-            self._play_in_viewer(result.name, shown, qpos_adr)
+        self._shown[result.name] = (shown, qpos_adr)
+        return {"mujoco": metrics}
+
+    def write_result(self, result: RetargetResult) -> None:
+        shown = self._shown.pop(result.name, None)
+        if shown is None:  # called without metrics() (not by the runner): the outputs are made all the same
+            self.metrics(result)
+            shown = self._shown.pop(result.name)
+        if self.config.viewer:
+            self._play_in_viewer(result.name, *shown)
 
     def _get_renderer(self, extra_geoms: int):
         if self._renderer is None:

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 from retargetkit.context import BuildContext
 from retargetkit.hookspecs import hookimpl
-from retargetkit.retargeting.ik.config import IKConfig
+from retargetkit.retargeting.ik.config import IKConfig, build_ik_retargeter
+
+
+def _retargeter_class():
+    from .retargeter import PlacoRetargeter
+
+    return PlacoRetargeter
 
 
 def build_placo_retargeter(cfg: IKConfig, context: BuildContext):
     """Factory: the retargeter from its checked config."""
-    from retargetkit.retargeting.ik.config import build_with_key, require_context
-
-    robot, human = require_context(context, "placo")
-    from .retargeter import PlacoRetargeter
-
-    return build_with_key(lambda: PlacoRetargeter(robot, human, cfg, fps=context.fps), context)
+    return build_ik_retargeter("placo", _retargeter_class, cfg, context)
 
 
 @hookimpl

@@ -8,14 +8,12 @@ from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.errors import RetargetkitError
 from retargetkit.hookspecs import hookimpl
-from retargetkit.kinematics.motion import Motion
 from retargetkit.humans.profiles import with_profile
 from retargetkit.live.recording import read_recording
-from retargetkit.kinematics.skeleton import Skeleton
-from retargetkit.source import MotionSource
+from retargetkit.source import ClipSource
 
 
-class RecordingSource(MotionSource):
+class RecordingSource(ClipSource):
     """The input frames of a recording (up to its last whole line), resampled to ``fps``."""
 
     def __init__(self, path: str, profile: str | None = None, fps: float | None = None):
@@ -23,15 +21,8 @@ class RecordingSource(MotionSource):
         if motion is None:
             raise RetargetkitError(f"{path}: the recording holds no input frames")
         motion = motion.with_skeleton(with_profile(motion.skeleton, profile or motion.skeleton.profile))
-        self._motion = motion.resample(fps) if fps else motion
+        super().__init__(motion.resample(fps) if fps else motion)
         self.header = header
-
-    @property
-    def skeleton(self) -> Skeleton:
-        return self._motion.skeleton
-
-    def read(self) -> Motion:
-        return self._motion
 
 
 @dataclass

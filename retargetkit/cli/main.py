@@ -1,322 +1,23 @@
-"""The ``retargetkit`` command line."""
+"""The ``retargetkit`` command line: the parser and the entry point.
+
+Commands live by group: :mod:`retargetkit.cli.inspect` (plugins, robots, info, fk, profile),
+:mod:`retargetkit.cli.robot` (robot fk/init/check), :mod:`retargetkit.cli.commands` (run, batch,
+eval, teleop; their code in :mod:`retargetkit.cli.run` and :mod:`retargetkit.cli.teleop`); plugins
+add theirs through the ``retargetkit_register_commands`` hook.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
-from typing import Any, Sequence
-
-import numpy as np
+from typing import Sequence
 
 from retargetkit import __version__
 from retargetkit.errors import RetargetkitError
 
 
-def _print_json(obj: Any) -> None:
-    json.dump(obj, sys.stdout, indent=2, sort_keys=False)
-    sys.stdout.write("\n")
-
-
-# -- plugins / robots ----------------------------------------------------------
-def cmd_plugins(args: argparse.Namespace) -> int:
-    from retargetkit import registry
-    from retargetkit.plugins import plugin_infos
-
-    infos = plugin_infos()
-    dist_of = {i.name: (i.distribution, i.version) for i in infos if i.loaded}
-    by_kind: dict[str, list[dict[str, str]]] = {}
-    for kind in registry.KINDS:
-        for name, reg in sorted(registry.all_registered(kind).items()):
-            dist, version = dist_of.get(reg.plugin, ("?", "?"))
-            by_kind.setdefault(kind, []).append(
-                {"name": name, "plugin": reg.plugin, "distribution": dist, "version": version, "description": reg.description,
-                 "config_keys": list(reg.config.keys()) if reg.config is not None else None}
-            )
-    failed = [{"plugin": i.name, "distribution": i.distribution, "error": i.error} for i in infos if not i.loaded]
-    problems = registry.problems()
-    if args.json:
-        _print_json({
-            "plugins": [i.__dict__ | {"traceback": None} for i in infos],
-            "registered": by_kind,
-            "failed": failed,
-            "problems": problems,
-        })
-        return 0
-    titles = {"source": "sources", "retargeter": "retargeters", "sink": "sinks", "robot": "robots",
-              "robot_section": "robot.yaml plugin sections", "human_profile": "human profiles"}
-    for kind in registry.KINDS:
-        entries = by_kind.get(kind, [])
-        print(f"{titles[kind]}:")
-        if not entries:
-            print("  (none)")
-        for e in entries:
-            desc = f"  {e['description']}" if e["description"] else ""
-            print(f"  {e['name']:<12} {e['distribution']} {e['version']}{desc}")
-    if failed:
-        print("failed to load:")
-        for f in failed:
-            print(f"  {f['plugin']} ({f['distribution']}): {f['error']}")
-    for p in problems:
-        print(f"warning: {p}")
-    return 0
-
-
-def cmd_robots(args: argparse.Namespace) -> int:
-    from retargetkit import registry
-    from retargetkit.robots.bundle import get_robot
-
-    rows = []
-    for name, reg in sorted(registry.all_registered("robot").items()):
-        try:
-            b = get_robot(name)
-            rows.append({"name": name, "distribution": reg.distribution, "joints": b.n_joints, "height_m": b.height,
-                         "model": str(b.model_path), "end_effectors": sorted(b.end_effectors), "error": None})
-        except RetargetkitError as e:
-            rows.append({"name": name, "distribution": reg.distribution, "error": str(e)})
-    if args.json:
-        _print_json({"robots": rows})
-        return 0
-    if not rows:
-        print("no robot bundles installed (pip install retargetkit-robot-<name>)")
-    for r in rows:
-        if r["error"]:
-            print(f"{r['name']:<10} {r['distribution']}  BROKEN: {r['error']}")
-        else:
-            print(f"{r['name']:<10} {r['distribution']}  {r['joints']} joints, height {r['height_m']} m, "
-                  f"end effectors: {', '.join(r['end_effectors'])}")
-    return 0
-
-
-# -- BVH inspection ---------------------------------------------------------------
-def _describe_bvh(path: str, profile: str | None) -> dict:
-    """What ``info`` reports: the profile (asked for, installed, or matched), roles, units, height and axes."""
-    from retargetkit.formats.bvh import read_bvh
-    from retargetkit.errors import ProfileError
-    from retargetkit.humans.profiles import AUTO_PREFIX, detect_profile, is_profile_path, profile_motion
-    from retargetkit.humans.rigs import detect_axes_and_units, match_rig, sample_positions
-    from retargetkit.kinematics.skeleton import UNIT_SCALE
-
-    motion = read_bvh(path)
-    sk = motion.skeleton
-    match = None
-    try:
-        profiled = profile_motion(motion, profile)
-    except ProfileError as e:
-        if profile is not None:  # a profile asked for must fit
-            raise ProfileError(f"{path}: {e}") from None
-        profiled = None
-    if profiled is None or (profiled.skeleton.profile or "").startswith(AUTO_PREFIX):
-        match = match_rig(sk)
-    out: dict = {"file": path, "profile": None, "profile_from": None, "joints": list(sk.names), "n_joints": sk.n_joints,
-                 "frames": motion.n_frames, "fps": round(motion.fps, 6), "duration_s": round(motion.duration, 6),
-                 "roles": {}, "end_effectors": {}}
-    if profiled is not None:
-        ps = profiled.skeleton
-        out["profile"] = ps.profile
-        out["profile_from"] = ("file" if profile and is_profile_path(profile) else
-                               "matched" if ps.profile.startswith(AUTO_PREFIX) else
-                               "named" if profile else "installed" if detect_profile(sk) else "matched")
-        out["roles"], out["end_effectors"] = dict(ps.roles), dict(ps.end_effectors)
-        roles = dict(ps.roles)
-        units, up, forward = ps.units, ps.up or "Y", ps.forward or "Z"
-    else:
-        roles = dict(match.roles)
-    axes = detect_axes_and_units(sk, roles, sample_positions(motion))
-    if profiled is None:
-        units, up, forward = axes.units, axes.up, axes.forward
-    out["units"], out["up"], out["forward"] = units, up, forward
-    out["height_m"] = round(axes.height_units * UNIT_SCALE[units], 3)
-    if match is not None:
-        out["match"] = {"family": match.family, "confidence": match.confidence, "missing": match.missing,
-                        "by_tree": match.by_tree, "notes": match.notes + axes.notes,
-                        **({} if profiled is not None else {"roles": match.roles})}
-    return out
-
-
-def cmd_info(args: argparse.Namespace) -> int:
-    info = _describe_bvh(args.file, args.profile)
-    if args.json:
-        _print_json(info)
-        return 0
-    print(f"{args.file}")
-    match = info.get("match")
-    if info["profile"]:
-        how = {"matched": f"matched by names and tree, confidence {match['confidence']:.2f}" if match else "matched",
-               "installed": "installed", "named": "named", "file": "from file"}[info["profile_from"]]
-        print(f"  profile:  {info['profile']} ({how})")
-    else:
-        print(f"  profile:  none (could not find {', '.join(match['missing'])}; "
-              f"'retargetkit profile init {args.file}' drafts one)")
-    print(f"  joints:   {info['n_joints']}  ({', '.join(info['joints'])})")
-    print(f"  frames:   {info['frames']} at {info['fps']:.3f} fps = {info['duration_s']:.2f} s")
-    print(f"  units:    {info['units']}, up {info['up']}, forward {info['forward']}, height {info['height_m']:.2f} m")
-    if info["end_effectors"]:
-        print("  end effectors: " + ", ".join(f"{k}={v}" for k, v in info["end_effectors"].items()))
-    return 0
-
-
-def cmd_profile_init(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from retargetkit.formats.bvh import read_bvh
-    from retargetkit.humans.rigs import draft_profile_yaml
-
-    motion = read_bvh(args.file)
-    text, summary = draft_profile_yaml(motion, Path(args.file).stem if args.name is None else args.name, args.file)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text, encoding="utf-8")
-        print(f"wrote {args.out}: {summary}")
-        print(f"use it with 'profile: {args.out}' in a pipeline source or --profile {args.out}")
-    else:
-        sys.stdout.write(text)
-        print(f"# {summary}", file=sys.stderr)
-    return 0
-
-
-def cmd_fk(args: argparse.Namespace) -> int:
-    from retargetkit.formats.bvh import read_bvh
-
-    motion = read_bvh(args.file)
-    n = motion.n_frames
-    if not -n <= args.frame < n:
-        raise RetargetkitError(f"{args.file}: --frame {args.frame} out of range (the file has {n} frames: 0..{n - 1})")
-    pos = motion.slice(args.frame % n, args.frame % n + 1).positions()[0]
-    out = {"file": args.file, "frame": args.frame % n, "units": motion.skeleton.units,
-           "positions": {name: [float(v) for v in pos[j]] for j, name in enumerate(motion.skeleton.names)}}
-    if args.json:
-        _print_json(out)
-    else:
-        for name, p in out["positions"].items():
-            print(f"{name:<16} {p[0]:10.4f} {p[1]:10.4f} {p[2]:10.4f}")
-    return 0
-
-
-def _parse_q(text: str) -> dict[str, float]:
-    try:
-        q = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise RetargetkitError(f"--q: invalid JSON ({e.msg} at column {e.colno}); expected e.g. '{{\"torso/joint_1\": 0.3}}'") from None
-    if not isinstance(q, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in q.values()):
-        raise RetargetkitError("--q: expected a JSON object of joint name -> number")
-    return {str(k): float(v) for k, v in q.items()}
-
-
-def cmd_robot_fk(args: argparse.Namespace) -> int:
-    from retargetkit.robots.bundle import get_robot
-
-    bundle = get_robot(args.name)
-    values = _parse_q(args.q) if args.q else {}
-    try:
-        q = bundle.q_from_mapping(values)
-    except KeyError as e:
-        raise RetargetkitError(f"--q: {e.args[0]}") from None
-    if not np.all(np.isfinite(q)):
-        raise RetargetkitError("--q: joint values must be finite")
-    kin = bundle.kinematics
-    bodies = kin.body_positions(q)
-    ee = kin.end_effector_positions(q)
-    out = {"robot": bundle.name, "q": {n: float(v) for n, v in zip(bundle.joint_names, q)},
-           "bodies": {k: [float(x) for x in v] for k, v in bodies.items()},
-           "end_effectors": {k: [float(x) for x in v] for k, v in ee.items()}}
-    if args.json:
-        _print_json(out)
-    else:
-        for k, v in out["bodies"].items():
-            print(f"{k:<36} {v[0]:8.4f} {v[1]:8.4f} {v[2]:8.4f}")
-        for k, v in out["end_effectors"].items():
-            print(f"end effector {k:<23} {v[0]:8.4f} {v[1]:8.4f} {v[2]:8.4f}")
-    return 0
-
-
-def cmd_robot_init(args: argparse.Namespace) -> int:
-    from retargetkit.robots.generator.bundle import draft_bundle, write_bundle
-
-    draft = draft_bundle(args.model, args.name)
-    out = write_bundle(draft, args.out, force=args.force)
-    print(f"drafted robot bundle {draft.name!r} from {draft.source.name} in {out}")
-    print("guessed (confirm):")
-    for line in draft.plan_text:
-        print(f"  {line}")
-    for note in draft.notes:
-        print(f"  - {note}")
-    print(f"next: retargetkit robot check {out}   then: pip install {out}")
-    return 0
-
-
-def cmd_robot_check(args: argparse.Namespace) -> int:
-    from retargetkit.testing import IK_RETARGETERS, check_robot_bundle
-
-    report = check_robot_bundle(args.bundle, retargeters=() if args.no_ik else IK_RETARGETERS, strict=False)
-    if args.json:
-        _print_json({"subject": report.subject, "ok": report.ok, "numbers": report.numbers,
-                     "checks": [{"name": c.name, "ok": c.ok, "detail": c.detail} for c in report.checks]})
-    else:
-        print("\n".join(report.lines()))
-    return 0 if report.ok else 1
-
-
-# -- parser ---------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="retargetkit", description="Human motion capture to humanoid-robot motion.")
-    parser.add_argument("--version", action="version", version=f"retargetkit {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-
-    p = sub.add_parser("plugins", help="list installed plugins by kind")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_plugins)
-
-    p = sub.add_parser("robots", help="list installed robot bundles")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_robots)
-
-    p = sub.add_parser("info", help="describe a BVH file (profile, joints, frames, fps)")
-    p.add_argument("file")
-    p.add_argument("--profile", help="human profile to apply (default: detect)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_info)
-
-    p = sub.add_parser("fk", help="world joint positions of one frame of a BVH file")
-    p.add_argument("file")
-    p.add_argument("--frame", type=int, default=0)
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_fk)
-
-    p = sub.add_parser("profile", help="human skeleton profiles")
-    psub = p.add_subparsers(dest="profile_command", metavar="PROFILE_COMMAND")
-    pp = psub.add_parser("init", help="draft a profile YAML for a BVH file's rig (roles matched by names and tree)")
-    pp.add_argument("file", help="a BVH file of the rig")
-    pp.add_argument("--out", metavar="P.yaml", help="write the draft here (default: print it)")
-    pp.add_argument("--name", help="profile name (default: the file's stem)")
-    pp.set_defaults(func=cmd_profile_init)
-    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
-
-    p = sub.add_parser("robot", help="robot bundle tools")
-    rsub = p.add_subparsers(dest="robot_command", metavar="ROBOT_COMMAND")
-    rp = rsub.add_parser("fk", help="body and end-effector positions for joint values")
-    rp.add_argument("name")
-    rp.add_argument("--q", help='joint values as JSON, e.g. \'{"torso/joint_1": 0.3}\' (missing joints 0)')
-    rp.add_argument("--json", action="store_true")
-    rp.set_defaults(func=cmd_robot_fk)
-    rp = rsub.add_parser("init", help="draft a pip-installable robot bundle from an MJCF or URDF")
-    rp.add_argument("model", help="MODEL.xml (MJCF) or MODEL.urdf")
-    rp.add_argument("--name", required=True, help="robot name (a Python identifier, e.g. g1)")
-    rp.add_argument("--out", required=True, metavar="DIR", help="package folder to write")
-    rp.add_argument("--force", action="store_true", help="overwrite a non-empty --out folder")
-    rp.set_defaults(func=cmd_robot_init)
-    rp = rsub.add_parser("check", help="run the bundle contract suite (retargetkit.testing) on a bundle")
-    rp.add_argument("bundle", help="an installed robot name, a bundle folder or its robot.yaml")
-    rp.add_argument("--no-ik", action="store_true", help="skip the IK retargeters on the demo clip")
-    rp.add_argument("--json", action="store_true")
-    rp.set_defaults(func=cmd_robot_check)
-    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
-
-    from retargetkit.cli.commands import add_core_commands
-
-    add_core_commands(sub)
-    import os
-
+def _add_plugin_commands(sub: "argparse._SubParsersAction") -> None:
     from retargetkit.plugins import get_plugin_manager
 
     pm = get_plugin_manager()  # strict mode: a plugin that fails to load is a (one-line) error
@@ -327,6 +28,20 @@ def build_parser() -> argparse.ArgumentParser:
             if os.environ.get("RETARGETKIT_STRICT_PLUGINS") == "1":
                 raise RetargetkitError(f"plugin {impl.plugin_name!r} failed to add commands: {type(e).__name__}: {e}") from e
             print(f"warning: plugin {impl.plugin_name!r} failed to add commands: {type(e).__name__}: {e}", file=sys.stderr)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from retargetkit.cli.commands import add_core_commands
+    from retargetkit.cli.inspect import add_inspect_commands
+    from retargetkit.cli.robot import add_robot_commands
+
+    parser = argparse.ArgumentParser(prog="retargetkit", description="Human motion capture to humanoid-robot motion.")
+    parser.add_argument("--version", action="version", version=f"retargetkit {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    add_inspect_commands(sub)
+    add_robot_commands(sub)
+    add_core_commands(sub)
+    _add_plugin_commands(sub)
     return parser
 
 

@@ -1,7 +1,7 @@
 """Evaluation: metrics of a retargeted motion, limb-relative errors, splits, ``retargetkit eval`` and the report.
 
-``retargetkit.evaluation`` was a module before it was this package; its names stay importable from here
-(lazily, so importing ``retargetkit.evaluation.metrics`` does not load the eval runner).
+The eval runner's names (``run_evaluation``, ``load_eval``, ``format_table``, ...) import from here,
+lazily, so importing ``retargetkit.evaluation.metrics`` does not load the eval runner.
 """
 
 import importlib

@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
+from retargetkit.kinematics import rotations as rot
 
 
 def _check_parents(parents: Sequence[int], n_joints: int) -> list[int]:
@@ -133,18 +134,7 @@ def _torch():
 
 def quat_multiply_torch(a, b):
     """Hamilton product of torch quaternions ``(..., 4)``, w first."""
-    torch = _torch()
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
+    return _torch().stack(rot.hamilton(a.unbind(-1), b.unbind(-1)), dim=-1)
 
 
 def quat_rotate_torch(q, v):

@@ -28,19 +28,24 @@ def identity(shape: tuple[int, ...] = ()) -> np.ndarray:
     return q
 
 
+def hamilton(a, b) -> list:
+    """The components ``[w, x, y, z]`` of the Hamilton product ``a * b`` from those of ``a`` and ``b``
+    (four arrays each, of any array library: numpy here, torch in :mod:`retargetkit.kinematics.fk`)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+
+
 def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    a = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    b = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack(hamilton(a, b), axis=-1)
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:

@@ -16,53 +16,34 @@ from __future__ import annotations
 
 import logging
 from collections import Counter, deque
-from dataclasses import dataclass
-from typing import Any, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from retargetkit.config import Checker
+from retargetkit.config import Config, bounds
 from retargetkit.robots.bundle import RobotBundle
 
 log = logging.getLogger("retargetkit.live.safety")
 
-SAFETY_KEYS = ("enabled", "margin", "velocity_scale", "acceleration_scale", "watchdog_s", "hold_s",
-               "home_speed", "startup_speed_scale", "startup_s", "self_collision", "collision_margin")
-
 
 @dataclass
-class SafetyConfig:
-    """Safety settings (radians, seconds); the defaults are on and conservative."""
+class SafetyConfig(Config):
+    """Safety settings (radians, seconds): a pipeline file's ``safety:`` section; the defaults
+    are on and conservative."""
 
     enabled: bool = True
-    margin: float = 0.02  # rad kept away from each joint limit
-    velocity_scale: float = 1.0  # of the bundle's velocity limits
-    acceleration_scale: float = 1.0  # of the bundle's acceleration limits
-    watchdog_s: float = 0.25  # input older than this: hold
-    hold_s: float = 1.0  # hold this long, then ramp home
-    home_speed: float = 0.3  # rad/s while ramping home
-    startup_speed_scale: float = 0.25  # of the velocity limit until the first command is reached
-    startup_s: float = 5.0  # the start-up ramp ends after this long at the latest
+    margin: float = field(default=0.02, metadata=bounds(0.0, 0.5))  # rad kept away from each joint limit
+    velocity_scale: float = field(default=1.0, metadata=bounds(0.01, 1.0))  # of the bundle's velocity limits
+    acceleration_scale: float = field(default=1.0, metadata=bounds(0.01, 1.0))  # of the bundle's acceleration limits
+    watchdog_s: float = field(default=0.25, metadata=bounds(0.01))  # input older than this: hold
+    hold_s: float = field(default=1.0, metadata=bounds(0.0))  # hold this long, then ramp home
+    home_speed: float = field(default=0.3, metadata=bounds(0.01))  # rad/s while ramping home
+    #: of the velocity limit until the first command is reached
+    startup_speed_scale: float = field(default=0.25, metadata=bounds(0.01, 1.0))
+    startup_s: float = field(default=5.0, metadata=bounds(0.0))  # the start-up ramp ends after this long at the latest
     self_collision: bool = True  # keep the robot's bodies apart
-    collision_margin: float = 0.005  # m kept between bodies (or no nearer than the last safe command was)
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any] | None, path: str | None = None, key: str = "safety") -> "SafetyConfig":
-        c = Checker(dict(data or {}), path, key)
-        c.only(SAFETY_KEYS)
-        return cls(
-            enabled=bool(c.get("enabled", True, types=bool)),
-            margin=c.number("margin", 0.02, minimum=0.0, maximum=0.5),
-            velocity_scale=c.number("velocity_scale", 1.0, minimum=0.01, maximum=1.0),
-            acceleration_scale=c.number("acceleration_scale", 1.0, minimum=0.01, maximum=1.0),
-            watchdog_s=c.number("watchdog_s", 0.25, minimum=0.01),
-            hold_s=c.number("hold_s", 1.0, minimum=0.0),
-            home_speed=c.number("home_speed", 0.3, minimum=0.01),
-            startup_speed_scale=c.number("startup_speed_scale", 0.25, minimum=0.01, maximum=1.0),
-            startup_s=c.number("startup_s", 5.0, minimum=0.0),
-            self_collision=bool(c.get("self_collision", True, types=bool)),
-            collision_margin=c.number("collision_margin", 0.005, minimum=0.0, maximum=0.1),
-        )
+    #: m kept between bodies (or no nearer than the last safe command was)
+    collision_margin: float = field(default=0.005, metadata=bounds(0.0, 0.1))
 
 
 class SafetyFilter:

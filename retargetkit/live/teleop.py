@@ -24,6 +24,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from retargetkit.config import Config, bounds
 from retargetkit.errors import SourceNotReady
 from retargetkit.live.recording import RecordingWriter
 from retargetkit.retargeter import Retargeter
@@ -35,6 +36,18 @@ from retargetkit.source import LiveSource, MotionSource, SourceFrame, as_live
 from retargetkit.trajectory import JointCommand
 
 log = logging.getLogger("retargetkit.live.teleop")
+
+
+@dataclass
+class TeleopConfig(Config):
+    """A pipeline file's ``teleop:`` section (the command line's flags override it)."""
+
+    rate: float = field(default=25.0, metadata=bounds(1.0, 1000.0))  # command rate, Hz
+    record: str | None = None  # recording file (default recordings/teleop-<time>.jsonl)
+    duration: float | None = None  # s (default: until Ctrl-C, or the end of a file source)
+    loop: bool = False  # a file source: play it again at its end
+    #: failed steps in a row after which a retargeter is held
+    max_failures: int = field(default=10, metadata=bounds(1))
 
 
 class RetargeterFailure(RuntimeError):
@@ -243,7 +256,6 @@ class TeleopLoop:
         t0 = time.monotonic()
         next_tick = t0
         last_seq = None
-        last_q: dict[str, np.ndarray | None] = {n: None for n in self.retargeters}
         last_arrival = None
         last_tick = None
         seq = 0
@@ -274,7 +286,6 @@ class TeleopLoop:
                         c0 = time.perf_counter()
                         target = self._step(name, r, frame)
                         self.stats.compute_ms.append((time.perf_counter() - c0) * 1e3)
-                        last_q[name] = target
                     c0 = time.perf_counter()
                     q = self.safety[name].step(target, now - t0, age)
                     self.stats.safety_ms.append((time.perf_counter() - c0) * 1e3)

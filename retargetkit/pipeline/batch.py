@@ -1,8 +1,9 @@
 """Retarget a motion library: ``retargetkit batch PIPELINE.yaml --inputs DIR_OR_GLOB --out DIR``.
 
 Each clip is one task: the pipeline with ``source.path`` set to the clip and
-its sinks replaced by one ``files`` sink, writing to ``DIR/<clip stem>/``
-(one folder per retargeter, the files sink's layout).
+without its sinks; each result is written to ``DIR/<clip stem>/<retargeter>/``
+by the run-folder writer (:mod:`retargetkit.formats.runfolder`, the ``files``
+sink's layout).
 
 * **Atomic clips.** A clip is written to ``DIR/.partial/<stem>/`` and moved to
   ``DIR/<stem>/`` only when complete, with ``DIR/<stem>/batch.json`` (its
@@ -40,6 +41,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from retargetkit.errors import ConfigError, RetargetkitError
+from retargetkit.formats import runfolder
+from retargetkit.formats.exports import export_npz
 
 MANIFEST = "manifest.jsonl"
 DONE = "batch.json"
@@ -144,8 +147,9 @@ class ClipRunner:
             retargeters = self._retargeters_for(ctx, ctx.human)
             for r in retargeters.values():
                 r.reset()
-            sink = registry.build("sink", "files", {"type": "files", "dir": str(staging)}, ctx)
-            results = run_offline(BuiltPipeline(spec, self.robot, source, retargeters, [sink], ctx), show_progress=False)
+            results = run_offline(BuiltPipeline(spec, self.robot, source, retargeters, [], ctx), show_progress=False)
+            for r in results:  # the clip's staging folder is this task's own: moved into place below when done
+                runfolder.write_result(staging / r.name, r)
             row.update(status="ok", frames=results[0].human.n_frames,
                        metrics={r.name: _summary(r.metrics) for r in results})
         except RetargetkitError as e:
@@ -326,45 +330,6 @@ def summary_table(rows: list[dict]) -> dict[str, dict]:
         if timed:  # frames over the retargeter's own compute time (one worker's view)
             out[name]["compute_fps"] = float(sum(f for f, _ in timed) / sum(f / v for f, v in timed))
     return out
-
-
-def export_npz(out: Path, rows: list[dict]) -> list[Path]:
-    """One ``out/export/<retargeter>.npz`` per retargeter over the ok clips (layout in docs/batch.md)."""
-    import numpy as np
-
-    ok = sorted((r for r in rows if r["status"] == "ok"), key=lambda r: r["clip"])
-    names = sorted({n for r in ok for n in r["metrics"]})
-    written = []
-    (out / "export").mkdir(exist_ok=True)
-    for name in names:
-        qs, ts, clips, fps, offsets, meta, joints = [], [], [], [], [0], [], None
-        for r in ok:
-            csv_path = out / r["clip"] / name / "joints.csv"
-            if not csv_path.is_file():
-                continue
-            with open(csv_path, encoding="utf-8") as f:
-                header = f.readline().strip().split(",")[1:]
-            data = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
-            if joints is None:
-                joints = header
-            elif header != joints:
-                raise RetargetkitError(f"{csv_path}: joints differ from the other clips' ({len(header)} vs {len(joints)})")
-            qs.append(data[:, 1:].astype(np.float32))
-            ts.append(data[:, 0].astype(np.float32))
-            clips.append(r["clip"])
-            fps.append(float(1.0 / np.median(np.diff(data[:, 0]))) if len(data) > 1 else 0.0)
-            offsets.append(offsets[-1] + len(data))
-            meta.append({"clip": r["clip"], "path": r["path"], "frames": len(data), "metrics": r["metrics"][name]})
-        if joints is None:
-            continue
-        path = out / "export" / f"{name}.npz"
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(tmp, q=np.concatenate(qs), time=np.concatenate(ts), offsets=np.array(offsets, np.int64),
-                            clips=np.array(clips), fps=np.array(fps), joint_names=np.array(joints),
-                            retargeter=np.array(name), metadata_json=np.array(json.dumps(meta)))
-        os.replace(tmp, path)
-        written.append(path)
-    return written
 
 
 def all_rows(out: Path) -> list[dict]:

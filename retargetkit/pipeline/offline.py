@@ -1,7 +1,12 @@
-"""The offline runner: the whole source motion through every retargeter, then to the sinks."""
+"""The offline runner: the whole source motion through every retargeter, then to the sinks.
+
+Per result: the evaluation's metrics, then every sink's declared ``metrics()`` merged in
+(:func:`retargetkit.sink.sink_metrics`), then every sink's ``write_result``.
+"""
 
 from __future__ import annotations
 
+import warnings
 from typing import Callable
 
 from retargetkit.evaluation.metrics import evaluate
@@ -9,11 +14,20 @@ from retargetkit.kinematics.motion import Motion
 from retargetkit.pipeline.spec import BuiltPipeline
 from retargetkit.retargeter import Retargeter
 from retargetkit.retargeting.targets import TargetBuilder
-from retargetkit.sink import RetargetResult, RobotSink
+from retargetkit.sink import RetargetResult, RobotSink, sink_metrics
 
 
 def _retarget(retargeter: Retargeter, motion: Motion, progress: Callable[[int], None] | None):
     return retargeter.retarget(motion, progress=progress)
+
+
+def _warn_undeclared(sink: RobotSink, known: set, result: RetargetResult) -> None:
+    """A sink written before ``RobotSink.metrics`` existed may still add figures in ``write_result``: they stay
+    in the returned results, but a sink that wrote earlier (``metrics.json``) did not see them."""
+    added = sorted(set(result.metrics) - known)
+    if added:
+        warnings.warn(f"{type(sink).__name__}.write_result added metrics {added}: return them from "
+                      "metrics(result) so that every sink gets them", DeprecationWarning, stacklevel=3)
 
 
 def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[RetargetResult]:
@@ -43,8 +57,11 @@ def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[Retarg
                     targets = default_targets
                 metrics = evaluate(built.robot, traj, targets)
                 result = RetargetResult(name, traj, motion, built.robot, metrics, targets)
+                result.metrics.update(sink_metrics(built.sinks, result))
                 for sink in built.sinks:
+                    known = set(result.metrics)
                     sink.write_result(result)
+                    _warn_undeclared(sink, known, result)
                 results.append(result)
     except BaseException as e:
         error = e

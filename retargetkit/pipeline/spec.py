@@ -19,9 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-
 from retargetkit import registry
-from retargetkit.config import Checker, apply_overrides, load_yaml
+from retargetkit.config import Config, apply_overrides, load_yaml
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError, PluginConflictError, UnknownNameError
 from retargetkit.retargeter import Retargeter
@@ -30,7 +29,21 @@ from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.sink import RobotSink
 from retargetkit.source import MotionSource
 
-TOP_KEYS = ("source", "robot", "retargeters", "sinks", "safety", "teleop", "name", "description")
+
+@dataclass(kw_only=True)
+class PipelineFile(Config):
+    """The top level of a pipeline file; each stage is checked by its plugin's config class when
+    it is built, ``safety`` and ``teleop`` by ``retargetkit teleop``
+    (:class:`~retargetkit.live.safety.SafetyConfig`, :class:`~retargetkit.live.teleop.TeleopConfig`)."""
+
+    source: Any  # a stage: ``{type: ..., ...}`` or just the type
+    robot: str  # an installed robot, or a bundle folder / robot.yaml
+    retargeters: list[Any]
+    sinks: list[Any] = field(default_factory=list)
+    safety: Any = None
+    teleop: Any = None
+    name: str | None = None
+    description: str | None = None
 
 
 @dataclass
@@ -68,11 +81,12 @@ def _check_name(kind: str, name: Any, path: str | None, key: str) -> None:
         raise ConfigError(f"unknown {kind} {name!r} (installed: {', '.join(available) or 'none'}{hint})", path, key) from None
 
 
-def _stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
+def parse_stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
+    """One stage of a file (a ``kind`` plugin's ``type``, optional ``name``, its own keys) at ``key``."""
     if isinstance(item, str):
         item = {"type": item}
-    c = Checker(item, path, key)
-    c.mapping()
+    if not isinstance(item, dict):
+        raise ConfigError(f"expected a mapping, got {type(item).__name__}", path, key)
     available = sorted(registry.all_registered(kind))
     if "type" not in item:
         raise ConfigError(f"missing 'type' (installed {kind}s: {', '.join(available) or 'none'})", path, f"{key}.type")
@@ -85,15 +99,27 @@ def _stage(kind: str, item: Any, key: str, path: str | None) -> StageSpec:
     return StageSpec(kind, t, name, config, key)
 
 
+def parse_retargeters(items: list[Any], path: str | None, key: str = "retargeters") -> list[StageSpec]:
+    """A file's retargeter stages: at least one, their names distinct."""
+    if not items:
+        raise ConfigError(f"needs at least one retargeter (installed: {', '.join(sorted(registry.all_registered('retargeter')))})",
+                          path, key)
+    stages = [parse_stage("retargeter", r, f"{key}[{i}]", path) for i, r in enumerate(items)]
+    seen: set[str] = set()
+    for r in stages:
+        if r.name in seen:
+            raise ConfigError(f"two retargeters named {r.name!r}; give one a 'name:'", path, f"{r.key}.name")
+        seen.add(r.name)
+    return stages
+
+
 def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> PipelineSpec:
     """Validate the structure of a pipeline mapping and its plugin types."""
     p = str(path) if path is not None else None
-    c = Checker(data, p, "")
     if data is None:
         raise ConfigError("pipeline file is empty", p)
-    c.mapping()
-    c.only(TOP_KEYS)
-    robot = c.get("robot", types=str)
+    f = PipelineFile.from_data(data, p)
+    robot = f.robot
     if is_bundle_path(robot):  # a bundle folder or robot.yaml, tried before it is packaged
         found = BuildContext(robot=None, config_path=Path(p) if p else None).resolve(robot)
         if find_bundle_yaml(found) is None:
@@ -101,18 +127,9 @@ def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> Pipeline
         robot = str(found)
     else:
         _check_name("robot", robot, p, "robot")
-    source = _stage("source", c.get("source"), "source", p)
-    rts = c.get("retargeters", types=list)
-    if not rts:
-        raise ConfigError(f"needs at least one retargeter (installed: {', '.join(sorted(registry.all_registered('retargeter')))})",
-                          p, "retargeters")
-    retargeters = [_stage("retargeter", r, f"retargeters[{i}]", p) for i, r in enumerate(rts)]
-    seen: dict[str, int] = {}
-    for r in retargeters:
-        if r.name in seen:
-            raise ConfigError(f"two retargeters named {r.name!r}; give one a 'name:'", p, f"{r.key}.name")
-        seen[r.name] = 1
-    sinks = [_stage("sink", s, f"sinks[{i}]", p) for i, s in enumerate(c.get("sinks", [], types=list))]
+    source = parse_stage("source", f.source, "source", p)
+    retargeters = parse_retargeters(f.retargeters, p)
+    sinks = [parse_stage("sink", s, f"sinks[{i}]", p) for i, s in enumerate(f.sinks)]
     return PipelineSpec(Path(p) if p else None, robot, source, retargeters, sinks, dict(data))
 
 
@@ -162,4 +179,5 @@ def build_pipeline(spec: PipelineSpec, mode: str = "offline",
     return BuiltPipeline(spec, robot, source, retargeters, sinks, ctx)
 
 
-__all__ = ["BuiltPipeline", "PipelineSpec", "StageSpec", "build_pipeline", "load_pipeline", "parse_pipeline"]
+__all__ = ["BuiltPipeline", "PipelineFile", "PipelineSpec", "StageSpec", "build_pipeline", "load_pipeline",
+           "parse_pipeline", "parse_retargeters", "parse_stage"]

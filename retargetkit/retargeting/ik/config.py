@@ -46,9 +46,9 @@ The costs mean the same for both back ends: a task contributes
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping
+from typing import Any, Callable, Mapping
 
-from retargetkit.config import Checker, PluginConfig
+from retargetkit.config import Checker, PluginConfig, bounds
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError
 from retargetkit.retargeting.targets import HANDS, HEADINGS, SCALE_KEYS, SEGMENTS
@@ -74,12 +74,10 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 SPECIAL_WEIGHTS = ("torso", "hand_orientation", "posture", "velocity", "acceleration")
 #: Frames that can carry a position task (``torso`` is an orientation task instead).
 POSITION_FRAMES = tuple(f for f in list(SEGMENTS) + list(HANDS) if f != "torso")
+#: The weight keys a config may set.
+WEIGHT_KEYS = tuple(DEFAULT_WEIGHTS) + tuple(f for f in POSITION_FRAMES if f not in DEFAULT_WEIGHTS)
 
 DEFAULT_GAINS = {"position": 1.0, "orientation": 1.0, "posture": 1.0}
-
-COMMON_KEYS = ("weights", "gains", "iterations", "first_frame_iterations", "first_frame_damping", "tolerance", "damping",
-               "velocity_scale", "limit_margin", "heading", "heading_tau", "head_target", "arm_tasks", "scale", "up", "forward",
-               "self_collision", "collision_margin", "collision_distance", "offline_velocity")
 
 _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 
@@ -87,34 +85,44 @@ _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 @dataclass
 class IKConfig(PluginConfig):
     """Validated IK retargeter settings (see the module docstring for the meaning); the config
-    class both IK back ends register. A back end with a choice of QP solvers subclasses it with
-    ``solver`` among ``YAML_KEYS`` and its :meth:`solvers`."""
+    class both IK back ends register. A back end with a choice of QP solvers subclasses it and
+    makes ``solver`` a key (:class:`retargetkit_mink.MinkConfig`)."""
 
-    YAML_KEYS: ClassVar[tuple[str, ...] | None] = COMMON_KEYS
-
-    weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
-    gains: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_GAINS))
-    iterations: int = 4
-    first_frame_iterations: int = 50
-    first_frame_damping: float | None = None
-    tolerance: float = 1e-4
-    damping: float = 5.0
-    solver: str = "daqp"
-    velocity_scale: float = 1.0
-    offline_velocity: str = "nearest"
+    weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS),
+                                      metadata=bounds(0.0, keys=WEIGHT_KEYS, merge=True))
+    gains: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_GAINS),
+                                    metadata=bounds(0.0, 1.0, keys=tuple(DEFAULT_GAINS), merge=True))
+    iterations: int = field(default=4, metadata=bounds(1, 1000))
+    first_frame_iterations: int = field(default=50, metadata=bounds(1, 10000))
+    first_frame_damping: float | None = field(default=None, metadata=bounds(0.0))
+    tolerance: float = field(default=1e-4, metadata=bounds(0.0))
+    damping: float = field(default=5.0, metadata=bounds(0.0))
+    #: the QP solver (a key only where the back end offers a choice)
+    solver: str = field(default="daqp", init=False)
+    velocity_scale: float = field(default=1.0, metadata=bounds(1e-6, 1.0))
+    offline_velocity: str = field(default="nearest", metadata={"choices": ("nearest", "causal")})
     self_collision: bool = True
-    collision_margin: float = 0.01
-    collision_distance: float = 0.05
-    limit_margin: float = 0.0
-    heading: str = "per_frame"
-    heading_tau: float = 1.0
-    head_target: str = "limb"
-    arm_tasks: str = "shoulder"
+    collision_margin: float = field(default=0.01, metadata=bounds(-0.05, 0.2))
+    collision_distance: float = field(default=0.05, metadata=bounds(0.0, 0.5))
+    limit_margin: float = field(default=0.0, metadata=bounds(0.0, 0.5))
+    heading: str = field(default="per_frame", metadata={"choices": HEADINGS})
+    heading_tau: float = field(default=1.0, metadata=bounds(1e-3, 3600.0))
+    head_target: str = field(default="limb", metadata={"choices": ("limb", "chain")})
+    arm_tasks: str = field(default="shoulder", metadata={"choices": ("shoulder", "world")})
+    scale: dict[str, float] = field(default_factory=dict, metadata=bounds(1e-3, 100.0, keys=SCALE_KEYS + ("all",)))
+    up: str | None = field(default=None, metadata={"choices": _AXES})  # None: the human profile's axes
+    forward: str | None = field(default=None, metadata={"choices": _AXES})
     #: set when the config itself asks for hand orientation (then a profile without a T-pose is an error)
-    hand_orientation_required: bool = False
-    scale: dict[str, float] = field(default_factory=dict)
-    up: str | None = None  # None: the human profile's axes
-    forward: str | None = None
+    hand_orientation_required: bool = field(default=False, init=False)
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        if self.collision_distance <= self.collision_margin:
+            raise c.error(f"collision_distance ({self.collision_distance}) must be larger than collision_margin "
+                          f"({self.collision_margin})", c.key_of("collision_distance"))
+        if self.up and self.forward and self.up.lstrip("+-") == self.forward.lstrip("+-"):
+            raise c.error(f"up {self.up!r} and forward {self.forward!r} must be different axes", c.key_of("forward"))
+        given = c.mapping().get("weights") or {}
+        self.hand_orientation_required = self.weights["hand_orientation"] > 0 and "hand_orientation" in given
 
     def damping_for(self, first: bool) -> float:
         """Damping of a frame's solve (the first frame after reset may use its own)."""
@@ -122,25 +130,9 @@ class IKConfig(PluginConfig):
             return self.first_frame_damping
         return self.damping
 
-    @classmethod
-    def solvers(cls) -> tuple[str, ...]:
-        """The ``solver`` values a back end offers (only where ``solver`` is one of its keys)."""
-        return (cls.solver,)
-
-    @classmethod
-    def from_checker(cls, c: Checker, context: Any = None) -> "IKConfig":
-        return _read_ik_config(c, cls())
-
     def position_weights(self) -> dict[str, float]:
         """Frame -> cost for the position tasks with a positive cost."""
         return {k: v for k, v in self.weights.items() if k not in SPECIAL_WEIGHTS and v > 0}
-
-
-def _int(c: Checker, key: str, default: int, minimum: int, maximum: int) -> int:
-    v = c.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, int) or not minimum <= v <= maximum:
-        raise c.error(f"expected an integer in [{minimum}, {maximum}], got {v!r}", f"{c.key}.{key}" if c.key else key)
-    return v
 
 
 def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | None = None,
@@ -148,54 +140,15 @@ def parse_ik_config(config: Mapping[str, Any] | None, context: BuildContext | No
     """Validate a retargeter config mapping (as the registry does); errors name the key path
     (``retargeters[0].weights.hed``) in ``context.config_path``."""
     context = context or BuildContext()
-    path = str(context.config_path) if context.config_path else None
-    return cls.parse(Checker({} if config is None else config, path, context.key), context)
+    return cls.from_data(config, context.config_path, context.key, context)
 
 
-def _read_ik_config(c: Checker, out: IKConfig) -> IKConfig:
-    w = c.sub("weights", {})
-    w.mapping()
-    w.only(list(DEFAULT_WEIGHTS) + [f for f in POSITION_FRAMES if f not in DEFAULT_WEIGHTS])
-    for k in w.mapping():
-        out.weights[k] = w.number(k, minimum=0.0)
-    out.hand_orientation_required = out.weights["hand_orientation"] > 0 and "hand_orientation" in w.mapping()
-
-    g = c.sub("gains", {})
-    g.mapping()
-    g.only(DEFAULT_GAINS)
-    for k in g.mapping():
-        out.gains[k] = g.number(k, minimum=0.0, maximum=1.0)
-
-    out.iterations = _int(c, "iterations", out.iterations, 1, 1000)
-    out.first_frame_iterations = _int(c, "first_frame_iterations", out.first_frame_iterations, 1, 10000)
-    out.tolerance = c.number("tolerance", out.tolerance, minimum=0.0)
-    out.damping = c.number("damping", out.damping, minimum=0.0)
-    out.first_frame_damping = c.number("first_frame_damping", None, minimum=0.0)
-    out.velocity_scale = c.number("velocity_scale", out.velocity_scale, minimum=1e-6, maximum=1.0)
-    out.offline_velocity = c.choice("offline_velocity", ("nearest", "causal"), out.offline_velocity)
-    out.limit_margin = c.number("limit_margin", out.limit_margin, minimum=0.0, maximum=0.5)
-    out.self_collision = c.get("self_collision", out.self_collision, types=bool)
-    out.collision_margin = c.number("collision_margin", out.collision_margin, minimum=-0.05, maximum=0.2)
-    out.collision_distance = c.number("collision_distance", out.collision_distance, minimum=0.0, maximum=0.5)
-    if out.collision_distance <= out.collision_margin:
-        raise c.error(f"collision_distance ({out.collision_distance}) must be larger than collision_margin "
-                      f"({out.collision_margin})", f"{c.key}.collision_distance" if c.key else "collision_distance")
-    out.heading = c.choice("heading", HEADINGS, out.heading)
-    out.heading_tau = c.number("heading_tau", out.heading_tau, minimum=1e-3, maximum=3600.0)
-    out.arm_tasks = c.choice("arm_tasks", ("shoulder", "world"), out.arm_tasks)
-    out.head_target = c.choice("head_target", ("limb", "chain"), out.head_target)
-    out.up = c.choice("up", _AXES) if c.mapping().get("up") is not None else out.up
-    out.forward = c.choice("forward", _AXES) if c.mapping().get("forward") is not None else out.forward
-    if out.up and out.forward and out.up.lstrip("+-") == out.forward.lstrip("+-"):
-        raise c.error(f"up {out.up!r} and forward {out.forward!r} must be different axes",
-                      f"{c.key}.forward" if c.key else "forward")
-    s = c.sub("scale", {})
-    s.mapping()
-    s.only(SCALE_KEYS + ("all",))
-    out.scale = {k: s.number(k, minimum=1e-3, maximum=100.0) for k in s.mapping()}
-    if "solver" in out.keys():
-        out.solver = c.choice("solver", out.solvers(), out.solver)
-    return out
+def build_ik_retargeter(name: str, retargeter_class: Callable[[], type], cfg: IKConfig, context: BuildContext):
+    """The factory both IK back ends register: ``retargeter_class()`` (imported only once the
+    context has a robot and a human) built from ``cfg``; its config errors get the key path."""
+    robot, human = require_context(context, name)
+    cls = retargeter_class()
+    return build_with_key(lambda: cls(robot, human, cfg, fps=context.fps), context)
 
 
 def build_with_key(make, context: BuildContext):

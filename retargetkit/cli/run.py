@@ -1,0 +1,142 @@
+"""The offline commands: ``run`` (a pipeline), ``batch`` (a folder of clips) and ``eval``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Mapping
+
+from retargetkit.errors import RetargetkitError
+
+
+def _tracking_text(group: Mapping[str, Any]) -> str:
+    """A metric group's physics tracking error, where it has one (a physics sink's)."""
+    if group.get("tracking_rms_rad") is None:
+        return ""
+    txt = f"physics tracking rms {group['tracking_rms_rad']:.3f} rad"
+    if group.get("tracking_rms_at_lag_rad") is not None and group.get("tracking_lag_s") is not None:
+        txt += f" ({group['tracking_rms_at_lag_rad']:.3f} after the servos' {group['tracking_lag_s']:.2f} s lag)"
+    return txt
+
+
+def _summary_line(result) -> str:
+    m = result.metrics
+    ee = m.get("ee_error_cm", {})
+    ee_txt = " ".join(f"{k}={v['mean']:.1f}" for k, v in ee.items())
+    parts = [f"{result.name:<8}", f"ee error cm (mean) {ee_txt}" if ee_txt else "",
+             f"limit violations {m.get('joint_limit_violations', 0)}",
+             f"velocity violations {m.get('velocity_limit_violations', 0)}"]
+    if "compute_fps" in m:
+        parts.append(f"{m['compute_fps']:.0f} frames/s")
+    parts += [_tracking_text(g) for g in m.values() if isinstance(g, Mapping)]  # the sinks' metric groups
+    return "  ".join(p for p in parts if p)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from retargetkit.pipeline import build_pipeline, load_pipeline, run_offline
+
+    spec = load_pipeline(args.pipeline, args.set or [])
+    built = build_pipeline(spec)
+    show = not args.quiet and sys.stderr.isatty() or args.progress
+    results = run_offline(built, show_progress=show)
+    print(f"retargeted {results[0].human.n_frames} frames ({results[0].human.duration:.1f} s) onto {built.robot.name}")
+    for r in results:
+        print("  " + _summary_line(r))
+    outputs = [o for s in built.sinks for o in s.outputs()]
+    if outputs:
+        print("outputs:")
+        for o in outputs:
+            print(f"  {o}")
+        sheets = [o for o in outputs if o.endswith(".png")]
+        videos = [o for o in outputs if o.endswith(".mp4")]
+        if sheets or videos:
+            print("open " + " or ".join(x for x in (sheets[:1] + videos[:1])) + " to see the robot next to the human")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from retargetkit.evaluation.runner import format_table, load_eval, run_evaluation, to_json
+
+    spec = load_eval(args.config, args.set or [], human_dir=args.human_dir, n_clips=args.clips)
+    show = not args.quiet and sys.stderr.isatty() or args.progress
+    total = len(spec.clips) * len(spec.retargeters)
+    done = [0]
+
+    def progress(what: str) -> None:
+        done[0] += 1
+        print(f"\r[{done[0]}/{total}] {what[:70]:<70}", end="", file=sys.stderr, flush=True)
+
+    result = run_evaluation(spec, progress=progress if show else None)
+    if show:
+        print(file=sys.stderr)
+    text = to_json(result)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    if args.json:
+        print(text)
+    else:
+        print(format_table(result))
+        print(f"wall time {result['wall_s']:.1f} s" + (f"; JSON in {args.out}" if args.out else ""))
+    return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from retargetkit.pipeline.batch import all_rows, export_npz, find_clips, run_batch, summary_table
+    from retargetkit.config import apply_overrides, load_yaml
+    from retargetkit.pipeline import parse_pipeline
+
+    if args.workers < 1:
+        raise RetargetkitError(f"--workers: expected a positive integer, got {args.workers}")
+    data = apply_overrides(load_yaml(args.pipeline), args.set or [])
+    parse_pipeline({**data, "source": {**(data.get("source") or {}), "path": "<clip>"}} if isinstance(data, dict)
+                   else data, args.pipeline)  # fail fast on a bad pipeline
+    clips = find_clips(args.inputs)
+    out = Path(args.out)
+    show = not args.quiet and (sys.stderr.isatty() or args.progress)
+    bar = tqdm(total=len(clips), unit="clip", disable=not show, dynamic_ncols=True, desc="batch")
+    frames = [0]
+    t0 = [None]
+
+    def progress(row: dict, i: int, n: int) -> None:
+        import time
+
+        if t0[0] is None:
+            t0[0] = time.perf_counter() - row["seconds"]
+        frames[0] += row["frames"]
+        dt = max(time.perf_counter() - t0[0], 1e-9)
+        bar.update(1)
+        bar.set_postfix_str(f"{i / dt:.2f} clips/s, {frames[0] / dt:.0f} frames/s, failed "
+                            f"{sum(1 for r in result_rows if r['status'] != 'ok') + (row['status'] != 'ok')}")
+        result_rows.append(row)
+
+    result_rows: list[dict] = []
+    ray = False if args.ray is None else (args.ray or None)
+    result = run_batch(data, args.pipeline, clips, out, workers=args.workers, ray_address=ray, progress=progress)
+    bar.update(result.skipped)
+    bar.close()
+    done_frames = sum(r["frames"] for r in result.done)
+    workers = "Ray actor" if ray is not False else "worker process"
+    if args.workers > 1:
+        workers += "es" if workers.endswith("s") else "s"
+    print(f"batch: {len(result.done)} clips retargeted ({done_frames} frames) in {result.seconds:.1f} s"
+          f" = {len(result.done) / max(result.seconds, 1e-9):.2f} clips/s, {done_frames / max(result.seconds, 1e-9):.0f}"
+          f" frames/s on {args.workers} {workers}; "
+          f"{result.skipped} already done; {len(result.failed)} failed")
+    table = summary_table(all_rows(out))
+    for name, s in table.items():
+        ee = " ".join(f"{k}={v:.1f}" for k, v in s["ee_error_cm"].items())
+        print(f"  {name:<8} {s['clips']} clips, {s['frames']} frames  ee error cm (mean) {ee}  limit violations "
+              f"{s['joint_limit_violations']}  velocity violations {s['velocity_limit_violations']}  "
+              f"self-collision frames {s['self_collision_frames']}"
+              + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else ""))
+    if args.export == "npz":
+        for p in export_npz(out, all_rows(out)):
+            print(f"  exported {p}")
+    print(f"manifest: {out / 'manifest.jsonl'}")
+    for r in result.failed:
+        print(f"failed: {r['path']}: {r['error']}", file=sys.stderr)
+    return 1 if result.failed else 0

@@ -1,0 +1,102 @@
+"""The report's tables: one comparison row per retargeter and one detailed table each, as text cells."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from retargetkit.evaluation.report.run import EE_ROLES, RunEntry
+
+
+def _find_cycle(metrics: Any, prefix: str = "") -> dict[str, float]:
+    """Cycle-consistency figures anywhere in metrics.json (the gan retargeter's), by dotted key."""
+    out: dict[str, float] = {}
+    if isinstance(metrics, dict):
+        for k, v in metrics.items():
+            key = f"{prefix}{k}"
+            if "cycle" in str(k).lower() and isinstance(v, (int, float)) and not isinstance(v, bool):
+                out[key] = float(v)
+            elif isinstance(v, dict):
+                out.update(_find_cycle(v, key + "."))
+    return out
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return str(v)
+        if abs(v) >= 1000:
+            return f"{v:,.0f}"
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def summary_rows(entries: list[RunEntry]) -> tuple[list[str], list[list[str]]]:
+    roles = [r for r in EE_ROLES if any(r in e.metrics.get("ee_error_cm", {}) for e in entries)]
+    cycle_any = any(_find_cycle(e.metrics) for e in entries)
+    physics_any = any("tracking_rms_rad" in e.metrics.get("mujoco", {}) for e in entries)
+    header = ["retargeter", "frames"] + [f"{r} error mean / p95 (cm)" for r in roles] + [
+        "joint-limit violations", "velocity violations (max ratio)", "jerk rms (rad/s³)",
+        "self-collision frames", "compute (frames/s)"]
+    if physics_any:
+        header.append("physics tracking rms (rad)")
+    if cycle_any:
+        header.append("cycle error")
+    rows = []
+    for e in entries:
+        m = e.metrics
+        ee = m.get("ee_error_cm", {})
+        row = [e.name, _fmt(m.get("frames", None if e.q is None else len(e.q)))]
+        for r in roles:
+            row.append(f"{_fmt(ee[r]['mean'])} / {_fmt(ee[r]['p95'])}" if r in ee else "–")
+        vel = m.get("velocity_limit_violations")
+        ratio = m.get("max_velocity_ratio")
+        row += [_fmt(m.get("joint_limit_violations")),
+                f"{_fmt(vel)} ({_fmt(ratio)})" if vel is not None else "–",
+                _fmt(m.get("jerk_rms"), 1), _fmt(m.get("self_collision_frames")), _fmt(m.get("compute_fps"), 0)]
+        if physics_any:
+            row.append(_fmt(m.get("mujoco", {}).get("tracking_rms_rad"), 3))
+        if cycle_any:
+            cyc = _find_cycle(m)
+            row.append(", ".join(f"{k} {_fmt(v)}" for k, v in cyc.items()) or "–")
+        rows.append(row)
+    return header, rows
+
+
+def detail_rows(e: RunEntry) -> list[list[str]]:
+    m = e.metrics
+    rows: list[list[str]] = []
+    for role, s in m.get("ee_error_cm", {}).items():
+        rows.append([f"{role} end-effector error (cm)",
+                     " · ".join(f"{k} {_fmt(v)}" for k, v in s.items())])
+    for key, label in (("joint_limit_violations", "joint-limit violations (joint-frames)"),
+                       ("velocity_limit_violations", "velocity-limit violations (joint-frames)"),
+                       ("max_velocity_ratio", "max velocity / limit"), ("nan_values", "NaN values"),
+                       ("jerk_rms", "jerk rms (rad/s³)"), ("jerk_max", "jerk max (rad/s³)"),
+                       ("self_collision_frames", "self-collision frames"),
+                       ("self_collision_contacts", "self-collision contacts"),
+                       ("compute_fps", "compute (frames/s)"), ("frame_ms_p50", "frame time p50 (ms)"),
+                       ("frame_ms_p99", "frame time p99 (ms)")):
+        if key in m:
+            rows.append([label, _fmt(m[key], 3 if "ratio" in key else 2)])
+    mj = m.get("mujoco", {})
+    if "tracking_rms_rad" in mj:
+        rows.append(["physics tracking rms / max (rad)",
+                     f"{_fmt(mj['tracking_rms_rad'], 3)} / {_fmt(mj.get('tracking_max_rad'), 3)}"])
+    if mj.get("self_collision_pairs"):
+        rows.append(["self-collision pairs (frames)",
+                     ", ".join(f"{k}: {v}" for k, v in mj["self_collision_pairs"].items())])
+    for k, v in _find_cycle(m).items():
+        rows.append([f"cycle error ({k})", _fmt(v)])
+    scales = m.get("scaling", {}).get("scales")
+    if scales:
+        rows.append(["human-to-robot scales", ", ".join(f"{k} {_fmt(v)}" for k, v in scales.items())])
+    for n in e.notes:
+        rows.append(["note", n])
+    return rows
