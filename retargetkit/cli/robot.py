@@ -64,9 +64,9 @@ def cmd_robot_init(args: argparse.Namespace) -> int:
 
 
 def cmd_robot_check(args: argparse.Namespace) -> int:
-    from retargetkit.testing import IK_RETARGETERS, check_robot_bundle
+    from retargetkit.testing import check_robot_bundle
 
-    report = check_robot_bundle(args.bundle, retargeters=() if args.no_ik else IK_RETARGETERS, strict=False)
+    report = check_robot_bundle(args.bundle, retargeters=() if args.no_ik else None, strict=False)
     if args.json:
         print_json({"subject": report.subject, "ok": report.ok, "numbers": report.numbers,
                      "checks": [{"name": c.name, "ok": c.ok, "detail": c.detail} for c in report.checks]})

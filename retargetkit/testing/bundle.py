@@ -1,0 +1,184 @@
+"""The robot-bundle contract: model and intermediate skeleton agree, rest poses are sound, and the
+installed IK retargeters run on it."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+from retargetkit.kinematics import rotations as rot
+from retargetkit.kinematics.motion import Motion
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.testing.report import (AXIS_TOLERANCE, FK_TOLERANCE_M, ContractReport, demo_motion, load_bundle)
+from retargetkit.testing.retargeter import check_retargeter
+
+
+def ik_retargeters() -> tuple[str, ...]:
+    """The installed retargeters configured by the core's IK config: they need no trained model, so
+    every bundle can be checked with them (the built-ins: mink and placo)."""
+    from retargetkit import registry
+    from retargetkit.retargeting.ik.config import IKConfig
+
+    return tuple(sorted(name for name, reg in registry.all_registered("retargeter").items()
+                        if isinstance(reg.config, type) and issubclass(reg.config, IKConfig)))
+
+
+def check_robot_bundle(robot: RobotBundle | str | Path, *, retargeters: Iterable[str] | None = None,
+                       clip: Motion | None = None, seconds: float = 6.0, strict: bool = True) -> ContractReport:
+    """The bundle contract: the model and skeleton agree (FK within 1 mm, the model's own axes),
+    home and T-pose are in range and collision-free, the T-pose is a T, and each installed
+    retargeter in ``retargeters`` (default: :func:`ik_retargeters`) passes :func:`check_retargeter` on it."""
+    from retargetkit import registry
+
+    report = ContractReport(f"robot {robot if not isinstance(robot, RobotBundle) else robot.name}")
+    try:
+        bundle = load_bundle(robot)
+    except Exception as e:  # the loader's one-line error is the finding
+        report.add("loads", False, f"{type(e).__name__}: {' '.join(str(e).split())}")
+        return report.raise_for_failures() if strict else report
+    report.subject = f"robot {bundle.name} ({bundle.root})"
+    report.add("loads", True, f"{bundle.n_joints} joints, model {bundle.model_path.name}")
+    report.run("end effectors and frames", lambda: _frames(bundle))
+    report.run("skeleton drives each robot joint once", lambda: _skeleton_shape(bundle))
+    report.run("home and T-pose in range, collision-free", lambda: _rest_poses(bundle))
+    report.run("T-pose: arms straight out sideways", lambda: _tpose_is_a_t(bundle))
+    report.run(f"skeleton FK matches the robot (<= {FK_TOLERANCE_M * 1000:g} mm)", lambda: _fk_consistency(bundle, report))
+    report.run("skeleton axes are the model's joint axes at the T-pose", lambda: _axes(bundle))
+    report.run("q -> rotations -> q round trip", lambda: _round_trip(bundle))
+    installed = registry.all_registered("retargeter")
+    motion = clip if clip is not None else demo_motion(seconds)
+    for name in ik_retargeters() if retargeters is None else retargeters:
+        if name not in installed:
+            report.add(f"{name}", True, "not installed: skipped")
+            continue
+        sub = check_retargeter(name, bundle, clip=motion, strict=False)
+        report.merge(sub, name)
+    return report.raise_for_failures() if strict else report
+
+
+def _frames(bundle: RobotBundle) -> str:
+    ee = dict(bundle.end_effectors)
+    missing = [r for r in ("head", "left_hand", "right_hand") if r not in ee]
+    assert not missing, f"end_effectors lacks {', '.join(missing)}"
+    sk = bundle.intermediate.skeleton
+    assert set(sk.end_effectors) >= {"head", "left_hand", "right_hand"}, \
+        f"intermediate skeleton end effectors: {sorted(sk.end_effectors)}"
+    for e in sk.end_effectors.values():
+        assert sk.children(sk.index(e)) == [], f"end joint {e} has children"
+    ik = [f for f in ("left_shoulder", "right_shoulder", "torso", "waist") if f not in bundle.frames]
+    return f"frames {', '.join(bundle.frames)}" + (f"; without {', '.join(ik)} the IK uses fewer tasks" if ik else "")
+
+
+def _skeleton_shape(bundle: RobotBundle) -> str:
+    inter = bundle.intermediate
+    driven = [r for r in inter.robot_joint if r is not None]
+    twice = sorted({r for r in driven if driven.count(r) > 1})
+    missing = sorted(set(bundle.joint_names) - set(driven))
+    assert not twice and not missing, f"driven twice: {twice}; not driven: {missing}"
+    return f"{inter.skeleton.n_joints} skeleton joints, {len(driven)} actuated"
+
+
+def _q_at(bundle: RobotBundle, name: str) -> np.ndarray:
+    return bundle.home if name == "home" else bundle.q_from_mapping(bundle.intermediate.tpose)
+
+
+def _rest_poses(bundle: RobotBundle) -> str:
+    import mujoco
+
+    kin = bundle.kinematics
+    lo, hi = bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1]
+    for pose in ("home", "tpose"):
+        q = _q_at(bundle, pose)
+        bad = [n for n, v, a, b in zip(bundle.joint_names, q, lo, hi) if not a - 1e-9 <= v <= b + 1e-9]
+        assert not bad, f"{pose}: outside the joint range: {', '.join(bad)}"
+        kin.set_q(q)
+        mujoco.mj_collision(kin.model, kin.data)
+        touching = sorted({tuple(sorted((kin.body_names[kin.model.geom_bodyid[c.geom1]], kin.body_names[kin.model.geom_bodyid[c.geom2]])))
+                           for c in kin.data.contact[:kin.data.ncon]
+                           if kin.model.geom_bodyid[c.geom1] and kin.model.geom_bodyid[c.geom2] and c.dist < 0})
+        assert not touching, f"{pose}: bodies touch: {touching[:4]}"
+    return ""
+
+
+def _tpose_is_a_t(bundle: RobotBundle) -> str:
+    from retargetkit.kinematics.fk import forward_kinematics
+
+    inter = bundle.intermediate
+    sk = inter.skeleton
+    pos, _ = forward_kinematics(sk.parents, sk.offsets, rot.identity((sk.n_joints,)))
+    out = []
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        hand, shoulder = sk.end_effectors[f"{side}_hand"], sk.roles.get(f"{side}_shoulder")
+        assert shoulder, f"no {side}_shoulder role"
+        v = pos[sk.index(hand)] - pos[sk.index(shoulder)]
+        cos = float(v[0] * sign / np.linalg.norm(v))  # BVH +X = the robot's left
+        assert cos > 0.95, f"{side} hand is {math.degrees(math.acos(min(1.0, cos))):.0f} deg off sideways"
+        out.append(f"{side} {math.degrees(math.acos(min(1.0, cos))):.1f} deg")
+    return "off sideways: " + ", ".join(out)
+
+
+def _fk_consistency(bundle: RobotBundle, report: ContractReport) -> str:
+    from retargetkit.kinematics.fk import forward_kinematics
+
+    inter = bundle.intermediate
+    sk = inter.skeleton
+    names = list(bundle.joint_names)
+    M = inter.axes_from_robot
+    kin = bundle.kinematics
+    m = kin.model
+    jid = {n: m.joint(n).id for n in names}
+    tpose = bundle.q_from_mapping(inter.tpose)
+    kin.set_q(tpose)
+    per_m = {"cm": 100.0, "m": 1.0, "mm": 1000.0}[sk.units]
+    rest, _ = forward_kinematics(sk.parents, sk.offsets, rot.identity((sk.n_joints,)))
+    rest = rest / per_m
+    root_shift = rest[0] - M @ kin.data.xpos[kin.body_id(bundle.base_body)]  # the skeleton root vs the base body
+    # a fixed joint rides on the body its nearest actuated ancestor moves (or the base)
+    carrier: list[int] = []
+    for j in range(sk.n_joints):
+        a = j
+        while a >= 0 and inter.robot_joint[a] is None:
+            a = sk.parents[a]
+        carrier.append(kin.body_id(bundle.base_body) if a < 0 else int(m.jnt_bodyid[jid[inter.robot_joint[a]]]))
+    local = [kin.data.xmat[b].reshape(3, 3).T @ (M.T @ (rest[j] - root_shift) - kin.data.xpos[b]) for j, b in enumerate(carrier)]
+    lo, hi = bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1]
+    qs = np.random.default_rng(2).uniform(lo, hi, size=(100, len(names)))
+    pos, _ = forward_kinematics(sk.parents, sk.offsets, inter.rotations_from_q(qs, names))
+    pos = pos / per_m
+    worst = 0.0
+    for t, q in enumerate(qs):
+        kin.set_q(q)
+        for j, b in enumerate(carrier):
+            world = kin.data.xpos[b] + kin.data.xmat[b].reshape(3, 3) @ local[j]
+            worst = max(worst, float(np.linalg.norm(pos[t, j] - (M @ world + root_shift))))
+    report.numbers["fk_error_mm"] = worst * 1000
+    assert worst <= FK_TOLERANCE_M, f"max joint distance {worst * 1000:.3f} mm over 100 random poses"
+    return f"max {worst * 1000:.4f} mm over 100 random poses"
+
+
+def _axes(bundle: RobotBundle) -> str:
+    inter = bundle.intermediate
+    kin = bundle.kinematics
+    kin.set_q(bundle.q_from_mapping(inter.tpose))
+    worst = 0.0
+    for j in inter.actuated:
+        jid = kin.model.joint(inter.robot_joint[j]).id
+        worst = max(worst, float(np.max(np.abs(inter.axis[j] * inter.sign[j] - inter.axes_from_robot @ kin.data.xaxis[jid]))))
+    assert worst <= AXIS_TOLERANCE, f"largest axis difference {worst:.2e}"
+    return f"largest difference {worst:.1e}"
+
+
+def _round_trip(bundle: RobotBundle) -> str:
+    inter = bundle.intermediate
+    names = list(bundle.joint_names)
+    tpose = bundle.q_from_mapping(inter.tpose)
+    lo = np.maximum(bundle.joint_ranges[:, 0], tpose - np.pi + 1e-3)
+    hi = np.minimum(bundle.joint_ranges[:, 1], tpose + np.pi - 1e-3)
+    qs = np.random.default_rng(3).uniform(lo, hi, size=(100, len(names)))
+    back = inter.q_from_rotations(inter.rotations_from_q(qs, names), names)
+    err = float(np.max(np.abs(back - qs)))
+    assert err < 1e-6, f"max difference {err:.2e} rad"
+    return ""
