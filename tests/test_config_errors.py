@@ -147,7 +147,6 @@ def test_robot_yaml(tmp_path, key, value, where, expected):
 
 
 def test_the_gan_stage(tmp_path):
-    """The gan retargeter's stage config; its train / model / robot-data files are not covered here yet."""
     p = _write(tmp_path, PIPELINE.format(retargeter="{type: gan, stride: 0}", sink=""))
     with pytest.raises(ConfigError) as e:
         _build_stage(p, "retargeter", "retargeters[0]")

@@ -225,9 +225,9 @@ def test_refine_config_errors(robot, demo):
 
     assert RefineConfig.from_mapping(False) is None and RefineConfig.from_mapping(None) == RefineConfig()
     assert RefineConfig.from_mapping({"steps": 3}).steps == 3
-    with pytest.raises(ConfigError, match=r"retargeters\[0\].refine.steps: expected a number >= 0"):
+    with pytest.raises(ConfigError, match=r"retargeters\[0\].refine.steps: expected an integer >= 0, got -1"):
         _gan(robot, demo.skeleton, refine={"steps": -1})
-    with pytest.raises(ConfigError, match=r"unknown keys \['stepz'\]"):
+    with pytest.raises(ConfigError, match=r"retargeters\[0\].refine.stepz: unknown key \(allowed: steps, lr"):
         _gan(robot, demo.skeleton, refine={"stepz": 3})
 
 

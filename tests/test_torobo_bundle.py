@@ -266,7 +266,7 @@ def _edit_home_outside_range(d):
 
 
 def _edit_misspelt_frame(d):
-    d["frames"]["left_wirst"] = d["frames"].pop("left_wrist")  # used to drop the IK's wrist task silently
+    d["frames"]["left_wirst"] = d["frames"].pop("left_wrist")  # would drop the IK's wrist task silently
     return "unknown frame name 'left_wirst'", "frames.left_wirst"
 
 
@@ -281,7 +281,7 @@ def _edit_bad_gan_section(d):
 
 
 def _edit_old_top_level_gan_key(d):
-    d["gan"] = {"checkpoint": "models/gan.safetensors"}  # now under plugins:
+    d["gan"] = {"checkpoint": "models/gan.safetensors"}  # belongs under plugins:
     return "unknown key", "gan"
 
 

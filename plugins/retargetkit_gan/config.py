@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from retargetkit.config import Checker, Config, PluginConfig, join_key
-from retargetkit.errors import ConfigError
 
 #: streaming modes of the gan retargeter's step() (see retargeter.py)
 STREAM_MODES = ("fast", "reference")
@@ -32,10 +31,7 @@ class GANConfig(PluginConfig):
             raise c.error(f"expected bool or dict, got {self.refine!r}", join_key(c.key, "refine"))
         from .refine import RefineConfig
 
-        try:
-            self.refine = RefineConfig.from_mapping(self.refine)
-        except ConfigError as e:  # the key path inside refine:, prefixed with this retargeter's
-            raise c.error(e.reason, join_key(c.key, e.key)) from None
+        self.refine = RefineConfig.from_mapping(self.refine, join_key(c.key, "refine"), c.path)
 
 
 @dataclass

@@ -40,58 +40,53 @@ gives the pure model (report both).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 import torch
 
+from retargetkit.config import Config
 from retargetkit.errors import ConfigError
 
 from .angles import limit_velocity
 
 
-@dataclass
-class RefineConfig:
-    """Weights and budget of the refinement (``refine:`` in a gan retargeter's config)."""
+def _weight(default: float) -> Any:
+    return field(default=default, metadata={"minimum": 0.0})
 
-    steps: int = 80          # offline Adam steps per clip
-    lr: float = 0.03         # rad per step (Adam)
-    cycle: float = 1.0
-    limb: float = 2.0
-    limb_head: float = 6.0   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
-    collision: float = 2000.0
-    collision_ramp: float = 0.8  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
-    smooth: float = 0.05
-    prior: float = 0.0
-    margin: float = 0.01     # m kept between the robot's geoms
-    stream_steps: int = 2    # streaming: Gauss-Newton steps on the newest frame
-    stream_prior: float = 0.02
-    stream_previous: float = 0.01
-    stream_collision: float = 20.0  # streaming: weight of the active collision rows
+
+@dataclass
+class RefineConfig(Config):
+    """Weights and budget of the refinement (``refine:`` in a gan retargeter's config); every value >= 0."""
+
+    steps: int = field(default=80, metadata={"minimum": 0})  # offline Adam steps per clip
+    lr: float = _weight(0.03)         # rad per step (Adam)
+    cycle: float = _weight(1.0)
+    limb: float = _weight(2.0)
+    limb_head: float = _weight(6.0)   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
+    collision: float = _weight(2000.0)
+    collision_ramp: float = _weight(0.8)  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
+    smooth: float = _weight(0.05)
+    prior: float = _weight(0.0)
+    margin: float = _weight(0.01)     # m kept between the robot's geoms
+    stream_steps: int = field(default=2, metadata={"minimum": 0})  # streaming: Gauss-Newton steps on the newest frame
+    stream_prior: float = _weight(0.02)
+    stream_previous: float = _weight(0.01)
+    stream_collision: float = _weight(20.0)  # streaming: weight of the active collision rows
 
     @classmethod
-    def from_mapping(cls, m: Mapping[str, Any] | bool | None, where: str = "refine") -> "RefineConfig | None":
+    def from_mapping(cls, m: Mapping[str, Any] | bool | None, where: str = "refine",
+                     path: str | None = None) -> "RefineConfig | None":
+        """``false``: no refinement; ``true`` or null: the defaults; a mapping: read by the core's reader
+        (errors name ``path`` and the key path below ``where``)."""
         if m is False:
             return None
         if m is None or m is True:
             return cls()
         if not isinstance(m, Mapping):
-            raise ConfigError(f"expected true, false or a mapping of {', '.join(f.name for f in fields(cls))}",
-                              key=where)
-        names = {f.name: f for f in fields(cls)}
-        bad = sorted(set(m) - set(names))
-        if bad:
-            raise ConfigError(f"unknown keys {bad} (allowed: {', '.join(names)})", key=where)
-        out = {}
-        for k, v in m.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ConfigError(f"expected a number >= 0, got {v!r}", key=f"{where}.{k}")
-            out[k] = int(v) if names[k].type in ("int", int) else float(v)
-        return cls(**out)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+            raise ConfigError(f"expected true, false or a mapping of {', '.join(cls.keys())}", path, where)
+        return cls.from_data(m, path, where)
 
 
 def limb_weights(setup, cfg: RefineConfig) -> list[float]:

@@ -93,7 +93,7 @@ class Validation(Config):
     """``validate:`` every ``every`` steps on ``clips`` held-out clips (the split's ``validation`` list
     when it has one)."""
 
-    every: int = 500
+    every: int = field(default=500, metadata={"minimum": 1})
     clips: int = 20
 
 
@@ -101,7 +101,7 @@ class Validation(Config):
 class Checkpoints(Config):
     """``checkpoint:`` saved every ``every`` steps; the last ``keep`` numbered ones are kept."""
 
-    every: int = 1000
+    every: int = field(default=1000, metadata={"minimum": 1})
     keep: int = 3
 
 
@@ -109,7 +109,7 @@ class Checkpoints(Config):
 class Logging(Config):
     """``log:`` a ``train.csv`` row (losses averaged since the last row) every ``every`` steps."""
 
-    every: int = 25
+    every: int = field(default=25, metadata={"minimum": 1})
 
 
 @dataclass
