@@ -118,10 +118,10 @@ class Checker:
         if self._absent_or_null(key, default):
             return default
         v = self.get(key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:  # v != v: NaN
             raise self.error(f"expected a number, got {v!r}", join_key(self.key, key))
         if minimum is not None and v < minimum or maximum is not None and v > maximum:
-            raise self.error(f"expected a number in [{minimum}, {maximum}], got {v!r}", join_key(self.key, key))
+            raise self.error(f"expected a number {_range(minimum, maximum)}, got {v!r}", join_key(self.key, key))
         return float(v)
 
     def integer(self, key: str, default: Any = ..., minimum: int | None = None, maximum: int | None = None) -> int:
@@ -130,10 +130,8 @@ class Checker:
         v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.error(f"expected an integer, got {v!r}", join_key(self.key, key))
-        if maximum is not None and (v > maximum or minimum is not None and v < minimum):
-            raise self.error(f"expected an integer in [{minimum}, {maximum}], got {v!r}", join_key(self.key, key))
-        if minimum is not None and v < minimum:
-            raise self.error(f"expected an integer >= {minimum}, got {v!r}", join_key(self.key, key))
+        if minimum is not None and v < minimum or maximum is not None and v > maximum:
+            raise self.error(f"expected an integer {_range(minimum, maximum)}, got {v!r}", join_key(self.key, key))
         return v
 
     def vector(self, key: str, n: int, default: Any = ...) -> list[float]:
@@ -151,6 +149,13 @@ class Checker:
         if v not in choices:
             raise self.error(f"expected one of {', '.join(map(str, choices))}, got {v!r}", join_key(self.key, key))
         return v
+
+
+def _range(minimum: float | None, maximum: float | None) -> str:
+    """``in [a, b]``, ``>= a`` or ``<= b``."""
+    if minimum is not None and maximum is not None:
+        return f"in [{minimum}, {maximum}]"
+    return f">= {minimum}" if minimum is not None else f"<= {maximum}"
 
 
 def _parse_key(key: str) -> list[str | int]:

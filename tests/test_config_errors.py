@@ -126,7 +126,7 @@ def _set(data: dict, key: str, value) -> None:
 
 
 @pytest.mark.parametrize("key, value, where, expected", [
-    ("height", 0, "height", "expected a number in [0.01, None], got 0"),
+    ("height", 0, "height", "expected a number >= 0.01, got 0"),
     ("velocity_limits.default", "fast", "velocity_limits.default", "expected a number, got 'fast'"),
     ("frames.head.pos", [0, 0], "frames.head.pos", "expected a list of 3 numbers, got [0, 0]"),
     ("intermediate_skeleton.units", "inch", "intermediate_skeleton.units", "expected one of cm, m, mm"),
@@ -150,7 +150,7 @@ def test_the_gan_stage(tmp_path):
     p = _write(tmp_path, PIPELINE.format(retargeter="{type: gan, stride: 0}", sink=""))
     with pytest.raises(ConfigError) as e:
         _build_stage(p, "retargeter", "retargeters[0]")
-    _expect(e.value, p, "retargeters[0].stride", "expected a number in [1, None], got 0")
+    _expect(e.value, p, "retargeters[0].stride", "expected a number >= 1, got 0")
 
 
 @pytest.mark.parametrize("command, file, override, key, expected", [
