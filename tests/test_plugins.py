@@ -367,7 +367,7 @@ def test_plugin_config_checks_keys_types_bounds_in_one_place():
         ({"path": "x", "colour": 1}, "sinks[0].colour", "unknown key"),
         ({}, "sinks[0].path", "missing required key"),
         ({"path": 3}, "sinks[0].path", "expected str"),
-        ({"path": "x", "rate": 0.5}, "sinks[0].rate", "expected a number in"),
+        ({"path": "x", "rate": 0.5}, "sinks[0].rate", "expected a number >= 1.0, got 0.5"),
         ({"path": "x", "mode": "c"}, "sinks[0].mode", "expected one of a, b"),
         ({"path": "x", "on": "yes"}, "sinks[0].on", "expected bool"),
         ({"path": "x", "count": 1.5}, "sinks[0].count", "expected an integer"),

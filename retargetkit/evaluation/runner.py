@@ -1,7 +1,7 @@
 """``retargetkit eval CONFIG.yaml``: retargeters compared on a set of held-out human clips.
 
 The evaluation file is :mod:`retargetkit.evaluation.eval_config`; the table and JSON
-:mod:`retargetkit.evaluation.tables`.
+:mod:`retargetkit.evaluation.eval_tables`.
 
 Metrics per retargeter and clip (:func:`evaluate_clip`):
 
@@ -44,7 +44,7 @@ from retargetkit.errors import RetargetkitError
 from retargetkit.evaluation.eval_config import EvalSpec, load_eval, parse_eval
 from retargetkit.evaluation.limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
 from retargetkit.evaluation.splits import clip_content, spread
-from retargetkit.evaluation.tables import format_table, to_json
+from retargetkit.evaluation.eval_tables import format_table, to_json
 from retargetkit.kinematics.motion import Motion
 from retargetkit.retargeter import Retargeter
 
