@@ -2,15 +2,17 @@
 
 Usage::
 
-    python benchmarks/compare_revisions.py REV [--only ik,eval,stream] [--clips 10] [--json]
+    python benchmarks/compare_revisions.py REV [--only ik,eval,stream] [--clips 10] [--repeat N] [--json]
 
 For a restructuring that must not change behaviour: runs ``benchmarks/ik.py`` (IK on the test
 clips), ``retargetkit eval examples/gan/eval.yaml`` on ``--clips`` clips (gan, mink and placo) and
 ``benchmarks/stream_latency.py`` (the gan's streaming step) once on REV (a git worktree in a
 temporary folder, its code first on ``PYTHONPATH`` so that the installed environment runs it) and
-once on this checkout, alternating, so both see the same machine load. Prints every number of the
-two JSON documents that differs: quality figures should be identical, timings within noise (their
-ratio is printed). Needs ``../shared`` (the benchmarks skip without it).
+once on this checkout, back to back, so both see the same machine load; with ``--repeat N`` each
+benchmark runs N times on each side, the order swapped every time (whichever runs second is a few
+per cent slower here, on the same code), and each timing is the median of its N runs. Prints every
+number of the two JSON documents that differs: quality figures should be identical, timings within
+noise (their ratio is printed). Needs ``../shared`` (the benchmarks skip without it).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ BENCHMARKS: dict[str, list[str]] = {
     "eval": ["-m", "retargetkit.cli", "eval", "examples/gan/eval.yaml", "--json"],
     "stream": ["benchmarks/stream_latency.py", "--json"],
 }
-TIMING_WORDS = ("ms", "fps", "_s", "seconds", "time", "per_s", "wall", "cpu")
+TIMING_WORDS = {"ms", "fps", "s", "seconds", "time", "wall", "cpu"}  # words of a timing's key (cpu_ms_p50)
 
 
 def checkout(rev: str, parent: Path) -> Path:
@@ -79,15 +81,23 @@ def flatten(doc: Any, prefix: str = "") -> dict[str, Any]:
 
 def is_timing(key: str) -> bool:
     leaf = key.rsplit(".", 1)[-1].lower()
-    return any(w in leaf for w in TIMING_WORDS)
+    return bool(TIMING_WORDS & set(leaf.split("_")))
 
 
-def compare(base: Any, head: Any) -> tuple[list[tuple[str, Any, Any]], list[tuple[str, float, float]]]:
-    """(quality figures that differ, timings) between two JSON documents."""
+def _in_repo(value: Any, repo: Path) -> Any:
+    """A path inside ``repo`` as ``<repo>/...`` (the two checkouts have different roots)."""
+    return value.replace(str(repo), "<repo>") if isinstance(value, str) else value
+
+
+def compare(base: Any, head: Any, base_repo: Path = ROOT) -> tuple[list[tuple[str, Any, Any]], list[tuple[str, float, float]]]:
+    """(quality figures that differ, timings) between two JSON documents; ``meta`` (the machine's
+    load) is neither."""
     fb, fh = flatten(base), flatten(head)
     quality, timing = [], []
     for key in sorted(set(fb) | set(fh)):
-        b, h = fb.get(key, "<absent>"), fh.get(key, "<absent>")
+        if key.split(".")[0] == "meta":
+            continue
+        b, h = _in_repo(fb.get(key, "<absent>"), base_repo), _in_repo(fh.get(key, "<absent>"), ROOT)
         numbers = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (b, h))
         if numbers and is_timing(key):
             timing.append((key, float(b), float(h)))
@@ -96,11 +106,19 @@ def compare(base: Any, head: Any) -> tuple[list[tuple[str, Any, Any]], list[tupl
     return quality, timing
 
 
+def median_of(pairs: list[tuple[Any, Any]], side: int, key: str) -> float:
+    """The median over the runs of one side's figure ``key``."""
+    import statistics
+
+    return statistics.median(float(flatten(p[side])[key]) for p in pairs)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rev", help="the earlier revision (a commit, tag or branch)")
     ap.add_argument("--only", default=",".join(BENCHMARKS), help="comma-separated: " + ", ".join(BENCHMARKS))
     ap.add_argument("--clips", type=int, default=10, help="eval clips (default 10)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per side, order swapped each time (default 1)")
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     args = ap.parse_args()
     if not SHARED.is_dir():
@@ -110,14 +128,19 @@ def main() -> int:
     unknown = [n for n in names if n not in BENCHMARKS]
     if unknown:
         ap.error(f"--only: unknown {', '.join(unknown)} (known: {', '.join(BENCHMARKS)})")
-    report: dict[str, Any] = {"rev": args.rev, "benchmarks": {}}
+    report: dict[str, Any] = {"rev": args.rev, "repeat": args.repeat, "benchmarks": {}}
     with tempfile.TemporaryDirectory(prefix="retargetkit-rev-") as tmp:
         repo = checkout(args.rev, Path(tmp))
         try:
             for name in names:
-                base = run(name, repo, base_env(repo), args.clips)
-                head = run(name, ROOT, dict(os.environ), args.clips)
-                quality, timing = compare(base, head)
+                pairs = []
+                for i in range(max(1, args.repeat)):
+                    sides = [("base", repo, base_env(repo)), ("head", ROOT, dict(os.environ))]
+                    got = {side: run(name, cwd, env, args.clips) for side, cwd, env in (sides if i % 2 == 0 else sides[::-1])}
+                    pairs.append((got["base"], got["head"]))
+                quality, timing = compare(pairs[0][0], pairs[0][1], repo)
+                if len(pairs) > 1:
+                    timing = [(k, median_of(pairs, 0, k), median_of(pairs, 1, k)) for k, _, _ in timing]
                 report["benchmarks"][name] = {
                     "quality_differences": [{"key": k, "base": b, "head": h} for k, b, h in quality],
                     "timings": [{"key": k, "base": b, "head": h, "ratio": (h / b if b else None)} for k, b, h in timing],

@@ -231,7 +231,7 @@ class Config:
     A field without a default is required; a field with ``init=False`` is not a key (it is
     derived, in :meth:`check`). The YAML key of a field is its name, or ``metadata["key"]``.
     Checks that span fields go in :meth:`check`. Errors carry the file and the key path
-    (``file.yaml: train.lr: expected a number in [0.0, None], got 'x'``).
+    (``file.yaml: train.lr: expected a number >= 0.0, got -1``).
     """
 
     #: keys accepted besides the fields (a plugin stage's ``type`` and ``name``)
