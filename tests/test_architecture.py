@@ -150,3 +150,24 @@ def test_moved_table_covers_no_module_that_exists_at_its_old_path():
     for old in MOVED:
         rel = Path(*old.split("."))
         assert not (ROOT / rel).with_suffix(".py").exists() and not (ROOT / rel / "__init__.py").exists(), old
+
+
+def test_core_names_no_plugin_in_its_code():
+    """The core reaches plugins through the registry only: no string in its code is a built-in
+    plugin's name (``"files"``, ``"mujoco"``, ``("mink", "placo")``...)."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    names = set(project["project"]["entry-points"]["retargetkit"])
+    assert {"files", "mujoco", "mink", "placo"} <= names
+    offences = []
+    for path in CORE.rglob("*.py"):
+        tree = ast.parse(path.read_text(), str(path))
+        # a key the core writes into its own output (``summary["recording"] = ...``) is not a lookup
+        written = {id(n.slice) for n in ast.walk(tree) if isinstance(n, ast.Subscript) and isinstance(n.ctx, ast.Store)}
+        for node in ast.walk(tree):
+            if id(node) in written:
+                continue
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
+                offences.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.value!r}")
+    assert offences == []

@@ -21,6 +21,8 @@ def _tracking_text(group: Mapping[str, Any]) -> str:
 
 
 def _summary_line(result) -> str:
+    from retargetkit.evaluation.metrics import physics_tracking
+
     m = result.metrics
     ee = m.get("ee_error_cm", {})
     ee_txt = " ".join(f"{k}={v['mean']:.1f}" for k, v in ee.items())
@@ -29,7 +31,7 @@ def _summary_line(result) -> str:
              f"velocity violations {m.get('velocity_limit_violations', 0)}"]
     if "compute_fps" in m:
         parts.append(f"{m['compute_fps']:.0f} frames/s")
-    parts += [_tracking_text(g) for g in m.values() if isinstance(g, Mapping)]  # the sinks' metric groups
+    parts.append(_tracking_text(physics_tracking(m)))  # a physics sink's declared group
     return "  ".join(p for p in parts if p)
 
 

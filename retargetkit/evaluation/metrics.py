@@ -8,7 +8,7 @@ human's motion at the robot's own size.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -153,3 +153,15 @@ def evaluate(robot: RobotBundle, traj: JointTrajectory, targets: Targets | None)
     out.update(self_collisions(robot, traj))
     out.update(compute_speed(traj))
     return out
+
+
+def physics_tracking(metrics: Mapping[str, Any]) -> Mapping[str, Any]:
+    """The metric group a physics sink declared (the one holding ``tracking_rms_rad``), or ``{}``.
+
+    Sinks declare their figures under a key of their own (:meth:`retargetkit.sink.RobotSink.metrics`);
+    readers find the physics group by what it holds, not by the sink's name.
+    """
+    for group in metrics.values():
+        if isinstance(group, Mapping) and "tracking_rms_rad" in group:
+            return group
+    return {}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from retargetkit.evaluation.metrics import physics_tracking
 from retargetkit.evaluation.report.run import EE_ROLES, RunEntry
 
 
@@ -40,7 +41,7 @@ def _fmt(v: Any, digits: int = 2) -> str:
 def summary_rows(entries: list[RunEntry]) -> tuple[list[str], list[list[str]]]:
     roles = [r for r in EE_ROLES if any(r in e.metrics.get("ee_error_cm", {}) for e in entries)]
     cycle_any = any(_find_cycle(e.metrics) for e in entries)
-    physics_any = any("tracking_rms_rad" in e.metrics.get("mujoco", {}) for e in entries)
+    physics_any = any(physics_tracking(e.metrics) for e in entries)
     header = ["retargeter", "frames"] + [f"{r} error mean / p95 (cm)" for r in roles] + [
         "joint-limit violations", "velocity violations (max ratio)", "jerk rms (rad/s³)",
         "self-collision frames", "compute (frames/s)"]
@@ -61,7 +62,7 @@ def summary_rows(entries: list[RunEntry]) -> tuple[list[str], list[list[str]]]:
                 f"{_fmt(vel)} ({_fmt(ratio)})" if vel is not None else "–",
                 _fmt(m.get("jerk_rms"), 1), _fmt(m.get("self_collision_frames")), _fmt(m.get("compute_fps"), 0)]
         if physics_any:
-            row.append(_fmt(m.get("mujoco", {}).get("tracking_rms_rad"), 3))
+            row.append(_fmt(physics_tracking(m).get("tracking_rms_rad"), 3))
         if cycle_any:
             cyc = _find_cycle(m)
             row.append(", ".join(f"{k} {_fmt(v)}" for k, v in cyc.items()) or "–")
@@ -85,7 +86,7 @@ def detail_rows(e: RunEntry) -> list[list[str]]:
                        ("frame_ms_p99", "frame time p99 (ms)")):
         if key in m:
             rows.append([label, _fmt(m[key], 3 if "ratio" in key else 2)])
-    mj = m.get("mujoco", {})
+    mj = physics_tracking(m)
     if "tracking_rms_rad" in mj:
         rows.append(["physics tracking rms / max (rad)",
                      f"{_fmt(mj['tracking_rms_rad'], 3)} / {_fmt(mj.get('tracking_max_rad'), 3)}"])
