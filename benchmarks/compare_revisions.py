@@ -89,11 +89,11 @@ def _in_repo(value: Any, repo: Path) -> Any:
     return value.replace(str(repo), "<repo>") if isinstance(value, str) else value
 
 
-def compare(base: Any, head: Any, base_repo: Path = ROOT) -> tuple[list[tuple[str, Any, Any]], list[tuple[str, float, float]]]:
-    """(quality figures that differ, timings) between two JSON documents; ``meta`` (the machine's
-    load) is neither."""
+def compare(base: Any, head: Any, base_repo: Path = ROOT) -> tuple[list[tuple[str, Any, Any]], list[tuple[str, float, float]], int]:
+    """(quality figures that differ, timings, how many quality figures were compared) between two
+    JSON documents; ``meta`` (the machine's load) is neither."""
     fb, fh = flatten(base), flatten(head)
-    quality, timing = [], []
+    quality, timing, compared = [], [], 0
     for key in sorted(set(fb) | set(fh)):
         if key.split(".")[0] == "meta":
             continue
@@ -101,9 +101,11 @@ def compare(base: Any, head: Any, base_repo: Path = ROOT) -> tuple[list[tuple[st
         numbers = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (b, h))
         if numbers and is_timing(key):
             timing.append((key, float(b), float(h)))
-        elif b != h:
+            continue
+        compared += 1
+        if b != h:
             quality.append((key, b, h))
-    return quality, timing
+    return quality, timing, compared
 
 
 def median_of(pairs: list[tuple[Any, Any]], side: int, key: str) -> float:
@@ -138,10 +140,11 @@ def main() -> int:
                     sides = [("base", repo, base_env(repo)), ("head", ROOT, dict(os.environ))]
                     got = {side: run(name, cwd, env, args.clips) for side, cwd, env in (sides if i % 2 == 0 else sides[::-1])}
                     pairs.append((got["base"], got["head"]))
-                quality, timing = compare(pairs[0][0], pairs[0][1], repo)
+                quality, timing, compared = compare(pairs[0][0], pairs[0][1], repo)
                 if len(pairs) > 1:
                     timing = [(k, median_of(pairs, 0, k), median_of(pairs, 1, k)) for k, _, _ in timing]
                 report["benchmarks"][name] = {
+                    "quality_compared": compared,
                     "quality_differences": [{"key": k, "base": b, "head": h} for k, b, h in quality],
                     "timings": [{"key": k, "base": b, "head": h, "ratio": (h / b if b else None)} for k, b, h in timing],
                 }
@@ -152,7 +155,7 @@ def main() -> int:
         return 0
     for name, res in report["benchmarks"].items():
         diffs = res["quality_differences"]
-        print(f"## {name}: {len(diffs)} quality figure(s) differ from {args.rev}")
+        print(f"## {name}: {len(diffs)} of {res['quality_compared']} quality figures differ from {args.rev}")
         for d in diffs:
             print(f"  {d['key']}: {d['base']} -> {d['head']}")
         print("  timing (base -> head, ratio):")

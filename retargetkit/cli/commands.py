@@ -15,7 +15,7 @@ def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     """Add the pipeline commands to the CLI."""
     p = sub.add_parser("batch", help="retarget a folder of clips: resumable, in parallel (processes or Ray), "
                                      "with a manifest and an NPZ export (docs/batch.md)")
-    p.add_argument("pipeline", help="pipeline YAML; its source.path is replaced per clip, its sinks by a files sink")
+    p.add_argument("pipeline", help="pipeline YAML; its source.path is replaced per clip, its sinks by one run folder per clip")
     p.add_argument("--inputs", required=True, metavar="DIR_OR_GLOB", help="a folder (searched recursively) or a glob")
     p.add_argument("--out", required=True, metavar="DIR", help="DIR/<clip stem>/<retargeter>/, DIR/manifest.jsonl")
     p.add_argument("--workers", type=int, default=1, help="worker processes (or Ray actors), one thread each")

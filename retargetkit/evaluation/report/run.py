@@ -59,7 +59,7 @@ def load_run(run_dir: str | os.PathLike) -> list[RunEntry]:
         e.targets = _positions(folder / runfolder.TARGETS_CSV)
         e.ee = _positions(folder / runfolder.EE_CSV)
         if e.targets is None or e.ee is None:
-            e.notes.append("no targets.csv / ee.csv (written by the files sink since the report was added): "
+            e.notes.append("no targets.csv / ee.csv (offline runs write them, live recordings do not): "
                            "no trajectory plots")
         sheet, video = folder / "contact_sheet.png", folder / "render.mp4"
         e.contact_sheet = sheet if sheet.is_file() else None
