@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import importlib.abc
 import importlib.machinery
+import importlib.util
 import sys
 import warnings
 from types import ModuleType
@@ -65,6 +66,11 @@ class _AliasLoader(importlib.abc.Loader):
     def exec_module(self, module: ModuleType) -> None:
         """Nothing to run (the target is imported); its own spec is put back."""
         module.__spec__ = self._spec
+
+    def get_code(self, fullname: str):
+        """The target's code, for ``python -m OLD.PATH`` (runpy runs it as ``__main__``)."""
+        spec = importlib.util.find_spec(self.target)
+        return spec.loader.get_code(self.target)  # type: ignore[union-attr]
 
 
 class MovedModuleFinder(importlib.abc.MetaPathFinder):

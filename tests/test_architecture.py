@@ -171,3 +171,12 @@ def test_core_names_no_plugin_in_its_code():
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
                 offences.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.value!r}")
     assert offences == []
+
+
+def test_an_old_module_path_still_runs_as_a_script():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "retargetkit.splits", "--help"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0 and "--hold-out" in r.stdout, r.stderr

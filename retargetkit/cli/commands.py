@@ -7,6 +7,7 @@ import argparse
 
 from retargetkit.cli.run import cmd_batch, cmd_eval, cmd_run
 from retargetkit.cli.teleop import cmd_teleop
+from retargetkit.formats.exports import EXPORTS
 
 __all__ = ["add_core_commands", "cmd_batch", "cmd_eval", "cmd_run", "cmd_teleop"]
 
@@ -21,7 +22,7 @@ def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--workers", type=int, default=1, help="worker processes (or Ray actors), one thread each")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Ray: a local one without ADDRESS, else the cluster at ADDRESS (pip install 'retargetkit[ray]')")
-    p.add_argument("--export", choices=["npz"], help="also write DIR/export/<retargeter>.npz (layout: docs/batch.md)")
+    p.add_argument("--export", choices=sorted(EXPORTS), help="also write DIR/export/<retargeter>.npz (layout: docs/batch.md)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="progress bar even when not on a terminal")

@@ -87,7 +87,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_batch(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from retargetkit.pipeline.batch import all_rows, export_npz, find_clips, run_batch, summary_table
+    from retargetkit.pipeline.batch import all_rows, find_clips, run_batch, summary_table
     from retargetkit.config import apply_overrides, load_yaml
     from retargetkit.pipeline import parse_pipeline
 
@@ -135,8 +135,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
               f"{s['joint_limit_violations']}  velocity violations {s['velocity_limit_violations']}  "
               f"self-collision frames {s['self_collision_frames']}"
               + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else ""))
-    if args.export == "npz":
-        for p in export_npz(out, all_rows(out)):
+    if args.export:
+        from retargetkit.formats.exports import EXPORTS
+
+        for p in EXPORTS[args.export](out, all_rows(out)):
             print(f"  exported {p}")
     print(f"manifest: {out / 'manifest.jsonl'}")
     for r in result.failed:

@@ -1,6 +1,8 @@
-"""Dataset exports of a motion library (``retargetkit batch --export``).
+"""Dataset exports of a motion library (``retargetkit batch --export NAME``).
 
-``export_npz``: one ``OUT/export/<retargeter>.npz`` per retargeter over the ok clips of a batch
+Each export is a function ``(out, manifest_rows) -> written paths`` in :data:`EXPORTS`, which is
+what ``--export`` offers; a new export format is one more function and entry here.
+``npz``: one ``OUT/export/<retargeter>.npz`` per retargeter over the ok clips of a batch
 manifest; the layout is docs/batch.md's "The NPZ export".
 """
 
@@ -9,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Callable
 
 from retargetkit.errors import RetargetkitError
 from retargetkit.formats.runfolder import JOINTS_CSV, read_joints_csv
@@ -50,3 +53,7 @@ def export_npz(out: Path, rows: list[dict]) -> list[Path]:
         os.replace(tmp, path)
         written.append(path)
     return written
+
+
+#: ``--export`` name -> the function writing it
+EXPORTS: dict[str, Callable[[Path, list[dict]], list[Path]]] = {"npz": export_npz}
