@@ -5,7 +5,7 @@
 Clips are drawn deterministically from ../shared/data/human/bandai2 (every
 k-th file in name order). End-effector error is against each retargeter's own
 targets (``Retargeter.targets``: the scaled human, hands relative to the robot's
-shoulders; see retargetkit/targets.py and docs/ik.md). "agreement" is the mean distance between the two
+shoulders; see retargetkit/retargeting/targets.py and docs/ik.md). "agreement" is the mean distance between the two
 retargeters' hand positions, to compare with their errors to the human.
 """
 

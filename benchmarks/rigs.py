@@ -8,7 +8,7 @@ retargeted onto Torobo by mink, exactly as ``retargetkit run`` does (the
 ``bvh`` source detects the profile), and so are ``--bandai-clips`` clips of
 the bandai2 ``test`` list. Printed per file: the detected profile, units,
 up axis and height, and the limb-relative hand and head errors (cm,
-``retargetkit/limb_error.py``); then each rig's hand error as a ratio of the
+``retargetkit/evaluation/limb_error.py``); then each rig's hand error as a ratio of the
 Bandai mean. Files the matcher cannot profile are listed with what it
 could not find.
 """

@@ -43,7 +43,7 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--models", nargs="*", default=[])
     args = ap.parse_args()
-    from retargetkit.robots.generator.bundle import draft_bundle, write_bundle
+    from retargetkit.robots.generator.package import draft_bundle, write_bundle
     from retargetkit.testing import check_robot_bundle
 
     rows = []

@@ -107,6 +107,15 @@ def test_the_teleop_and_safety_sections(tmp_path, capsys, section, key, expected
     ("{dir: ., heading: sideways}", "human.heading", "expected one of low_pass, per_frame,"),
     ("{dir: ., profle: bandai}", "human.profle", "unknown key (allowed: dir, profile, split,"),
     ("{dir: 3}", "human.dir", "expected str or list, got 3"),
+    ("{dir: [., 3]}", "human.dir", "expected a folder or a non-empty list of folders"),
+    ("{dir: []}", "human.dir", "expected a folder or a non-empty list of folders"),
+    ("{dir: [., no_such_folder]}", "human.dir[1]", "human clip folder no_such_folder not found"),
+    ("{dir: ., names: [a.bvh], split: s.json}", "human.names", "give either names or split, not both"),
+    ("{dir: ., names: []}", "human.names", "expected a non-empty list of BVH file names"),
+    ("{dir: ., names: [a.bvh, 2]}", "human.names[1]", "expected str, got 2"),
+    ("{dir: ., split: s.json, subset: eval, subsets: [test]}", "human.subsets", "give either subset or subsets"),
+    ("{dir: ., subsets: [test]}", "human.subsets", "expected a non-empty list of the split's list names (needs split:)"),
+    ("{dir: ., split: s.json, subsets: []}", "human.subsets", "expected a non-empty list of the split's list names"),
 ])
 def test_the_eval_file(tmp_path, human, key, expected):
     from retargetkit.evaluation import load_eval
@@ -146,11 +155,44 @@ def test_robot_yaml(tmp_path, key, value, where, expected):
     _expect(e.value, p, where, expected)
 
 
-def test_the_gan_stage(tmp_path):
-    p = _write(tmp_path, PIPELINE.format(retargeter="{type: gan, stride: 0}", sink=""))
+@pytest.mark.parametrize("key, value, where, expected", [
+    ("units", "inch", "units", "expected one of m, cm, mm, in, cmu, got 'inch'"),
+    ("forearm_twist", "elbow", "forearm_twist", "expected one of forearm, hand, got 'elbow'"),
+    ("colour", "red", "colour", "unknown key (allowed: name, description, units, up, forward, joints,"),
+    ("joints", "root", "joints", "expected a list, got 'root'"),
+    ("joints", ["root", 3], "joints[1]", "expected str, got 3"),
+    ("roles", ["root"], "roles", "expected a mapping, got list"),
+    ("roles.pelvis", "hips", "roles.pelvis", "joint 'hips' is not in 'joints'"),
+    ("roles.tail", "root", "roles.tail", "unknown role (allowed: "),
+    ("end_effectors.noggin", "head", "end_effectors.noggin", "unknown end-effector role (allowed: "),
+    ("spine_chain", ["torso_1", "tail"], "spine_chain[1]", "joint 'tail' is not in 'joints'"),
+    ("tpose", {"root": [1, 0, 0]}, "tpose.root", "expected a unit quaternion [w, x, y, z]"),
+    ("tpose", {"root": [2, 0, 0, 0]}, "tpose.root", "expected a unit quaternion [w, x, y, z]"),
+])
+def test_a_human_profile(tmp_path, key, value, where, expected):
+    from retargetkit.humans.profiles import load_profile
+
+    data = yaml.safe_load((REPO / "plugins" / "retargetkit_humans" / "profiles" / "mocopi.yaml").read_text())
+    _set(data, key, value)
+    p = _write(tmp_path, yaml.safe_dump(data, sort_keys=False), "profile.yaml")
+    with pytest.raises(ConfigError) as e:
+        load_profile(p)
+    _expect(e.value, p, where, expected)
+
+
+@pytest.mark.parametrize("stage, key, expected", [
+    ("{type: gan, stride: 0}", "retargeters[0].stride", "expected an integer >= 1, got 0"),
+    ("{type: gan, stride: 2.5}", "retargeters[0].stride", "expected an integer, got 2.5"),
+    ("{type: gan, stream: slow}", "retargeters[0].stream", "expected one of fast, reference, got 'slow'"),
+    ("{type: gan, refine: 3}", "retargeters[0].refine", "expected bool or dict, got 3"),
+    ("{type: gan, refine: [steps]}", "retargeters[0].refine", "expected bool or dict, got ['steps']"),
+    ("{type: gan, refine: {steps: -1}}", "retargeters[0].refine.steps", "expected an integer >= 0, got -1"),
+])
+def test_the_gan_stage(tmp_path, stage, key, expected):
+    p = _write(tmp_path, PIPELINE.format(retargeter=stage, sink=""))
     with pytest.raises(ConfigError) as e:
         _build_stage(p, "retargeter", "retargeters[0]")
-    _expect(e.value, p, "retargeters[0].stride", "expected a number >= 1, got 0")
+    _expect(e.value, p, key, expected)
 
 
 @pytest.mark.parametrize("command, file, override, key, expected", [

@@ -231,6 +231,31 @@ def test_refine_config_errors(robot, demo):
         _gan(robot, demo.skeleton, refine={"stepz": 3})
 
 
+def test_refine_and_stride_are_read_by_the_reader_without_torch():
+    """GANConfig (with RefineConfig, in the light .config) reads refine: true/null (the defaults), false (none)
+    or a mapping, with one wording for anything else, and imports no torch."""
+    import subprocess
+    import sys
+
+    from retargetkit_gan.config import GANConfig
+    from retargetkit_gan.refine import RefineConfig
+
+    assert RefineConfig is __import__("retargetkit_gan.config", fromlist=["RefineConfig"]).RefineConfig
+    for given, want in ((True, RefineConfig()), (None, RefineConfig()), (False, None), ({"steps": 3}, RefineConfig(steps=3))):
+        assert GANConfig.from_data({"refine": given}).refine == want
+    assert GANConfig.from_data({}).refine == RefineConfig() and GANConfig.from_data({"stride": 16}).stride == 16
+    with pytest.raises(ConfigError, match=r"^g.yaml: refine: expected bool or dict, got 'yes please'$"):
+        GANConfig.from_data({"refine": "yes please"}, "g.yaml")
+    with pytest.raises(ConfigError, match=r"^g.yaml: refine: expected bool or dict, got 3$"):
+        RefineConfig.from_mapping(3, "refine", "g.yaml")
+    with pytest.raises(ConfigError, match=r"stride: expected an integer, got 2.5"):
+        GANConfig.from_data({"stride": 2.5})
+    code = ("import sys; from retargetkit_gan.config import GANConfig; GANConfig.from_data({'refine': {'steps': 3}}); "
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
 # -- model by profile ------------------------------------------------------------------------------
 def test_shipped_model_chosen_by_input_profile(tmp_path, caplog):
     from retargetkit_gan.retargeter import default_checkpoint, shipped_models

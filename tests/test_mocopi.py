@@ -30,7 +30,7 @@ from retargetkit_mocopi.source import STAT_KEYS, FrameOrder, MocopiSource
 
 from conftest import SHARED, run_cli, shared_path
 
-# The parent table of shared/reference/mocopi-protocol.md section 6, typed from the doc.
+# The parent table of ../shared/reference/mocopi-protocol.md section 6, typed from the doc.
 DOC_PARENTS = {
     0: -1, 1: 0, 2: 1, 3: 2, 4: 3, 5: 4, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9, 11: 7, 12: 11, 13: 12, 14: 13,
     15: 7, 16: 15, 17: 16, 18: 17, 19: 0, 20: 19, 21: 20, 22: 21, 23: 0, 24: 23, 25: 24, 26: 25,

@@ -118,7 +118,7 @@ def test_load_profile_good(tmp_path):
         (("up: Y", "up: W"), "up", "expected one of"),
         (("name: tiny\n", "name: tiny\ncolour: red\n"), "colour", "unknown key"),
         (("name: tiny\n", ""), "name", "missing required key"),
-        (("joints: [hips, spine, head, hand_l]", "joints: hips"), "joints", "expected list"),
+        (("joints: [hips, spine, head, hand_l]", "joints: hips"), "joints", "expected a list"),
         (("joints: [hips, spine, head, hand_l]", "joints: [hips, spine, head, hand_l, hips]"), "joints", "duplicate"),
     ],
 )

@@ -20,7 +20,7 @@ from synthetic_robots import Humanoid
 from retargetkit.kinematics import rotations as rot
 from retargetkit.cli.main import main
 from retargetkit.kinematics.fk import forward_kinematics
-from retargetkit.robots.generator.bundle import RobotInitError, draft_bundle, write_bundle
+from retargetkit.robots.generator.package import RobotInitError, draft_bundle, write_bundle
 from retargetkit.testing import check_robot_bundle
 
 REPO = Path(__file__).resolve().parents[1]

@@ -19,7 +19,7 @@ import pytest
 from synthetic_robots import Humanoid
 from venvs import chained_venv, plugin_pyproject, write_distribution
 
-from retargetkit.robots.generator.bundle import draft_bundle, write_bundle
+from retargetkit.robots.generator.package import draft_bundle, write_bundle
 
 RETARGETER_PY = '''
 """A third-party retargeter: placo's solution, low-pass filtered (a smoother for teleoperation)."""

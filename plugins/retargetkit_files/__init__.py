@@ -24,7 +24,7 @@ from pathlib import Path
 from retargetkit.config import PluginConfig
 from retargetkit.context import BuildContext
 from retargetkit.formats import runfolder
-# re-exported: the names this plugin had before the run folder moved to the core
+# re-exported for code that imports them from this plugin; their home is retargetkit.formats.runfolder
 from retargetkit.formats.runfolder import read_joints_csv, write_joints_csv, write_positions_csv  # noqa: F401
 from retargetkit.hookspecs import hookimpl
 from retargetkit.robots.bundle import RobotBundle

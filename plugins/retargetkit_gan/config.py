@@ -3,35 +3,74 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
-from retargetkit.config import Checker, Config, PluginConfig, join_key
+from retargetkit.config import Checker, Config, PluginConfig
+from retargetkit.errors import ConfigError
 
 #: streaming modes of the gan retargeter's step() (see retargeter.py)
 STREAM_MODES = ("fast", "reference")
+
+
+def _weight(default: float) -> Any:
+    return field(default=default, metadata={"minimum": 0.0})
+
+
+@dataclass
+class RefineConfig(Config):
+    """Weights and budget of the refinement (``refine:`` in a gan retargeter's config, used by
+    :mod:`retargetkit_gan.refine`); every value >= 0."""
+
+    steps: int = field(default=80, metadata={"minimum": 0})  # offline Adam steps per clip
+    lr: float = _weight(0.03)         # rad per step (Adam)
+    cycle: float = _weight(1.0)
+    limb: float = _weight(2.0)
+    limb_head: float = _weight(6.0)   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
+    collision: float = _weight(2000.0)
+    collision_ramp: float = _weight(0.8)  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
+    smooth: float = _weight(0.05)
+    prior: float = _weight(0.0)
+    margin: float = _weight(0.01)     # m kept between the robot's geoms
+    stream_steps: int = field(default=2, metadata={"minimum": 0})  # streaming: Gauss-Newton steps on the newest frame
+    stream_prior: float = _weight(0.02)
+    stream_previous: float = _weight(0.01)
+    stream_collision: float = _weight(20.0)  # streaming: weight of the active collision rows
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any] | bool | None, where: str = "refine",
+                     path: str | None = None) -> "RefineConfig | None":
+        """``false``: no refinement; ``true`` or null: the defaults; a mapping: read by the core's reader
+        (errors name ``path`` and the key path below ``where``), as ``GANConfig.refine`` is read."""
+        if m is False:
+            return None
+        if m is None or m is True:
+            return cls()
+        if not isinstance(m, Mapping):
+            raise ConfigError(f"expected bool or dict, got {m!r}", path, where)
+        return cls.from_data(m, path, where)
 
 
 @dataclass
 class GANConfig(PluginConfig):
     """``{type: gan, checkpoint: null, device: cpu, stride: 32, threads: 1, stream: fast,
     velocity_scale: 0.95, refine: true, stream_refine: true}`` (``checkpoint`` null: the bundle's
-    model for the input's profile; ``refine``: true, false or a mapping of :class:`RefineConfig`)."""
+    model for the input's profile; ``refine``: true or null (the defaults), false (none) or a mapping of
+    :class:`RefineConfig`, which :meth:`check` turns into a :class:`RefineConfig` or None)."""
 
     checkpoint: str | None = None
     device: str = field(default="cpu", metadata={"choices": ("cpu", "auto", "cuda")})
-    stride: float = field(default=32, metadata={"minimum": 1})
-    threads: int | None = 1
+    stride: int = field(default=32, metadata={"minimum": 1})  # frames (the retargeter takes whole frames)
+    threads: int | None = field(default=1, metadata={"minimum": 0})  # null or 0: torch's own default
     stream: str = field(default="fast", metadata={"choices": STREAM_MODES})
     velocity_scale: float = field(default=0.95, metadata={"minimum": 0.0})
-    refine: Any = True
+    refine: bool | dict[str, Any] | None = True  # after check(): RefineConfig | None
     stream_refine: bool = True
 
     def check(self, c: Checker, context: Any = None) -> None:
-        if not isinstance(self.refine, (bool, dict)):
-            raise c.error(f"expected bool or dict, got {self.refine!r}", join_key(c.key, "refine"))
-        from .refine import RefineConfig
-
-        self.refine = RefineConfig.from_mapping(self.refine, join_key(c.key, "refine"), c.path)
+        if isinstance(self.refine, dict):
+            self.refine = RefineConfig.parse(c.sub("refine"), context)
+        else:
+            self.refine = RefineConfig.from_mapping(self.refine)
 
 
 @dataclass

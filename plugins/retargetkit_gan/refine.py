@@ -1,7 +1,7 @@
 """Refinement at inference: a few gradient steps on the network's joint angles.
 
 The feed-forward map human -> robot (``G_hr``) is what generalises worst to
-motions never trained on (``shared/reference/gan-feasibility-probe.md``,
+motions never trained on (``../shared/reference/gan-feasibility-probe.md``,
 fourth probe). Its output is a good starting point, and the model's own
 unsupervised objectives finish the job without any robot data or IK targets.
 Starting from the network's executable joint angles ``q`` of a clip, Adam
@@ -40,53 +40,11 @@ gives the pure model (report both).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Mapping
-
 import numpy as np
 import torch
 
-from retargetkit.config import Config
-from retargetkit.errors import ConfigError
-
 from .angles import limit_velocity
-
-
-def _weight(default: float) -> Any:
-    return field(default=default, metadata={"minimum": 0.0})
-
-
-@dataclass
-class RefineConfig(Config):
-    """Weights and budget of the refinement (``refine:`` in a gan retargeter's config); every value >= 0."""
-
-    steps: int = field(default=80, metadata={"minimum": 0})  # offline Adam steps per clip
-    lr: float = _weight(0.03)         # rad per step (Adam)
-    cycle: float = _weight(1.0)
-    limb: float = _weight(2.0)
-    limb_head: float = _weight(6.0)   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
-    collision: float = _weight(2000.0)
-    collision_ramp: float = _weight(0.8)  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
-    smooth: float = _weight(0.05)
-    prior: float = _weight(0.0)
-    margin: float = _weight(0.01)     # m kept between the robot's geoms
-    stream_steps: int = field(default=2, metadata={"minimum": 0})  # streaming: Gauss-Newton steps on the newest frame
-    stream_prior: float = _weight(0.02)
-    stream_previous: float = _weight(0.01)
-    stream_collision: float = _weight(20.0)  # streaming: weight of the active collision rows
-
-    @classmethod
-    def from_mapping(cls, m: Mapping[str, Any] | bool | None, where: str = "refine",
-                     path: str | None = None) -> "RefineConfig | None":
-        """``false``: no refinement; ``true`` or null: the defaults; a mapping: read by the core's reader
-        (errors name ``path`` and the key path below ``where``)."""
-        if m is False:
-            return None
-        if m is None or m is True:
-            return cls()
-        if not isinstance(m, Mapping):
-            raise ConfigError(f"expected true, false or a mapping of {', '.join(cls.keys())}", path, where)
-        return cls.from_data(m, path, where)
+from .config import RefineConfig  # read with GANConfig (light, no torch); also importable from here
 
 
 def limb_weights(setup, cfg: RefineConfig) -> list[float]:
@@ -320,7 +278,7 @@ class FrameRefiner:
     def __call__(self, q_net: np.ndarray, limb_h: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
         """The refined angles of the newest frame: warm-started from ``prev`` (the robot's last command;
         the network's ``q_net`` at the first frame, which then takes more steps), within the joint ranges.
-        (A velocity box around ``prev`` inside the solve was tried and tracked worse: docs/gan.md.)"""
+        (Bounds: the joint ranges only; a velocity box around ``prev`` tracks worse, docs/gan.md.)"""
         c = self.cfg
         q_net = np.asarray(q_net, dtype=np.float64)
         q = np.clip(q_net if prev is None else np.asarray(prev, dtype=np.float64), self.lo, self.hi)

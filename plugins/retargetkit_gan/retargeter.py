@@ -65,7 +65,7 @@ import numpy as np
 import torch
 
 from retargetkit.kinematics import rotations as rot
-from retargetkit.errors import CheckpointError, ConfigError
+from retargetkit.errors import CheckpointError
 from retargetkit.kinematics.motion import Motion
 from retargetkit.retargeter import Retargeter
 from retargetkit.robots.bundle import RobotBundle
@@ -73,9 +73,9 @@ from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.trajectory import JointTrajectory
 
 from . import checkpoint as ckpt
+from .config import STREAM_MODES
 from .refine import RefineConfig, Refiner
 from .angles import limit_velocity
-from .config import STREAM_MODES
 from .fast import FrameAngles, FrameFeatures, StreamNet
 from .human import build_upper_body
 from .inputs import HumanInput
@@ -128,8 +128,8 @@ class GANRetargeter(Retargeter):
                  stride: int = 32, stream: str = "fast", velocity_scale: float = 0.95,
                  refine: RefineConfig | None = None, stream_refine: bool = True):
         super().__init__(robot, human)
-        if stream not in STREAM_MODES:
-            raise ConfigError(f"stream must be one of {', '.join(STREAM_MODES)}, got {stream!r}")
+        if stream not in STREAM_MODES:  # GANConfig checks a pipeline's; this is for code that builds one directly
+            raise ValueError(f"stream must be one of {', '.join(STREAM_MODES)}, got {stream!r}")
         self.stream = stream
         self.vmax = float(velocity_scale) * np.asarray(robot.velocity_limits, dtype=np.float64)
         self.checkpoint = Path(checkpoint)

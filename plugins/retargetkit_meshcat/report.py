@@ -1,12 +1,15 @@
-"""Moved to the core: :mod:`retargetkit.evaluation.report` (``retargetkit report`` is a core command).
+"""A deprecated alias of :mod:`retargetkit.evaluation.report`'s names (and of ``cmd_report`` and
+``add_parser``, the ``retargetkit report`` command's, from :mod:`retargetkit.cli.report`).
 
-This module is kept so that code written against ``retargetkit_meshcat.report`` keeps working; it
-is the core's package under its old name and warns with a ``DeprecationWarning``.
+Importing it warns with a ``DeprecationWarning``; new code imports those modules.
 """
 
 import warnings
 
+from retargetkit.cli.report import add_parser, cmd_report  # noqa: F401
 from retargetkit.evaluation.report import *  # noqa: F401,F403
-from retargetkit.evaluation.report import __all__  # noqa: F401
+from retargetkit.evaluation.report import __all__ as _report_all
+
+__all__ = [*_report_all, "add_parser", "cmd_report"]
 
 warnings.warn("retargetkit_meshcat.report moved to retargetkit.evaluation.report", DeprecationWarning, stacklevel=2)

@@ -1,6 +1,6 @@
 """Sony mocopi UDP stream ("sony motion format"): TLV chunks, decoding and encoding.
 
-Layout (see ``shared/reference/mocopi-protocol.md``): every item is a chunk
+Layout (see ``../shared/reference/mocopi-protocol.md``): every item is a chunk
 ``uint32 LE length | 4 ASCII chars tag | value``; ``length`` counts the value
 only. The tags ``head sndf skdf bons bndt fram btrs btdt`` are containers
 (their value is a sequence of chunks), all others are leaves. A datagram is

@@ -1,15 +1,18 @@
 """The pipeline commands' parsers: ``batch``, ``teleop``, ``run`` and ``eval`` (their code in
-:mod:`retargetkit.cli.run` and :mod:`retargetkit.cli.teleop`)."""
+:mod:`retargetkit.cli.run` and :mod:`retargetkit.cli.teleop`), and ``report`` (parser and code in
+:mod:`retargetkit.cli.report`)."""
 
 from __future__ import annotations
 
 import argparse
 
+from retargetkit.cli.report import add_parser as add_report_parser
+from retargetkit.cli.report import cmd_report
 from retargetkit.cli.run import cmd_batch, cmd_eval, cmd_run
 from retargetkit.cli.teleop import cmd_teleop
 from retargetkit.formats.exports import EXPORTS
 
-__all__ = ["add_core_commands", "cmd_batch", "cmd_eval", "cmd_run", "cmd_teleop"]
+__all__ = ["add_core_commands", "cmd_batch", "cmd_eval", "cmd_report", "cmd_run", "cmd_teleop"]
 
 
 def add_core_commands(sub: "argparse._SubParsersAction") -> None:
@@ -55,4 +58,4 @@ def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--progress", action="store_true", help="progress line even when not on a terminal")
     p.set_defaults(func=cmd_eval)
-    from retargetkit.evaluation.report.command import add_parser as add_report; add_report(sub)  # noqa: E702
+    add_report_parser(sub)

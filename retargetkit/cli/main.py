@@ -2,8 +2,8 @@
 
 Commands live by group: :mod:`retargetkit.cli.inspect` (plugins, robots, info, fk, profile),
 :mod:`retargetkit.cli.robot` (robot fk/init/check), :mod:`retargetkit.cli.commands` (run, batch,
-eval, teleop; their code in :mod:`retargetkit.cli.run` and :mod:`retargetkit.cli.teleop`); plugins
-add theirs through the ``retargetkit_register_commands`` hook.
+eval, teleop, report; their code in :mod:`retargetkit.cli.run`, :mod:`retargetkit.cli.teleop` and
+:mod:`retargetkit.cli.report`); plugins add theirs through the ``retargetkit_register_commands`` hook.
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ def cmd_robot_fk(args: argparse.Namespace) -> int:
 
 
 def cmd_robot_init(args: argparse.Namespace) -> int:
-    from retargetkit.robots.generator.bundle import draft_bundle, write_bundle
+    from retargetkit.robots.generator.package import draft_bundle, write_bundle
 
     draft = draft_bundle(args.model, args.name)
     out = write_bundle(draft, args.out, force=args.force)

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from retargetkit import registry
-from retargetkit.config import Config, apply_overrides, bounds, load_yaml
+from retargetkit.config import Checker, Config, apply_overrides, bounds, load_yaml
 from retargetkit.errors import ConfigError
 from retargetkit.evaluation.splits import find_clip, spread
 from retargetkit.pipeline.spec import StageSpec, parse_retargeters
@@ -53,6 +53,25 @@ class HumanClips(Config):
     clips: int | None = field(default=None, metadata=bounds(1))  # that many, spread evenly over the sorted names
     names: list[str] | None = None  # or an explicit list (instead of split)
     heading: str = field(default="per_frame", metadata={"choices": HEADINGS})
+
+    @property
+    def dirs(self) -> list[str]:
+        """``dir`` as a list (empty when not given)."""
+        return [] if self.dir is None else [self.dir] if isinstance(self.dir, str) else list(self.dir)
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        d = self.dir
+        if isinstance(d, list) and (not d or not all(isinstance(x, str) for x in d)):
+            raise c.error("expected a folder or a non-empty list of folders", c.key_of("dir"))
+        if self.names is not None and self.split is not None:
+            raise c.error("give either names or split, not both", c.key_of("names"))
+        if self.names is not None and not self.names:
+            raise c.error("expected a non-empty list of BVH file names", c.key_of("names"))
+        if self.subsets is not None:
+            if self.subset is not None:
+                raise c.error("give either subset or subsets, not both", c.key_of("subsets"))
+            if not self.subsets or self.split is None:
+                raise c.error("expected a non-empty list of the split's list names (needs split:)", c.key_of("subsets"))
 
 
 @dataclass(kw_only=True)
@@ -125,12 +144,8 @@ class _Clips:
         return [str(n) for n in lists[subset]]
 
     def names(self, all_files: bool, n_clips: int | None, subset: str | None = None) -> list[str]:
-        h = self.human
-        if not all_files and h.names is not None and h.split is not None:
-            raise self.error("give either names or split, not both", "names")
+        h = self.human  # names/split/subsets checked by HumanClips.check
         if not all_files and h.names is not None:
-            if not h.names:
-                raise self.error("expected a non-empty list of BVH file names", "names")
             names = list(h.names)
         elif not all_files and h.split is not None:
             names = self.split_names(subset or h.subset or "eval")
@@ -148,12 +163,7 @@ class _Clips:
         return names
 
     def subsets(self, n_clips: int | None) -> dict[str, list[str]]:
-        h = self.human
-        if h.subset is not None:
-            raise self.error("give either subset or subsets, not both", "subsets")
-        if not h.subsets or h.split is None:
-            raise self.error("expected a non-empty list of the split's list names (needs split:)", "subsets")
-        return {sub: self.names(False, n_clips, sub) for sub in h.subsets}
+        return {sub: self.names(False, n_clips, sub) for sub in self.human.subsets or ()}
 
 
 def _human_dirs(human: HumanClips, human_dir: str | None, path: str | None) -> list[Path]:
@@ -162,15 +172,13 @@ def _human_dirs(human: HumanClips, human_dir: str | None, path: str | None) -> l
         if not hdirs[0].is_dir():
             raise ConfigError(f"--human-dir {hdirs[0]}: not a folder")
         return hdirs
-    d = human.dir
-    if d is None:
+    if human.dir is None:
         raise ConfigError("missing required key", path, "human.dir")
-    if isinstance(d, list) and not d:
-        raise ConfigError("expected a folder or a non-empty list of folders", path, "human.dir")
-    hdirs = [_resolve(x, Path(path) if path else None) for x in ([d] if isinstance(d, str) else d)]
-    for x in hdirs:
+    hdirs = [_resolve(x, Path(path) if path else None) for x in human.dirs]
+    for i, x in enumerate(hdirs):
         if not x.is_dir():
-            raise ConfigError(f"human clip folder {x} not found", path, "human.dir")
+            key = "human.dir" if isinstance(human.dir, str) else f"human.dir[{i}]"
+            raise ConfigError(f"human clip folder {x} not found", path, key)
     return hdirs
 
 

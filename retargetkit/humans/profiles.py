@@ -33,9 +33,9 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
-from retargetkit.config import Checker, load_yaml
+from retargetkit.config import Checker, Config, load_yaml
 from retargetkit.errors import ConfigError, ProfileError
 from retargetkit.kinematics.skeleton import AXES, BODY_ROLES, END_EFFECTOR_ROLES, UNIT_SCALE, Skeleton
 
@@ -94,51 +94,62 @@ def profile_of(skeleton: Skeleton) -> HumanProfile | None:
         return None
 
 
+@dataclass(kw_only=True)
+class ProfileYaml(Config):
+    """A human-profile YAML file (the module docstring), read by the generic reader."""
+
+    name: str
+    description: str = ""
+    units: str = field(default="cm", metadata={"choices": tuple(UNIT_SCALE)})
+    up: str = field(default="Y", metadata={"choices": AXES})  # world up axis of the device's files
+    forward: str = field(default="Z", metadata={"choices": AXES})  # the performer faces it at rest
+    joints: list[str]  # every joint the device writes (for detection)
+    roles: dict[str, str]  # body role -> joint
+    spine_chain: list[str] = field(default_factory=list)
+    end_effectors: dict[str, str] = field(default_factory=dict)  # end-effector role -> joint
+    #: joint -> world rotation [w, x, y, z] at the T-pose; normalised by :meth:`check`
+    tpose: dict[str, Any] = field(default_factory=dict)
+    forearm_twist: str = field(default="forearm", metadata={"choices": FOREARM_TWIST})
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        joints = self.joints
+        dup = sorted({j for j in joints if joints.count(j) > 1})
+        if dup:
+            raise c.error(f"duplicate joint names: {', '.join(dup)}", c.key_of("joints"))
+        for key, allowed, kind in (("roles", BODY_ROLES, "role"), ("end_effectors", END_EFFECTOR_ROLES,
+                                                                    "end-effector role")):
+            for role, joint in getattr(self, key).items():
+                if role not in allowed:
+                    raise c.error(f"unknown {kind} (allowed: {', '.join(allowed)})", c.key_of(f"{key}.{role}"))
+                if joint not in joints:
+                    raise c.error(f"joint {joint!r} is not in 'joints'", c.key_of(f"{key}.{role}"))
+        for k, joint in enumerate(self.spine_chain):
+            if joint not in joints:
+                raise c.error(f"joint {joint!r} is not in 'joints'", c.key_of(f"spine_chain[{k}]"))
+        tpose = {}
+        for joint, q in self.tpose.items():
+            if joint not in joints:
+                raise c.error(f"joint {joint!r} is not in 'joints'", c.key_of(f"tpose.{joint}"))
+            ok = isinstance(q, list) and len(q) == 4 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in q)
+            norm = math.sqrt(sum(float(x) ** 2 for x in q)) if ok else 0.0
+            if not ok or not 0.99 < norm < 1.01:
+                raise c.error("expected a unit quaternion [w, x, y, z]", c.key_of(f"tpose.{joint}"))
+            tpose[joint] = tuple(float(x) / norm for x in q)
+        self.tpose = tpose
+
+    def profile(self) -> HumanProfile:
+        return HumanProfile(
+            name=self.name, joints=tuple(self.joints), roles=dict(self.roles), end_effectors=dict(self.end_effectors),
+            spine_chain=tuple(self.spine_chain), units=self.units, up=self.up, forward=self.forward,
+            description=self.description, tpose=dict(self.tpose), forearm_twist=self.forearm_twist,
+        )
+
+
 def load_profile(path: str | os.PathLike) -> HumanProfile:
-    """Load and validate a profile YAML file."""
+    """Load and validate a profile YAML file (:class:`ProfileYaml`); errors name the file and the key path."""
     p = Path(path)
-    c = Checker(load_yaml(p), str(p))
-    c.mapping()
-    c.only(("name", "description", "units", "up", "forward", "joints", "roles", "spine_chain", "end_effectors", "tpose",
-            "forearm_twist"))
-    joints = c.get("joints", types=list)
-    if not all(isinstance(j, str) for j in joints):
-        raise c.error("expected a list of joint names", "joints")
-    dup = sorted({j for j in joints if joints.count(j) > 1})
-    if dup:
-        raise c.error(f"duplicate joint names: {', '.join(dup)}", "joints")
-    roles = dict(c.get("roles", types=dict))
-    for role, joint in roles.items():
-        if role not in BODY_ROLES:
-            raise c.error(f"unknown role (allowed: {', '.join(BODY_ROLES)})", f"roles.{role}")
-        if joint not in joints:
-            raise c.error(f"joint {joint!r} is not in 'joints'", f"roles.{role}")
-    ee = dict(c.get("end_effectors", {}, types=dict))
-    for role, joint in ee.items():
-        if role not in END_EFFECTOR_ROLES:
-            raise c.error(f"unknown end-effector role (allowed: {', '.join(END_EFFECTOR_ROLES)})", f"end_effectors.{role}")
-        if joint not in joints:
-            raise c.error(f"joint {joint!r} is not in 'joints'", f"end_effectors.{role}")
-    spine = c.get("spine_chain", [], types=list)
-    for k, joint in enumerate(spine):
-        if joint not in joints:
-            raise c.error(f"joint {joint!r} is not in 'joints'", f"spine_chain[{k}]")
-    tpose = {}
-    for joint, q in dict(c.get("tpose", {}, types=dict)).items():
-        if joint not in joints:
-            raise c.error(f"joint {joint!r} is not in 'joints'", f"tpose.{joint}")
-        ok = isinstance(q, list) and len(q) == 4 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in q)
-        norm = math.sqrt(sum(float(x) ** 2 for x in q)) if ok else 0.0
-        if not ok or not 0.99 < norm < 1.01:
-            raise c.error("expected a unit quaternion [w, x, y, z]", f"tpose.{joint}")
-        tpose[joint] = tuple(float(x) / norm for x in q)
-    return HumanProfile(
-        name=c.get("name", types=str), joints=tuple(joints), roles=roles, end_effectors=ee,
-        spine_chain=tuple(spine), units=c.choice("units", tuple(UNIT_SCALE), "cm"),
-        up=c.choice("up", AXES, "Y"), forward=c.choice("forward", AXES, "Z"),
-        description=c.get("description", "", types=str), tpose=tpose,
-        forearm_twist=c.choice("forearm_twist", FOREARM_TWIST, "forearm"),
-    )
+    return ProfileYaml.parse(Checker(load_yaml(p), str(p))).profile()
 
 
 def available_profiles() -> dict[str, HumanProfile]:
@@ -240,4 +251,5 @@ def profile_motion(motion, profile: str | None = None):
 
 
 __all__ = ["HumanProfile", "load_profile", "detect_profile", "available_profiles", "get_profile", "with_profile",
-           "profile_motion", "resolve_profile", "auto_profile", "is_profile_path", "profile_of", "ConfigError"]
+           "profile_motion", "resolve_profile", "auto_profile", "is_profile_path", "profile_of", "ProfileYaml",
+           "ConfigError"]

@@ -1,6 +1,6 @@
 """Profiles for rigs nobody wrote one for: roles from joint names and the tree, units and axes from the pose.
 
-Each job has its module; this one gathers them under the name they have always been imported by:
+Each job has its module; this one is their one import path:
 
 - :mod:`retargetkit.humans.rig_roles`: :func:`match_rig`, roles from the joint names and the tree;
 - :mod:`retargetkit.humans.rig_pose`: :func:`detect_axes_and_units`, up, forward and units from the pose;

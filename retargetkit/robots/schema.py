@@ -1,6 +1,33 @@
-"""The ``robot.yaml`` schema (:mod:`retargetkit.robots.bundle` documents the file), read by the
-generic config reader; what needs the MJCF model (joint and body names, ranges) is checked by
-:mod:`retargetkit.robots.loader`."""
+"""The ``robot.yaml`` schema, read by the generic config reader; what needs the MJCF model (joint and
+body names, ranges) is checked by :mod:`retargetkit.robots.loader`.
+
+A bundle is a folder with a ``robot.yaml`` next to its MJCF model; the file::
+
+    name: torobo
+    model: torobo.xml                 # MJCF, relative to robot.yaml
+    height: 1.32                      # m, base to the top of the head
+    base_body: base_link
+    velocity_limits: {default: 3.0, torso/joint_1: 1.5}   # rad/s
+    home: {left_arm/joint_2: -0.2}    # rad, joints not named are 0
+    frames:                           # named robot frames: body + offset (m)
+      head: {body: head/link_3, pos: [0.1, 0, 0]}
+    end_effectors: {head: head, left_hand: left_hand, right_hand: right_hand}
+    intermediate_skeleton:
+      units: cm
+      axes_from_robot: [[0, 1, 0], [0, 0, 1], [1, 0, 0]]  # BVH = M @ robot
+      tpose: {left_arm/joint_2: -1.5708}                  # q at the T-pose
+      joints:
+        - {name: Root, offset: [0, 0, 0]}
+        - {name: WaistYaw, parent: Root, offset: [0, 42.5, 0],
+           robot_joint: torso/joint_1, axis: [0, 1, 0], sign: 1}
+        - {name: HeadEnd, parent: HeadPitch, offset: [0, 0, 10], end_effector: head}
+      roles: {pelvis: Root, chest: Chest}
+
+Each actuated skeleton joint drives one robot joint:
+``q = tpose[robot_joint] + sign * theta`` where ``theta`` is the joint's
+rotation about ``axis`` (in the skeleton's rest frame). Joints without a
+``robot_joint`` are fixed.
+"""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ from retargetkit.kinematics.skeleton import Skeleton
 
 if TYPE_CHECKING:
     from retargetkit.kinematics.motion import Motion
-    from retargetkit.robots.fk import RobotKinematics
+    from retargetkit.robots.mujoco_fk import RobotKinematics
     from retargetkit.trajectory import JointTrajectory
 
 
@@ -160,6 +160,6 @@ class RobotBundle:
 
     @cached_property
     def kinematics(self) -> "RobotKinematics":
-        from retargetkit.robots.fk import RobotKinematics
+        from retargetkit.robots.mujoco_fk import RobotKinematics
 
         return RobotKinematics(self)

@@ -18,7 +18,7 @@ The checks read axes and positions from the bundle's own model, never assume a r
 
 from retargetkit.testing.bundle import check_robot_bundle, ik_retargeters
 from retargetkit.testing.live import check_live_source
-from retargetkit.testing.report import (AXIS_TOLERANCE, DEMO_CLIP, FK_TOLERANCE_M, Check, ContractError, ContractReport,
+from retargetkit.testing.contract import (AXIS_TOLERANCE, DEMO_CLIP, FK_TOLERANCE_M, Check, ContractError, ContractReport,
                                         demo_motion)
 from retargetkit.testing.retargeter import check_retargeter
 from retargetkit.testing.sink import check_sink

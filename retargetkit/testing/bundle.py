@@ -12,7 +12,7 @@ import numpy as np
 from retargetkit.kinematics import rotations as rot
 from retargetkit.kinematics.motion import Motion
 from retargetkit.robots.bundle import RobotBundle
-from retargetkit.testing.report import (AXIS_TOLERANCE, FK_TOLERANCE_M, ContractReport, demo_motion, load_bundle)
+from retargetkit.testing.contract import (AXIS_TOLERANCE, FK_TOLERANCE_M, ContractReport, demo_motion, load_bundle)
 from retargetkit.testing.retargeter import check_retargeter
 
 

@@ -7,7 +7,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from retargetkit.kinematics.motion import Motion
-from retargetkit.testing.report import ContractReport, demo_motion
+from retargetkit.testing.contract import ContractReport, demo_motion
 
 
 def check_live_source(make_source: Callable[[], Any], feed: Callable[[Any, Motion], None], *,

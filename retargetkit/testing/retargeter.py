@@ -11,7 +11,7 @@ import numpy as np
 from retargetkit.kinematics import rotations as rot
 from retargetkit.kinematics.motion import Motion
 from retargetkit.robots.bundle import RobotBundle
-from retargetkit.testing.report import ContractReport, subject
+from retargetkit.testing.contract import ContractReport, subject
 
 
 def check_retargeter(retargeter: str | Callable[..., Any], robot: RobotBundle | str | Path, *,

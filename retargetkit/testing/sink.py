@@ -9,7 +9,7 @@ import numpy as np
 
 from retargetkit.kinematics.motion import Motion
 from retargetkit.robots.bundle import RobotBundle
-from retargetkit.testing.report import ContractReport, subject
+from retargetkit.testing.contract import ContractReport, subject
 
 
 def check_sink(sink: str | Callable[..., Any], robot: RobotBundle | str | Path, config: Mapping[str, Any] | None = None, *,

@@ -12,14 +12,13 @@ PNG files next to it.
 
 One module per job: ``run`` reads the run folder (through :mod:`retargetkit.formats.runfolder`),
 ``tables`` makes the metric tables, ``plots`` the figures (matplotlib, imported when drawing),
-``document`` writes the HTML and markdown, ``command`` is the CLI sub-command.
+``document`` writes the HTML and markdown; the CLI sub-command is :mod:`retargetkit.cli.report`.
 """
 
-from retargetkit.evaluation.report.command import add_parser, cmd_report
 from retargetkit.evaluation.report.document import write_report
 from retargetkit.evaluation.report.plots import plot_ee, plot_error, plot_joints
 from retargetkit.evaluation.report.run import EE_ROLES, Positions, RunEntry, find_robot, load_run
 from retargetkit.evaluation.report.tables import detail_rows, summary_rows
 
-__all__ = ["EE_ROLES", "Positions", "RunEntry", "add_parser", "cmd_report", "detail_rows", "find_robot", "load_run",
-           "plot_ee", "plot_error", "plot_joints", "summary_rows", "write_report"]
+__all__ = ["EE_ROLES", "Positions", "RunEntry", "detail_rows", "find_robot", "load_run", "plot_ee", "plot_error",
+           "plot_joints", "summary_rows", "write_report"]

@@ -94,7 +94,7 @@ class IKRetargeter(Retargeter):
         self._metric: TaskMetric | None = None
         self.failures = 0
         self.nonfinite_frames = 0
-        #: set by a back end with self-collision avoidance (see retargetkit.retargeting.ik.collisions.CollisionGuard)
+        #: set by a back end with self-collision avoidance (see retargetkit.robots.collision_pairs.CollisionGuard)
         self.collision_guard = None
 
     # -- back end -------------------------------------------------------------

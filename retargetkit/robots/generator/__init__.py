@@ -1,1 +1,1 @@
-"""`retargetkit robot init`: a robot bundle drafted from an MJCF or URDF (tree.py reads the kinematic tree, skeleton.py makes the T-pose and intermediate skeleton, model.py edits the model, bundle.py writes the package)."""
+"""`retargetkit robot init`: a robot bundle drafted from an MJCF or URDF (tree.py reads the kinematic tree, skeleton.py makes the T-pose and intermediate skeleton, model.py edits the model, package.py writes the package)."""

@@ -1,6 +1,6 @@
 """The T-pose and the paper's intermediate BVH skeleton, generated from any humanoid's MJCF.
 
-Construction (Yagi et al., Section V-A; it generalises what Torobo's hand-made tool did):
+Construction (Yagi et al., Section V-A, for any humanoid's model):
 
 * **T-pose.** Waist and head at 0 (or the nearest in-range value). Per arm, a grid over
   ``{0, +-pi/2, pi}`` clipped into each hinge's range picks the pose whose joint anchors point

@@ -1,4 +1,4 @@
-# g1 robot bundle for retargetkit. Schema: retargetkit/robot.py.
+# g1 robot bundle for retargetkit. Schema: retargetkit/robots/schema.py.
 # Drafted by `retargetkit robot init g1_mocap_29dof.xml --name g1`: what it guessed is
 # listed in ../README.md; check it with `retargetkit robot check` after any edit.
 #

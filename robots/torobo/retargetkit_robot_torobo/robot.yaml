@@ -1,4 +1,4 @@
-# Torobo upper-body humanoid (Tokyo Robotics) for retargetkit. Schema: retargetkit/robot.py.
+# Torobo upper-body humanoid (Tokyo Robotics) for retargetkit. Schema: retargetkit/robots/schema.py.
 name: torobo
 model: torobo.xml
 license: >-

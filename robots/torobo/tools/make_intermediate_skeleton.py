@@ -9,7 +9,7 @@ block (paste it into ``robot.yaml``)::
 
 The construction (T-pose, joints at the hinge anchors, the fixed chest between the shoulders,
 end joints one segment beyond the last hinge, axes from the model) is documented in
-``retargetkit/robotgen/skeleton.py``.
+``retargetkit/robots/generator/skeleton.py``.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The ``retargetkit report RUN_DIR [--out REPORT_DIR]`` sub-command."""
+"""The ``report`` command: ``retargetkit report RUN_DIR [--out REPORT_DIR]`` (the report itself is
+:mod:`retargetkit.evaluation.report`)."""
 
 from __future__ import annotations
 

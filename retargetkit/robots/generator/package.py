@@ -295,7 +295,7 @@ def _write(draft: DraftedBundle, out: Path) -> Path:
     (pkg / f"{draft.name}.xml").write_text(spec.to_xml())
     for f in draft.licence_files:
         shutil.copy2(f, pkg / (f.name if f.name.upper().startswith("LICENSE") else f"LICENSE.{f.name}"))
-    header = [f"{draft.name} robot bundle for retargetkit. Schema: retargetkit/robot.py.",
+    header = [f"{draft.name} robot bundle for retargetkit. Schema: retargetkit/robots/schema.py.",
               f"Drafted by `retargetkit robot init {draft.source.name} --name {draft.name}`: what it guessed is",
               "listed in ../README.md; check it with `retargetkit robot check` after any edit.", ""]
     (pkg / "robot.yaml").write_text(_dump_robot_yaml(draft.robot_yaml, header))
