@@ -116,6 +116,13 @@ def _describe_bvh(path: str, profile: str | None) -> dict:
         units, up, forward = axes.units, axes.up, axes.forward
     out["units"], out["up"], out["forward"] = units, up, forward
     out["height_m"] = round(axes.height_units * UNIT_SCALE[units], 3)
+    if profiled is not None and all(profiled.skeleton.has_role(f"{side}_foot") for side in ("left", "right")):
+        from retargetkit.retargeting.contacts import detect_contacts
+
+        c = detect_contacts(motion.with_skeleton(profiled.skeleton))
+        out["foot_contacts"] = {"ground_m": round(c.ground, 4), **{
+            side: {"share": round(float(f.mean()), 3), "contacts": int((f[1:] & ~f[:-1]).sum()) + int(f[0])}
+            for side, f in c.contact.items()}}
     if match is not None:
         out["match"] = {"family": match.family, "confidence": match.confidence, "missing": match.missing,
                         "by_tree": match.by_tree, "notes": match.notes + axes.notes,
@@ -142,6 +149,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"  units:    {info['units']}, up {info['up']}, forward {info['forward']}, height {info['height_m']:.2f} m")
     if info["end_effectors"]:
         print("  end effectors: " + ", ".join(f"{k}={v}" for k, v in info["end_effectors"].items()))
+    feet = info.get("foot_contacts")
+    if feet:
+        print("  feet:     " + ", ".join(f"{side} down {feet[side]['share']:.0%} of frames in {feet[side]['contacts']} contact(s)"
+                                         for side in ("left", "right")) + f"; ground at {feet['ground_m']:.3f} m")
     return 0
 
 
