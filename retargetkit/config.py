@@ -134,16 +134,6 @@ class Checker:
             raise self.error(f"expected an integer {_range(minimum, maximum)}, got {v!r}", join_key(self.key, key))
         return v
 
-    def vector(self, key: str, n: int, default: Any = ...) -> list[float]:
-        if self._absent_or_null(key, default):
-            return default
-        v = self.get(key)
-        if not isinstance(v, Sequence) or isinstance(v, str) or len(v) != n or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
-        ):
-            raise self.error(f"expected a list of {n} numbers, got {v!r}", join_key(self.key, key))
-        return [float(x) for x in v]
-
     def choice(self, key: str, choices: Sequence[str], default: Any = ...) -> str:
         v = self.get(key, default)
         if v not in choices:
@@ -220,8 +210,9 @@ class Config:
     - ``str``, ``bool``, ``int``, ``float``, ``Path``, each optionally ``| None``; ``minimum``,
       ``maximum`` and ``choices`` bound them (``choices`` may be a callable returning them,
       for choices known only when the config is read);
-    - a union of those (``str | bool``): the value must be one of the types;
-    - ``list[T]`` / ``tuple[T, ...]`` (``length`` fixes the length);
+    - a union of those (``str | bool``, ``str | list[str]``): the value must be one of the
+      types, a list's items are read as ``T``;
+    - ``list[T]`` / ``tuple[T, ...]`` (``length`` fixes the length, ``nonempty`` refuses ``[]``);
     - ``dict[str, T]`` (``keys`` lists the allowed keys; with ``merge`` the given entries
       update the default mapping instead of replacing it);
     - another :class:`Config` subclass, alone or as ``T`` of a list or dict: a nested
@@ -334,6 +325,8 @@ def _union_types(hint: Any) -> tuple[type, ...] | None:
 
 def _scalar(c: "Checker", key: str | int, base: Any, default: Any, meta: Mapping[str, Any], context: Any = None) -> Any:
     """One value of the mapping ``c`` by its type (a nested :class:`Config` included)."""
+    import typing
+
     if isinstance(base, type) and issubclass(base, Config):
         return base.parse(c.sub(key), context)
     if "choices" in meta:
@@ -341,7 +334,11 @@ def _scalar(c: "Checker", key: str | int, base: Any, default: Any, meta: Mapping
         return c.choice(key, tuple(choices), default)
     union = _union_types(base)
     if union is not None:
-        return c.get(key, default, types=union)
+        v = c.get(key, default, types=union)
+        listed = [a for a in typing.get_args(base) if typing.get_origin(a) is list]
+        if isinstance(v, list) and listed:  # ``str | list[str]``: the items are checked too
+            return _read_list(c, key, v, listed[0], meta, context)
+        return v
     if base is bool:
         return c.get(key, default, types=bool)
     if base is int:
@@ -352,6 +349,18 @@ def _scalar(c: "Checker", key: str | int, base: Any, default: Any, meta: Mapping
         v = c.get(key, default, types=str)
         return Path(v) if base is Path and isinstance(v, str) else v
     return c.get(key, default)
+
+
+def _read_list(c: "Checker", key: str | int, v: list, hint: Any, meta: Mapping[str, Any], context: Any = None) -> list:
+    """The items of the list ``v`` at ``key``, each read as ``hint``'s item type (``nonempty``: at least one)."""
+    import typing
+
+    if meta.get("nonempty") and not v:
+        raise c.error(f"expected a non-empty list, got {v!r}", c.key_of(key))
+    args = typing.get_args(hint)
+    item = args[0] if args else Any
+    lc = c.child(key, {i: x for i, x in enumerate(v)})
+    return [_scalar(lc, i, item, ..., meta, context) for i in range(len(v))]
 
 
 def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[str, Any], context: Any = None) -> Any:
@@ -371,8 +380,7 @@ def _read_field(c: "Checker", key: str, hint: Any, default: Any, meta: Mapping[s
         if not isinstance(v, (list, tuple)) or (n is not None and len(v) != n):
             what = f"a list of {n} {_NOUNS.get(item, 'items')}" if n is not None else "a list"
             raise c.error(f"expected {what}, got {v!r}", c.key_of(key))
-        lc = c.child(key, {i: x for i, x in enumerate(v)})
-        out = [_scalar(lc, i, item, ..., meta, context) for i in range(len(v))]
+        out = _read_list(c, key, list(v), list[item], meta, context)
         return tuple(out) if origin is tuple else out
     if origin is dict:
         item = typing.get_args(base)[1] if len(typing.get_args(base)) == 2 else Any

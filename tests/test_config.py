@@ -74,3 +74,20 @@ def test_load_applies_overrides_before_validation(tmp_path):
     assert Outer.load(p, ["steps=6", "inner.lr=0.5"]).steps == 6
     with pytest.raises(ConfigError, match=r"c\.yaml: steps: expected an integer in \[1, 100\], got 500"):
         Outer.load(p, ["steps=500"])
+
+
+@dataclass
+class Folders(Config):
+    dir: str | list[str] = field(default=".", metadata={"nonempty": True})
+
+
+@pytest.mark.parametrize("data, key, expected", [
+    ({"dir": 3}, "dir", "expected str or list, got 3"),
+    ({"dir": ["a", 3]}, "dir[1]", "expected str, got 3"),
+    ({"dir": []}, "dir", "expected a non-empty list, got []"),
+])
+def test_a_union_with_a_list_checks_its_items(data, key, expected):
+    assert Folders.from_data({"dir": ["a", "b"]}).dir == ["a", "b"] and Folders.from_data({"dir": "a"}).dir == "a"
+    with pytest.raises(ConfigError) as e:
+        Folders.from_data(data, "f.yaml")
+    assert str(e.value) == f"f.yaml: {key}: {expected}"

@@ -279,7 +279,8 @@ def test_shipped_model_chosen_by_input_profile(tmp_path, caplog):
 
 @pytest.mark.parametrize("human, message", [
     ("{dir: 5}", "human.dir: expected str or list, got 5"),
-    ("{dir: []}", "human.dir: expected a folder or a non-empty list of folders"),
+    ("{dir: []}", "human.dir: expected a non-empty list, got []"),
+    ("{dir: [a, 3]}", "human.dir[1]: expected str, got 3"),
     ("{augment: {time_scale: [0]}}", "human.augment.time_scale[0]: expected a number in [0.1, 10], got 0"),
     ("{augment: {mirorr: true}}", "human.augment.mirorr: unknown key"),
     ("{extra: [{pth: a.bvh}]}", "human.extra[0].pth: unknown key (allowed: path, profile)"),

@@ -34,19 +34,10 @@ import numpy as np
 from retargetkit.kinematics import rotations as rot
 from retargetkit.errors import ProfileError
 from retargetkit.kinematics.motion import Motion
-from retargetkit.kinematics.skeleton import Skeleton
+from retargetkit.kinematics.skeleton import Skeleton, axis_vector
 
 EE_ROLES = ("head", "left_hand", "right_hand")
 TIP_SUFFIX = "_tip"
-
-_AXIS = {"X": 0, "Y": 1, "Z": 2}
-
-
-def axis_vector(name: str) -> np.ndarray:
-    v = np.zeros(3)
-    v[_AXIS[name.lstrip("+-").upper()]] = -1.0 if name.startswith("-") else 1.0
-    return v
-
 
 def profile_axes(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     """(up, forward) unit vectors of the skeleton's files (from its profile; Y/Z by default)."""

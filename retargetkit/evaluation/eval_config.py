@@ -45,7 +45,7 @@ from retargetkit.retargeting.targets import HEADINGS
 class HumanClips(Config):
     """The ``human:`` section: where the clips are and which of them to use."""
 
-    dir: str | list[str] | None = None  # a folder or several, searched in order (required without --human-dir)
+    dir: str | list[str] | None = field(default=None, metadata={"nonempty": True})  # a folder or several, searched in order (required without --human-dir)
     profile: str | None = None  # default: detected from the joints
     split: str | None = None  # a JSON file: subset name -> file names
     subset: str | None = None  # which list of the split (default eval)
@@ -60,9 +60,6 @@ class HumanClips(Config):
         return [] if self.dir is None else [self.dir] if isinstance(self.dir, str) else list(self.dir)
 
     def check(self, c: Checker, context: Any = None) -> None:
-        d = self.dir
-        if isinstance(d, list) and (not d or not all(isinstance(x, str) for x in d)):
-            raise c.error("expected a folder or a non-empty list of folders", c.key_of("dir"))
         if self.names is not None and self.split is not None:
             raise c.error("give either names or split, not both", c.key_of("names"))
         if self.names is not None and not self.names:

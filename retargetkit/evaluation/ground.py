@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from retargetkit.retargeting.contacts import up_axis
+from retargetkit.retargeting.contacts import split_up
 
 SLIDING_SPEED = 0.01      #: m/s
 PENETRATION_DEPTH = 0.01  #: m
@@ -30,8 +30,8 @@ def foot_sliding(foot: np.ndarray, contact: np.ndarray, fps: float, up: str | No
     n = int(contact.sum())
     if n == 0 or len(foot) < 2:
         return {"contact_frames": n, "sliding_share": 0.0, "sliding_speed_mean": 0.0}
-    axis, _ = up_axis(up)
-    speed = np.linalg.norm(np.gradient(np.delete(foot, axis, axis=-1), 1.0 / fps, axis=0), axis=-1)[contact]
+    _, horizontal = split_up(foot, up)
+    speed = np.linalg.norm(np.gradient(horizontal, 1.0 / fps, axis=0), axis=-1)[contact]
     sliding = speed > threshold
     return {"contact_frames": n, "sliding_share": float(sliding.mean()),
             "sliding_speed_mean": float(speed[sliding].mean()) if sliding.any() else 0.0}

@@ -39,14 +39,18 @@ EE_CSV = "ee.csv"
 SEQ = "seq"
 
 
+def _row(time: float, values) -> list[str]:
+    """One CSV row of a run-folder table: the time and the values, 6 decimals."""
+    return [f"{time:.6f}", *(f"{v:.6f}" for v in values)]
+
+
 # -- joints.csv -------------------------------------------------------------------------------
 def write_joints_csv(path: str | Path, traj: JointTrajectory) -> None:
     """``time,<joint...>`` rows, radians, 6 decimals."""
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["time", *traj.joint_names])
-        for t, row in zip(traj.times, traj.q):
-            w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
+        w.writerows(_row(t, row) for t, row in zip(traj.times, traj.q))
 
 
 class LiveJointsWriter:
@@ -59,7 +63,7 @@ class LiveJointsWriter:
         self._w.writerow(["time", *joint_names, SEQ])
 
     def write(self, command: JointCommand) -> None:
-        self._w.writerow([f"{command.time:.6f}", *(f"{v:.6f}" for v in command.q), command.seq])
+        self._w.writerow([*_row(command.time, command.q), command.seq])
         self._f.flush()
 
     def close(self) -> None:
@@ -106,8 +110,7 @@ def write_positions_csv(path: str | Path, times: np.ndarray, names: list[str], p
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["time", *(f"{n}_{a}" for n in names for a in "xyz")])
-        for t, row in zip(times, positions.reshape(len(positions), -1)):
-            w.writerow([f"{t:.6f}", *(f"{v:.6f}" for v in row)])
+        w.writerows(_row(t, row) for t, row in zip(times, positions.reshape(len(positions), -1)))
 
 
 def read_positions_csv(path: str | Path) -> Positions:
@@ -138,10 +141,8 @@ def ee_positions(result: "RetargetResult") -> tuple[np.ndarray, list[str], np.nd
     roles = list(robot.end_effectors)
     if not roles:
         return traj.times, [], None
-    q = np.tile(robot.home, (traj.n_frames, 1))
-    for i, n in enumerate(traj.joint_names):
-        q[:, robot.joint_index(n)] = traj.q[:, i]
-    return traj.times, roles, robot.kinematics.trajectory(q, [robot.end_effectors[r] for r in roles])
+    return traj.times, roles, robot.kinematics.trajectory(robot.trajectory_q(traj),
+                                                          [robot.end_effectors[r] for r in roles])
 
 
 # -- metrics.json -------------------------------------------------------------------------------

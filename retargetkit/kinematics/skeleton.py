@@ -40,6 +40,13 @@ UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "cmu": 0.0254 / 0
 AXES = ("X", "Y", "Z", "-X", "-Y", "-Z")
 
 
+def axis_vector(name: str) -> np.ndarray:
+    """The unit vector of an axis name (``"Y"``, ``"-Z"``, ``"+x"``)."""
+    v = np.zeros(3)
+    v["XYZ".index(name.lstrip("-+").upper())] = -1.0 if name.startswith("-") else 1.0
+    return v
+
+
 @dataclass(frozen=True)
 class Skeleton:
     """A joint tree in its rest pose.

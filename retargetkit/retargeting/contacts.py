@@ -20,9 +20,9 @@ import numpy as np
 
 from retargetkit.kinematics import rotations as rot_
 from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import axis_vector
 
 SIDES = ("left", "right")
-AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}
 
 
 @dataclass(frozen=True)
@@ -50,11 +50,11 @@ class FootContacts:
     speed: dict[str, np.ndarray] = field(default_factory=dict)   #: its horizontal speed (m/s)
 
 
-def up_axis(up: str | None) -> tuple[int, float]:
-    """``(index, sign)`` of a skeleton's up axis (``"Y"``, ``"-Z"``...; None: Y)."""
-    up = (up or "Y").upper()
-    sign = -1.0 if up.startswith("-") else 1.0
-    return AXIS_INDEX[up.lstrip("+-")], sign
+def split_up(points: np.ndarray, up: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """``points (..., 3)`` as heights ``(...)`` along ``up`` (None: Y) and horizontal parts ``(..., 3)``."""
+    u = axis_vector(up or "Y")
+    height = points @ u
+    return height, points - height[..., None] * u
 
 
 def foot_points(motion: Motion) -> dict[str, np.ndarray]:
@@ -82,13 +82,11 @@ def foot_points(motion: Motion) -> dict[str, np.ndarray]:
 def heights_and_speeds(points: np.ndarray, fps: float, up: str | None) -> tuple[np.ndarray, np.ndarray]:
     """The lowest point's height ``(T,)`` along ``up`` and its horizontal speed ``(T,)`` (m/s); each
     point's speed is taken along its own path (which point is lowest changes as the foot rolls)."""
-    axis, sign = up_axis(up)
-    h = sign * points[..., axis]
+    h, horizontal = split_up(points, up)
     low = np.argmin(h, axis=1)
     rows = np.arange(len(points))
     if len(points) < 2:
         return h[rows, low], np.zeros(len(points))
-    horizontal = np.delete(points, axis, axis=-1)  # (T, K, 2)
     speed = np.linalg.norm(np.gradient(horizontal, 1.0 / fps, axis=0), axis=-1)  # (T, K)
     return h[rows, low], speed[rows, low]
 

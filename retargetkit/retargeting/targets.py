@@ -50,6 +50,7 @@ import numpy as np
 from retargetkit.kinematics import rotations as rot
 from retargetkit.errors import ConfigError, ProfileError
 from retargetkit.kinematics.motion import Motion
+from retargetkit.kinematics.skeleton import axis_vector
 from retargetkit.robots.bundle import FRAME_NAMES, RobotBundle
 
 #: robot frame -> (parent frame, human role of the segment start, human role of the end, scale key)
@@ -72,14 +73,6 @@ SCALE_KEYS = ("spine", "neck", "shoulder", "upper_arm", "forearm")
 #: Human roles the target builder reads.
 REQUIRED_ROLES = ("pelvis", "chest", "head", "left_upper_arm", "left_forearm", "left_hand",
                   "right_upper_arm", "right_forearm", "right_hand")
-
-_AXIS = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
-
-
-def axis_vector(name: str) -> np.ndarray:
-    sign = -1.0 if name.startswith("-") else 1.0
-    return sign * _AXIS[name.lstrip("-+").upper()]
-
 
 def human_to_robot_axes(up: str = "Y", forward: str = "Z") -> np.ndarray:
     """3x3 matrix taking human (BVH) coordinates to robot ones (x forward, y left, z up)."""

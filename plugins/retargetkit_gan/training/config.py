@@ -44,7 +44,7 @@ class HumanData(Config):
     training clip's); ``extra`` files are always trained on; ``max_clips`` caps
     the training clips (evenly spread)."""
 
-    dir: str | list[str] = "../shared/data/human/bandai2"
+    dir: str | list[str] = field(default="../shared/data/human/bandai2", metadata={"nonempty": True})
     profile: str = "bandai"
     split: str | None = None
     max_clips: int | None = None
@@ -55,11 +55,6 @@ class HumanData(Config):
     @property
     def dirs(self) -> list[str]:
         return [self.dir] if isinstance(self.dir, str) else list(self.dir)
-
-    def check(self, c: Checker, context: Any = None) -> None:
-        d = self.dir
-        if isinstance(d, list) and (not d or not all(isinstance(x, str) for x in d)):
-            raise c.error("expected a folder or a non-empty list of folders", c.key_of("dir"))
 
 
 @dataclass
