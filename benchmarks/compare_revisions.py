@@ -40,8 +40,10 @@ TIMING_WORDS = {"ms", "fps", "s", "seconds", "time", "wall", "cpu"}  # words of 
 def checkout(rev: str, parent: Path) -> Path:
     """A worktree of ``rev`` at ``parent/repo`` with ``parent/shared`` pointing at the shared data."""
     repo = parent / "repo"
-    subprocess.run(["git", "worktree", "add", "--detach", "-f", str(repo), rev], cwd=ROOT, check=True,
-                   capture_output=True)
+    r = subprocess.run(["git", "worktree", "add", "--detach", "-f", str(repo), rev], cwd=ROOT, capture_output=True,
+                       text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"error: cannot check out {rev!r}: {' '.join(r.stderr.split()) or 'git worktree add failed'}")
     (parent / "shared").symlink_to(SHARED.resolve())
     return repo
 
