@@ -79,10 +79,30 @@ class MinkRetargeter(IKRetargeter):
                 self.collision_guard = CollisionGuard(self.model, robot, self.collision_pairs, self.qadr)
         self.tasks = self.target_tasks.tasks() + ([self.posture_task] if self.posture_task is not None else [])
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
+        self.whole_body_tasks = None
+        self.root_adr = None
+        if self.whole_body:
+            from .whole_body import WholeBodyTasks
+
+            self.whole_body_tasks = WholeBodyTasks(self.model, robot, cfg)
+            self.limits.append(self.whole_body_tasks.limit)
+            self.root_adr = int(self.model.jnt_qposadr[self.model.body(robot.base_body).jntadr[0]])
         self.reset()
+
+    def _home_root(self) -> np.ndarray | None:
+        if self.root_adr is None:
+            return None
+        if self.whole_body_tasks is not None:
+            self.whole_body_tasks.reset()
+        return self.model.qpos0[self.root_adr:self.root_adr + 7].copy()
+
+    def _solved_root(self) -> np.ndarray | None:
+        return None if self.root_adr is None else self.data.qpos[self.root_adr:self.root_adr + 7].copy()
 
     def _set_state(self, q: np.ndarray) -> None:
         self.data.qpos[:] = self.model.qpos0
+        if self.root_adr is not None and self._root is not None:
+            self.data.qpos[self.root_adr:self.root_adr + 7] = self._root
         self.data.qpos[self.qadr] = q
         self.configuration.update()
 
@@ -96,6 +116,11 @@ class MinkRetargeter(IKRetargeter):
         cfg = self.config
         self.target_tasks.set_targets(targets)
         tasks = self.tasks
+        data = self.data
+        if self.whole_body_tasks is not None:
+            if not np.array_equal(data.qpos[self.qadr], q_prev):
+                self._set_state(q_prev)
+            tasks = list(tasks) + self.whole_body_tasks.set_targets(targets, data)
         if dt is not None and self.smoothing_tasks:
             tasks = list(tasks)
             if self.velocity_task is not None:
@@ -104,12 +129,11 @@ class MinkRetargeter(IKRetargeter):
             if self.acceleration_task is not None and q_pred is not None:
                 self.acceleration_task.set_target(self._full(q_pred))
                 tasks.append(self.acceleration_task)
-        data = self.data
         if not np.array_equal(data.qpos[self.qadr], q_prev):
             self._set_state(q_prev)
         self.velocity_limit.start_frame(data.qpos, dt)
         limits = self.limits
-        damping = cfg.damping_for(dt is None)
+        damping = cfg.damping_of(dt is None, self.whole_body)
         for it in range(iterations):
             if self.collision_limit is not None and (it == 0 or self._first):
                 # collision rows: linearised once per frame (every iteration of the first, long frame)
@@ -120,4 +144,20 @@ class MinkRetargeter(IKRetargeter):
             self.configuration.update()
             if np.max(np.abs(dq)) < cfg.tolerance:
                 break
+        if self.whole_body_tasks is not None:
+            self._settle_planted(limits, damping)
         return data.qpos[self.qadr].copy()
+
+    def _settle_planted(self, limits: list, damping: float, steps: int = 2, tolerance: float = 2e-4) -> None:
+        """Newton steps of least joint motion that put planted soles back where they are held: the
+        frame's iterations step far (the tasks pull), and the planted rows are exact only to first
+        order, so a long step leaves a residual of millimetres."""
+        planted = self.whole_body_tasks.planted
+        for _ in range(steps):
+            if not planted.held or max(float(np.abs(planted.error(self.data, s)).max()) for s in planted.held) < tolerance:
+                return
+            dq = mink.solve_ik(self.configuration, [], 1.0, self.config.solver, damping=max(damping, 1e-6),
+                               limits=limits)
+            mujoco.mj_integratePos(self.model, self.data.qpos, dq, 1.0)
+            self.data.qpos[self.qadr] = np.clip(self.data.qpos[self.qadr], self.lo, self.hi)
+            self.configuration.update()

@@ -51,7 +51,8 @@ from retargetkit.kinematics import rotations as rot
 from retargetkit.errors import ConfigError, ProfileError
 from retargetkit.kinematics.motion import Motion
 from retargetkit.kinematics.skeleton import axis_vector
-from retargetkit.robots.bundle import FRAME_NAMES, RobotBundle
+from retargetkit.robots.bundle import RobotBundle
+from retargetkit.robots.schema import UPPER_FRAME_NAMES
 
 #: robot frame -> (parent frame, human role of the segment start, human role of the end, scale key)
 SEGMENTS: dict[str, tuple[str, str, str, str]] = {
@@ -65,7 +66,7 @@ SEGMENTS: dict[str, tuple[str, str, str, str]] = {
     "right_wrist": ("right_elbow", "right_forearm", "right_hand", "forearm"),
 }
 HANDS = {"left_hand": ("left_wrist", "left_forearm", "left_hand"), "right_hand": ("right_wrist", "right_forearm", "right_hand")}
-assert set(SEGMENTS) | set(HANDS) | {"waist"} == set(FRAME_NAMES), "the target chain covers the robot frame vocabulary"
+assert set(SEGMENTS) | set(HANDS) | {"waist"} == set(UPPER_FRAME_NAMES), "the target chain covers the upper-body frames"
 #: arm frame -> the shoulder frame its relative target is taken from
 ARM_BASES = {f"{side}_{part}": f"{side}_shoulder" for side in ("left", "right") for part in ("elbow", "wrist", "hand")}
 HEADINGS = ("low_pass", "per_frame", "first_frame", "keep")
@@ -156,6 +157,7 @@ class Targets:
         hand_rotations: hand frame -> ``(T, 3, 3)`` target world rotation of its body (empty
             when the human profile has no usable T-pose; ``info["hand_rotations"]`` says why).
         arm_bases: arm frame -> the shoulder frame its relative target is measured from.
+        yaw: ``(T,)`` the human heading removed from each frame (radians), or None.
     """
 
     frames: tuple[str, ...]
@@ -166,6 +168,7 @@ class Targets:
     info: dict = field(default_factory=dict)
     hand_rotations: dict[str, np.ndarray] = field(default_factory=dict)
     arm_bases: dict[str, str] = field(default_factory=dict)
+    yaw: np.ndarray | None = None
 
     def position(self, frame: str) -> np.ndarray:
         return self.positions[:, self.frames.index(frame)]
@@ -363,7 +366,7 @@ class TargetBuilder:
         positions = np.stack([out[f] for f in frames], axis=1)
         bases = {f: b for f, b in ARM_BASES.items() if f in frames and b in frames}
         info = {"heading": self.heading, "hand_rotations": self.hands.status}
-        return Targets(frames, positions, torso_rot, dict(self.scales), motion.fps, info, hand_rot, bases)
+        return Targets(frames, positions, torso_rot, dict(self.scales), motion.fps, info, hand_rot, bases, yaw)
 
 
 class HandRotations:

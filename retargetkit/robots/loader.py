@@ -13,7 +13,7 @@ from retargetkit.config import load_yaml
 from retargetkit.errors import RobotBundleError
 from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.robots.schema import IntermediateSpec, RobotYaml
-from retargetkit.robots.types import IntermediateSkeleton, RobotBundle, RobotFrame
+from retargetkit.robots.types import IntermediateSkeleton, RobotBundle, RobotFrame, Sole
 
 Error = Callable[[str, str], RobotBundleError]
 
@@ -22,7 +22,7 @@ def _unknown_joint(name: Any, joint_names: list[str]) -> str:
     return f"unknown robot joint {name!r} (joints: {', '.join(joint_names)})"
 
 
-def _load_model_joints(model_path: Path, error: Error) -> tuple[list[str], np.ndarray, set[str]]:
+def _load_model_joints(model_path: Path, error: Error) -> tuple[list[str], np.ndarray, set[str], set[str]]:
     import mujoco
 
     try:
@@ -39,7 +39,9 @@ def _load_model_joints(model_path: Path, error: Error) -> tuple[list[str], np.nd
         else:
             ranges.append(np.array([-np.pi, np.pi]))
     bodies = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)}
-    return names, np.array(ranges).reshape(-1, 2), bodies
+    free = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[j])) for j in range(model.njnt)
+            if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE)}
+    return names, np.array(ranges).reshape(-1, 2), bodies, free
 
 
 def _check_joints(values: Mapping[str, Any], joint_names: list[str], key: str, err: Error, skip: str | None = None) -> None:
@@ -73,8 +75,15 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
     model_path = (p.parent / y.model).resolve()
     if not model_path.is_file():
         raise err(f"model file {model_path} not found", "model")
-    joint_names, ranges, bodies = _load_model_joints(model_path, err)
+    joint_names, ranges, bodies, free_bodies = _load_model_joints(model_path, err)
     _check_body(y.base_body, bodies, "base_body", err)
+    if (y.base == "floating") != (y.base_body in free_bodies):
+        raise err(f"base {y.base} but the model's body {y.base_body!r} has {'no' if y.base == 'floating' else 'a'} "
+                  "free joint", "base")
+    for side, joints in y.legs.items():
+        for i, j in enumerate(joints):
+            if j not in joint_names:
+                raise err(_unknown_joint(j, joint_names), f"legs.{side}[{i}]")
     vel = _per_joint(y.velocity_limits, joint_names, 3.0, "velocity_limits", err)
     acc = _per_joint(y.acceleration_limits, joint_names, 30.0, "acceleration_limits", err)
     _check_joints(y.home, joint_names, "home", err)
@@ -94,6 +103,9 @@ def load_robot_bundle(path: str | os.PathLike) -> RobotBundle:
         home=home, frames=frames, end_effectors=dict(y.end_effectors),
         intermediate=_intermediate(y.intermediate_skeleton, joint_names, err),
         description=y.description, license=y.license, plugins=_plugin_sections(y.plugins, str(p), err),
+        floating_base=y.base == "floating",
+        feet={side: Sole(side, s.frame, float(s.size[0]), float(s.size[1])) for side, s in y.feet.items()},
+        legs={side: tuple(j) for side, j in y.legs.items()},
     )
 
 

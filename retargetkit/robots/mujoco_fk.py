@@ -32,14 +32,27 @@ class RobotKinematics:
             dtype=int,
         )
         self.body_names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(self.model.nbody)]
+        #: qpos address of the floating base's free joint (position, then quaternion w x y z), or None
+        self.root_adr: int | None = None
+        if bundle.floating_base:
+            base = self.body_id(bundle.base_body)
+            free = [j for j in range(self.model.njnt) if self.model.jnt_bodyid[j] == base
+                    and self.model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+            self.root_adr = int(self.model.jnt_qposadr[free[0]])
 
     def body_id(self, name: str) -> int:
         return self.body_names.index(name)
 
-    def set_q(self, q: np.ndarray) -> None:
-        """Set joint values (others at the model's reference) and run FK."""
+    def set_q(self, q: np.ndarray, root_pos: np.ndarray | None = None, root_quat: np.ndarray | None = None) -> None:
+        """Set joint values (others at the model's reference) and, for a floating base, the root
+        pose (default: the model's reference); run FK."""
         self.data.qpos[:] = self.model.qpos0
         self.data.qpos[self.qpos_adr] = q
+        if self.root_adr is not None:
+            if root_pos is not None:
+                self.data.qpos[self.root_adr:self.root_adr + 3] = root_pos
+            if root_quat is not None:
+                self.data.qpos[self.root_adr + 3:self.root_adr + 7] = root_quat
         self._mj.mj_kinematics(self.model, self.data)
 
     def body_positions(self, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -62,11 +75,13 @@ class RobotKinematics:
         self.set_q(q)
         return {role: self.frame_position(frame) for role, frame in self.bundle.end_effectors.items()}
 
-    def trajectory(self, qs: np.ndarray, frames: list[str]) -> np.ndarray:
-        """``(T, len(frames), 3)`` world positions of named frames over a joint trajectory."""
+    def trajectory(self, qs: np.ndarray, frames: list[str], root_pos: np.ndarray | None = None,
+                   root_quat: np.ndarray | None = None) -> np.ndarray:
+        """``(T, len(frames), 3)`` world positions of named frames over a joint trajectory (and the
+        root poses of a floating base; default the model's reference)."""
         out = np.empty((len(qs), len(frames), 3))
         for t, q in enumerate(qs):
-            self.set_q(q)
+            self.set_q(q, None if root_pos is None else root_pos[t], None if root_quat is None else root_quat[t])
             for k, f in enumerate(frames):
                 out[t, k] = self.frame_position(f)
         return out

@@ -7,6 +7,10 @@ A bundle is a folder with a ``robot.yaml`` next to its MJCF model; the file::
     model: torobo.xml                 # MJCF, relative to robot.yaml
     height: 1.32                      # m, base to the top of the head
     base_body: base_link
+    base: fixed                       # or floating: the base body has a free joint (legged robots)
+    feet:                             # a floating base's soles: a *_foot frame and the sole's size (m)
+      left: {frame: left_foot, size: [0.2, 0.06]}
+    legs: {left: [left_hip_pitch_joint, ...]}   # hinges from the hip to the ankle
     velocity_limits: {default: 3.0, torso/joint_1: 1.5}   # rad/s
     home: {left_arm/joint_2: -0.2}    # rad, joints not named are 0
     frames:                           # named robot frames: body + offset (m)
@@ -39,11 +43,21 @@ import numpy as np
 from retargetkit.config import Checker, Config, bounds
 from retargetkit.kinematics.skeleton import BODY_ROLES, END_EFFECTOR_ROLES
 
-#: the named robot frames the core knows (IK targets, metrics, viewers); others are refused
-FRAME_NAMES = (
+#: the named upper-body frames (IK targets, metrics, viewers)
+UPPER_FRAME_NAMES = (
     "waist", "torso", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
     "left_wrist", "right_wrist", "left_hand", "right_hand",
 )
+#: the named frames of a legged robot: the pelvis (the floating base's body), hips, knees, ankles
+#: and the soles (``*_foot``: the centre of the sole, on its underside)
+LEG_FRAME_NAMES = (
+    "pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+    "left_foot", "right_foot",
+)
+#: the named robot frames the core knows; others are refused
+FRAME_NAMES = UPPER_FRAME_NAMES + LEG_FRAME_NAMES
+BASES = ("fixed", "floating")
+SIDES = ("left", "right")
 
 
 def check_roles(c: Checker, key: str, roles: Mapping[str, str], allowed: Sequence[str], role_kind: str,
@@ -63,6 +77,16 @@ class FrameSpec(Config):
 
     body: str
     pos: tuple[float, ...] = field(default=(0.0, 0.0, 0.0), metadata={"length": 3})
+
+
+@dataclass
+class SoleSpec(Config):
+    """``feet.<side>``: a sole, a box of ``size`` (length along the foot body's x, width along its
+    y; m) centred on the frame ``frame`` (a ``*_foot`` frame on the sole's underside), flat on the
+    floor at the robot's home pose."""
+
+    frame: str
+    size: tuple[float, ...] = field(metadata={"length": 2, **bounds(0.005)})
 
 
 @dataclass(kw_only=True)
@@ -125,6 +149,10 @@ class RobotYaml(Config):
     model: str  # MJCF, relative to robot.yaml
     height: float = field(metadata=bounds(0.01))  # m, base to the top of the head
     base_body: str = "world"
+    #: ``floating``: the base body has a free joint (a legged robot whose pelvis travels)
+    base: str = field(default="fixed", metadata={"choices": BASES})
+    feet: dict[str, SoleSpec] = field(default_factory=dict)  # side -> sole
+    legs: dict[str, list[str]] = field(default_factory=dict)  # side -> hinges from the hip to the ankle
     #: rad/s per joint; ``default`` for the joints not named
     velocity_limits: dict[str, float] = field(default_factory=dict, metadata=bounds(1e-6))
     acceleration_limits: dict[str, float] = field(default_factory=dict, metadata=bounds(1e-6))
@@ -140,3 +168,13 @@ class RobotYaml(Config):
                 raise c.error(f"unknown frame name {name!r} (known: {', '.join(FRAME_NAMES)})", c.key_of(f"frames.{name}"))
         check_roles(c, "end_effectors", self.end_effectors, END_EFFECTOR_ROLES, "end-effector role", list(self.frames),
                     "frame")
+        for key, table in (("feet", self.feet), ("legs", self.legs)):
+            for side in table:
+                if side not in SIDES:
+                    raise c.error(f"expected left or right, got {side!r}", c.key_of(f"{key}.{side}"))
+        for side, sole in self.feet.items():
+            if sole.frame not in self.frames:
+                raise c.error(f"unknown frame {sole.frame!r} (frames: {', '.join(self.frames)})",
+                              c.key_of(f"feet.{side}.frame"))
+        if self.base == "floating" and set(self.feet) != set(SIDES):
+            raise c.error("a floating base needs both feet (feet.left and feet.right)", c.key_of("feet"))

@@ -29,6 +29,22 @@ class RobotFrame:
 
 
 @dataclass(frozen=True)
+class Sole:
+    """A foot's sole: the box ``length`` x ``width`` (m) centred on ``frame``, along its body's x
+    (forward) and y axes; on the floor at the home pose."""
+
+    side: str
+    frame: str
+    length: float
+    width: float
+
+    def corners(self) -> np.ndarray:
+        """``(4, 3)`` sole corners in the frame's axes, relative to the frame."""
+        hl, hw = self.length / 2.0, self.width / 2.0
+        return np.array([[hl, hw, 0.0], [hl, -hw, 0.0], [-hl, hw, 0.0], [-hl, -hw, 0.0]])
+
+
+@dataclass(frozen=True)
 class IntermediateSkeleton:
     """The paper's intermediate BVH skeleton of a robot and its joint mapping.
 
@@ -113,6 +129,10 @@ class RobotBundle:
     description: str = ""
     license: str = ""
     plugins: Mapping[str, Any] = field(default_factory=dict)
+    #: the base body has a free joint: trajectories carry the root pose (``JointTrajectory.root_*``)
+    floating_base: bool = False
+    feet: Mapping[str, Sole] = field(default_factory=dict)  # side -> sole
+    legs: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # side -> hinges, hip to ankle
 
     def plugin_section(self, name: str) -> Mapping[str, Any]:
         """robot.yaml's ``plugins.<name>`` (validated by the plugin that registered ``name``), or {}."""
@@ -145,15 +165,44 @@ class RobotBundle:
         return q
 
     def trajectory_motion(self, traj: "JointTrajectory", fps: float | None = None) -> "Motion":
-        """``traj`` as a motion of the intermediate BVH skeleton (root fixed at its offset), at
-        ``fps`` (default: the trajectory's, else 30)."""
+        """``traj`` as a motion of the intermediate BVH skeleton, at ``fps`` (default: the
+        trajectory's, else 30). The root stays at its offset, or, for a trajectory with a root
+        pose, follows the base body (:meth:`bvh_root`)."""
         from retargetkit.kinematics.motion import Motion
 
         inter = self.intermediate
         rotations = inter.rotations_from_q(self.trajectory_q(traj), list(self.joint_names))
-        root = np.broadcast_to(inter.skeleton.offsets[0], (traj.n_frames, 3))
+        if traj.has_root:
+            root, turn = self.bvh_root(traj.root_pos, traj.root_quat)
+            rotations[:, 0] = rot.multiply(turn, rotations[:, 0])
+        else:
+            root = np.broadcast_to(inter.skeleton.offsets[0], (traj.n_frames, 3))
         fps = fps or traj.fps
         return Motion(inter.skeleton, rotations, root, fps if fps and fps > 0 else 30.0)
+
+    def bvh_root(self, root_pos: np.ndarray, root_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The skeleton root's BVH position ``(T, 3)`` (skeleton units) and rotation ``(T, 4)`` for
+        base poses ``root_pos`` (m) and ``root_quat`` (w, x, y, z) in robot world axes.
+
+        The rest skeleton is the robot with its base at the model's reference pose ``(p0, R0)``
+        (MuJoCo ``qpos0``), the root joint at the base body: moving the base to ``(p, R)``
+        moves the root to ``offset + M (p - p0)`` (in skeleton units) and turns it by
+        ``M R R0^T M^T`` (``M``: ``axes_from_robot``)."""
+        from retargetkit.errors import RetargetkitError
+        from retargetkit.kinematics.skeleton import UNIT_SCALE
+
+        kin = self.kinematics
+        if kin.root_adr is None:
+            raise RetargetkitError(f"robot {self.name!r} has a fixed base: a trajectory with a root pose does not fit it")
+        inter = self.intermediate
+        M = inter.axes_from_robot
+        p0 = kin.model.qpos0[kin.root_adr:kin.root_adr + 3]
+        q0 = rot.normalize(kin.model.qpos0[kin.root_adr + 3:kin.root_adr + 7])
+        per_unit = 1.0 / UNIT_SCALE[inter.skeleton.units]
+        pos = inter.skeleton.offsets[0] + per_unit * (np.asarray(root_pos, dtype=np.float64) - p0) @ M.T
+        qm = rot.from_matrix(M)
+        turn = rot.multiply(rot.multiply(qm, rot.normalize(root_quat)), rot.conjugate(rot.multiply(qm, q0)))
+        return pos, rot.normalize(turn)
 
     def clamp(self, q: np.ndarray) -> np.ndarray:
         return np.clip(q, self.joint_ranges[:, 0], self.joint_ranges[:, 1])

@@ -42,6 +42,11 @@ class FrameTargets:
     torso_rotation: np.ndarray | None
     hand_rotations: dict[str, np.ndarray]
     relative: dict[str, np.ndarray] = field(default_factory=dict)
+    #: a floating base's pelvis target: position and yaw (None for a fixed base)
+    root: tuple[np.ndarray, float] | None = None
+    #: side -> the sole's target position, yaw and whether it is planted (the human foot in contact)
+    feet: dict[str, tuple[np.ndarray, float, bool]] = field(default_factory=dict)
+    knees: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class IKRetargeter(Retargeter):
@@ -54,9 +59,18 @@ class IKRetargeter(Retargeter):
         super().__init__(robot, human)
         self.config = config or IKConfig()
         cfg = self.config
-        self.builder = TargetBuilder(robot, human, scale=cfg.scale or None, heading=cfg.heading,
+        #: a floating base: the root travels and turns, so the upper body's targets are taken with the
+        #: heading removed per frame and turned back (:mod:`retargetkit.retargeting.whole_body`)
+        self.whole_body = robot.floating_base
+        self.builder = TargetBuilder(robot, human, scale=cfg.scale or None,
+                                     heading="per_frame" if self.whole_body else cfg.heading,
                                      up=cfg.up, forward=cfg.forward, heading_tau=cfg.heading_tau,
                                      head_target=cfg.head_target)
+        self.whole = None
+        if self.whole_body:
+            from retargetkit.retargeting.whole_body import WholeBodyTargetBuilder
+
+            self.whole = WholeBodyTargetBuilder(robot, human, self.builder, cfg.whole_body.thresholds())
         self._heading = self.builder.heading_tracker()  # the stream's (step); retarget uses a fresh one
         weights = cfg.position_weights()
         #: frames with a position task, in TargetBuilder order
@@ -88,19 +102,31 @@ class IKRetargeter(Retargeter):
         self.fps = float(fps)
         self.home = np.clip(robot.home, self.lo, self.hi)
         self._q = self.home.copy()
+        #: a floating base's pose (position, quaternion w x y z) after the last frame, else None
+        self._root: np.ndarray | None = None
         self._q_prev2: np.ndarray | None = None
         self._first = True
         self._unlimited = False  # retarget's first pass (offline_velocity: nearest): no velocity limit
         self._metric: TaskMetric | None = None
         self.failures = 0
         self.nonfinite_frames = 0
+        self._whole_info: dict = {}
         #: set by a back end with self-collision avoidance (see retargetkit.robots.collision_pairs.CollisionGuard)
         self.collision_guard = None
 
     # -- back end -------------------------------------------------------------
     def _set_state(self, q: np.ndarray) -> None:
-        """Put the solver's configuration at ``q`` (bundle joint order)."""
+        """Put the solver's configuration at ``q`` (bundle joint order) and, for a floating base,
+        the root at ``self._root``."""
         raise NotImplementedError
+
+    def _home_root(self) -> np.ndarray | None:
+        """The standing root pose a whole-body clip starts from (None for a fixed base)."""
+        return None
+
+    def _solved_root(self) -> np.ndarray | None:
+        """The root pose of the last solve (a floating base's back end overrides this)."""
+        return None
 
     def _solve(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None, dt: float | None,
                iterations: int) -> np.ndarray:
@@ -118,6 +144,7 @@ class IKRetargeter(Retargeter):
         q = self.home if q0 is None else np.asarray(q0, dtype=np.float64).reshape(self.robot.n_joints)
         q = np.where(np.isfinite(q), q, self.home)
         self._q = np.clip(q, self.lo, self.hi)
+        self._root = self._home_root()
         self._q_prev2 = None
         self._first = True
         self._heading.reset()
@@ -148,16 +175,21 @@ class IKRetargeter(Retargeter):
         build_s = time.perf_counter() - t0
         T = motion.n_frames
         q = np.empty((T, self.robot.n_joints))
+        root = np.empty((T, 7)) if self.whole_body else None
         compute = np.empty(T)
         cpu = np.empty(T)
         dt = 1.0 / motion.fps
-        nearest = self.config.offline_velocity == "nearest"
+        # a floating base's clip is solved causally (velocity limits in the QP): a later pass over the
+        # joints alone would move planted feet
+        nearest = self.config.offline_velocity == "nearest" and not self.whole_body
         self._unlimited = nearest
         share = build_s / max(T, 1)
         try:
             for t in range(T):
                 t1, c1 = time.perf_counter(), time.thread_time()
                 q[t] = self._advance(frames[t], dt)
+                if root is not None:
+                    root[t] = self._root
                 compute[t] = time.perf_counter() - t1 + share
                 cpu[t] = time.thread_time() - c1 + share
                 if progress is not None and (t % 16 == 15 or t == T - 1):
@@ -177,7 +209,11 @@ class IKRetargeter(Retargeter):
                 "collision_backtracks": 0 if self.collision_guard is None else self.collision_guard.backtracks,
                 "scales": dict(self.builder.scales), "hand_orientation": self.hand_orientation,
                 "compute_cpu_s": cpu}
-        return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info)
+        if self.whole is not None:
+            info["whole_body"] = dict(self._whole_info)
+        return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info,
+                               root_pos=None if root is None else root[:, :3],
+                               root_quat=None if root is None else root[:, 3:])
 
     # -- internals ------------------------------------------------------------
     @staticmethod
@@ -204,21 +240,36 @@ class IKRetargeter(Retargeter):
         """The TargetBuilder targets of a whole clip with this retargeter's settings (its heading,
         scales and axes): what its metrics are measured against."""
         motion, _ = self._finite(motion)
-        tg = self.builder.build(motion, self.builder.heading_tracker())
+        if self.whole is not None:
+            tg = self.whole.build(motion).upper
+        else:
+            tg = self.builder.build(motion, self.builder.heading_tracker())
         return tg if self.config.arm_tasks == "shoulder" else replace(tg, arm_bases={})
 
     def frame_targets(self, motion: Motion, heading=None) -> list[FrameTargets]:
         """Per-frame targets of a motion (world and shoulder-relative positions, torso and hand
         rotations); ``heading``: the heading tracker (default a fresh one)."""
         motion, self.nonfinite_frames = self._finite(motion)
-        tg = self.builder.build(motion, heading)
+        wb = None
+        if self.whole is not None:
+            wb = self.whole.build(motion)
+            tg = wb.upper
+            self._whole_info = dict(wb.info, contact_share={s: float(f.contact.mean()) for s, f in wb.feet.items()})
+        else:
+            tg = self.builder.build(motion, heading)
         pos = {f: tg.position(f) for f in self.position_frames}
         rel = {f: tg.relative(f) for f in self.relative_frames}
         torso = tg.torso_rotation if self.use_torso else None
         hands = {f: tg.hand_rotations[f] for f in self.hand_frames}
-        return [FrameTargets({f: p[t] for f, p in pos.items()}, None if torso is None else torso[t],
-                             {f: r[t] for f, r in hands.items()}, {f: v[t] for f, v in rel.items()})
-                for t in range(len(tg))]
+        out = [FrameTargets({f: p[t] for f, p in pos.items()}, None if torso is None else torso[t],
+                            {f: r[t] for f, r in hands.items()}, {f: v[t] for f, v in rel.items()})
+               for t in range(len(tg))]
+        if wb is not None:
+            for t, ft in enumerate(out):
+                ft.root = (wb.root_position[t], float(wb.root_yaw[t]))
+                ft.feet = {s: (f.position[t], float(f.yaw[t]), bool(f.planted[t])) for s, f in wb.feet.items()}
+                ft.knees = {s: k[t] for s, k in wb.knees.items()}
+        return out
 
     def _velocity_feasible(self, q: np.ndarray, dt: float) -> np.ndarray:
         """The velocity-feasible trajectory nearest to ``q`` in the metric of the tasks
@@ -253,8 +304,11 @@ class IKRetargeter(Retargeter):
             self.failures += 1
             q = q_prev.copy()
             self._set_state(q)
+        elif self.whole_body:
+            self._root = self._solved_root()
         q = self._guard(q, q_prev, None if first else dt)
-        if self.collision_guard is not None and not self._first:
+        if self.collision_guard is not None and not self._first and not self.whole_body:
+            # (a floating base keeps the solve: shortening the joints' step alone would move planted soles)
             q = self.collision_guard.backtrack(q_prev, q)
         self._q_prev2 = None if first else q_prev
         self._q = q

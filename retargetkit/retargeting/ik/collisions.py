@@ -34,21 +34,27 @@ def collision_limit(model: mujoco.MjModel, body_pairs: list[tuple[str, str]], ma
             self._cached = None
 
         def compute_qp_inequalities(self, configuration, dt):
-            dofs = configuration.data.qpos  # hinge/slide models: qpos and dofs coincide (nq == nv)
+            qpos = configuration.data.qpos
             if self._cached is None:
                 c = super().compute_qp_inequalities(configuration, dt)
                 if c.G is None or not np.isfinite(c.h).any():
                     self._cached = (None, None, None)
                 else:
                     active = np.isfinite(c.h)
-                    self._cached = (c.G[active], c.h[active], dofs.copy())
+                    self._cached = (c.G[active], c.h[active], qpos.copy())
             G, h0, q0 = self._cached
             if G is None:
                 return mink.Constraint()
-            return mink.Constraint(G=G, h=h0 - G @ (dofs - q0))
+            return mink.Constraint(G=G, h=h0 - G @ moved(q0, qpos))
 
-    if model.nq != model.nv:
-        raise ValueError("self-collision avoidance needs a model of hinge and slide joints only (nq == nv)")
+    def moved(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """The dof-space motion from ``q0`` to ``q1`` (qpos and dofs differ for a free joint)."""
+        if model.nq == model.nv:
+            return q1 - q0
+        v = np.zeros(model.nv)
+        mujoco.mj_differentiatePos(model, v, 1.0, q0, q1)
+        return v
+
     return FrameCollisionLimit(model, geom_pairs(model, body_pairs), gain=gain,
                                minimum_distance_from_collisions=margin,
                                collision_detection_distance=distance)

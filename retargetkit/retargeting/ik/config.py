@@ -38,6 +38,19 @@ A retargeter entry of a pipeline file, all keys optional::
       scale: {all: 1.0}       # TargetBuilder scale overrides (spine, neck, shoulder, upper_arm, forearm, all)
       up: null                # the human files' axes; null: the human profile's (mocopi, bandai: Y)
       forward: null           # null: the human profile's (mocopi, bandai: Z)
+      whole_body:             # a floating-base robot only (robot.yaml base: floating)
+        pelvis: 10.0          # pelvis position task (per metre)
+        pelvis_orientation: 2.0  # pelvis yaw (upright) task (per radian)
+        foot: 100.0           # a swinging sole's position task; a planted sole is held (a constraint)
+        foot_orientation: 5.0 # a swinging sole's orientation (flat, at the human foot's yaw)
+        knee: 1.0             # knee position tasks
+        damping: 0.2          # the damping of a floating base's frames (a travelling root needs long steps)
+        plant_feet: true      # hold a sole where it landed while the human foot is in contact
+        floor: true           # no collision geom below the floor (a constraint)
+        land_height: 0.04     # m: a human foot lands below this height above the clip's ground ...
+        land_speed: 0.25      # m/s: ... and slower than this; it lifts off above
+        lift_height: 0.06     # m, or
+        lift_speed: 0.45      # m/s
 
 The costs mean the same for both back ends: a task contributes
 ``(weight * error)^2`` to the objective.
@@ -48,7 +61,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from retargetkit.config import Checker, PluginConfig, bounds
+from retargetkit.config import Checker, Config, PluginConfig, bounds
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError
 from retargetkit.retargeting.targets import HANDS, HEADINGS, SCALE_KEYS, SEGMENTS
@@ -83,6 +96,37 @@ _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 
 
 @dataclass
+class WholeBodyConfig(Config):
+    """``whole_body``: the tasks and constraints of a floating-base robot (module docstring)."""
+
+    pelvis: float = field(default=10.0, metadata=bounds(0.0))
+    pelvis_orientation: float = field(default=2.0, metadata=bounds(0.0))
+    foot: float = field(default=100.0, metadata=bounds(0.0))
+    foot_orientation: float = field(default=5.0, metadata=bounds(0.0))
+    knee: float = field(default=1.0, metadata=bounds(0.0))
+    damping: float = field(default=0.2, metadata=bounds(0.0))
+    plant_feet: bool = True
+    floor: bool = True
+    land_height: float = field(default=0.04, metadata=bounds(0.0, 1.0))
+    land_speed: float = field(default=0.25, metadata=bounds(0.0, 10.0))
+    lift_height: float = field(default=0.06, metadata=bounds(0.0, 1.0))
+    lift_speed: float = field(default=0.45, metadata=bounds(0.0, 10.0))
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        if self.lift_height < self.land_height:
+            raise c.error(f"lift_height ({self.lift_height}) must be at least land_height ({self.land_height})",
+                          c.key_of("lift_height"))
+        if self.lift_speed < self.land_speed:
+            raise c.error(f"lift_speed ({self.lift_speed}) must be at least land_speed ({self.land_speed})",
+                          c.key_of("lift_speed"))
+
+    def thresholds(self):
+        from retargetkit.retargeting.contacts import ContactThresholds
+
+        return ContactThresholds(self.land_height, self.lift_height, self.land_speed, self.lift_speed)
+
+
+@dataclass
 class IKConfig(PluginConfig):
     """Validated IK retargeter settings (see the module docstring for the meaning); the config
     class both IK back ends register. A back end with a choice of QP solvers subclasses it and
@@ -112,6 +156,7 @@ class IKConfig(PluginConfig):
     scale: dict[str, float] = field(default_factory=dict, metadata=bounds(1e-3, 100.0, keys=SCALE_KEYS + ("all",)))
     up: str | None = field(default=None, metadata={"choices": _AXES})  # None: the human profile's axes
     forward: str | None = field(default=None, metadata={"choices": _AXES})
+    whole_body: WholeBodyConfig = field(default_factory=WholeBodyConfig)
     #: set when the config itself asks for hand orientation (then a profile without a T-pose is an error)
     hand_orientation_required: bool = field(default=False, init=False)
 
@@ -129,6 +174,10 @@ class IKConfig(PluginConfig):
         if first and self.first_frame_damping is not None:
             return self.first_frame_damping
         return self.damping
+
+    def damping_of(self, first: bool, whole_body: bool) -> float:
+        """:meth:`damping_for` a fixed base; a floating base's frames take ``whole_body.damping``."""
+        return self.whole_body.damping if whole_body and not first else self.damping_for(first)
 
     def position_weights(self) -> dict[str, float]:
         """Frame -> cost for the position tasks with a positive cost."""

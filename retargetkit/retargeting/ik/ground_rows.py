@@ -1,0 +1,142 @@
+"""The whole body's hard constraints as linear QP rows ``G dq <= h`` (MuJoCo dof space).
+
+* :class:`PlantedSoles`: a sole in contact is held at a pose (where it landed, flat on the
+  floor): its 6-D pose error ``e`` must vanish after the step, ``J dq = -e``, given as two
+  inequalities with a small tolerance (QP solvers take them as an equality band).
+* :class:`FloorRows`: no collision geom below the floor: the lowest point of every geom near
+  the floor may not go below it, ``z_low + J_z dq >= floor``.
+
+Both are linearised at the current configuration; a few IK iterations per frame converge them
+(Newton steps on a smooth map). Both back ends use them: mink as a Limit, placo through its
+own rows.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from retargetkit.retargeting.ik.tasks import rotation_log
+
+_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE),
+                                                  int(mujoco.mjtGeom.mjGEOM_ELLIPSOID),
+                                                  int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_BOX))
+FLOOR_GEOM_TYPES = (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX)
+
+
+class PlantedSoles:
+    """Rows holding the planted soles (sites) at their poses: position and orientation, world axes.
+
+    A sole is planted at its horizontal place on the landing frame, so its horizontal error is
+    zero from the start and stays so (no sliding). Its height and tilt may still be off the
+    floor's at landing: that part of the error is corrected by at most ``max_drop`` metres and
+    ``max_turn`` radians per step, so a late landing settles over a few steps instead of
+    asking for an infeasible jump.
+    """
+
+    def __init__(self, model: mujoco.MjModel, sites: dict[str, str], tolerance: float = 1e-5,
+                 max_drop: float = 0.01, max_turn: float = 0.1):
+        self.model = model
+        self.max_drop, self.max_turn = max_drop, max_turn
+        self.site_ids = {side: model.site(name).id for side, name in sites.items()}
+        self.bodies = {side: int(model.site_bodyid[i]) for side, i in self.site_ids.items()}
+        self.tolerance = tolerance
+        #: side -> (position (3,), rotation (3, 3)) of a planted sole; absent: the sole is free
+        self.held: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._jac = np.zeros((6, model.nv))
+
+    def hold(self, side: str, position: np.ndarray, rotation: np.ndarray) -> None:
+        self.held[side] = (np.asarray(position, dtype=np.float64).copy(), np.asarray(rotation, dtype=np.float64).copy())
+
+    def release(self, side: str) -> None:
+        self.held.pop(side, None)
+
+    def held_bodies(self) -> frozenset[int]:
+        """The bodies of the planted soles."""
+        return frozenset(self.bodies[s] for s in self.held)
+
+    def error(self, data: mujoco.MjData, side: str) -> np.ndarray:
+        """``(6,)`` pose error of a held sole: position, then the rotation vector of ``R R*^T``."""
+        sid = self.site_ids[side]
+        p, R = self.held[side]
+        return np.concatenate([data.site_xpos[sid] - p, rotation_log(data.site_xmat[sid].reshape(3, 3) @ R.T)])
+
+    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if not self.held:
+            return None, None
+        G, h = [], []
+        for side in self.held:
+            jac = self._jac
+            mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], self.site_ids[side])
+            e = self.error(data, side)
+            e[2] = np.clip(e[2], -self.max_drop, self.max_drop)
+            turn = float(np.linalg.norm(e[3:]))
+            if turn > self.max_turn:
+                e[3:] *= self.max_turn / turn
+            G += [jac.copy(), -jac.copy()]
+            h += [-e + self.tolerance, e + self.tolerance]
+        return np.vstack(G), np.concatenate(h)
+
+
+class FloorRows:
+    """Rows keeping every collision geom's lowest point at or above the floor (z = ``floor``).
+
+    Only geoms whose lowest point is within ``distance`` of the floor get a row. Meshes are
+    left out (their lowest point is not a closed form): a model whose lowest bodies carry only
+    meshes needs primitive collision geoms (``robot init`` builds capsules).
+    """
+
+    def __init__(self, model: mujoco.MjModel, floor: float = 0.0, distance: float = 0.25, tolerance: float = 1e-4):
+        self.model = model
+        self.floor, self.distance, self.tolerance = float(floor), float(distance), float(tolerance)
+        self.geoms = np.array([g for g in range(model.ngeom) if int(model.geom_type[g]) in FLOOR_GEOM_TYPES
+                               and model.geom_bodyid[g] != 0
+                               and (model.geom_contype[g] or model.geom_conaffinity[g])], dtype=int)
+        self._jacp = np.zeros((3, model.nv))
+
+    def lowest_points(self, data: mujoco.MjData) -> np.ndarray:
+        """``(G, 3)`` world lowest point of each geom."""
+        m = self.model
+        out = np.empty((len(self.geoms), 3))
+        for k, g in enumerate(self.geoms):
+            c = data.geom_xpos[g]
+            R = data.geom_xmat[g].reshape(3, 3)
+            size = m.geom_size[g]
+            t = int(m.geom_type[g])
+            if t == _SPHERE:
+                down = np.array([0.0, 0.0, -size[0]])
+            elif t == _CAPSULE:
+                end = R[:, 2] * size[1] * (-1.0 if R[2, 2] > 0 else 1.0)
+                down = end + np.array([0.0, 0.0, -size[0]])
+            elif t == _CYLINDER:
+                end = R[:, 2] * size[1] * (-1.0 if R[2, 2] > 0 else 1.0)
+                radial = np.array([0.0, 0.0, -1.0]) - R[2, 2] * R[:, 2]  # down, without its axial part
+                n = np.linalg.norm(radial)
+                down = end + (size[0] * radial / n if n > 1e-9 else 0.0)
+            elif t == _BOX:
+                down = R @ (-np.sign(R[2, :]) * size)
+            else:  # ellipsoid: the support point in -z
+                w = R.T @ np.array([0.0, 0.0, -1.0]) * size
+                down = R @ (size * w / max(np.linalg.norm(w), 1e-12))
+            out[k] = c + down
+        return out
+
+    def rows(self, data: mujoco.MjData, skip_bodies: frozenset[int] = frozenset()) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The rows of the geoms near the floor, but those on ``skip_bodies`` (planted soles, which
+        their own constraint holds flat on the floor)."""
+        low = self.lowest_points(data)
+        near = low[:, 2] < self.floor + self.distance
+        if skip_bodies:
+            near &= ~np.isin(self.model.geom_bodyid[self.geoms], list(skip_bodies))
+        near = np.flatnonzero(near)
+        if len(near) == 0:
+            return None, None
+        G = np.empty((len(near), self.model.nv))
+        for r, k in enumerate(near):
+            mujoco.mj_jac(self.model, data, self._jacp, None, low[k], int(self.model.geom_bodyid[self.geoms[k]]))
+            G[r] = -self._jacp[2]
+        return G, low[near, 2] - self.floor + self.tolerance
+
+    def min_height(self, data: mujoco.MjData) -> float:
+        """The lowest geom point's height above the floor (m)."""
+        return float(self.lowest_points(data)[:, 2].min() - self.floor) if len(self.geoms) else float("inf")
