@@ -157,3 +157,30 @@ def test_the_batch_writes_run_folders_without_the_files_plugin(tmp_path, pipelin
     assert sorted(p.name for p in (out / "clip00" / "mink").iterdir()) == [
         "ee.csv", "joints.csv", "metrics.json", "motion.bvh", "targets.csv"]
     assert_complete(out)
+
+
+def test_batch_exports_beyondmimic_and_csv(tmp_path, pipeline):
+    """``--export beyondmimic --export csv`` over 10 clips: one file per clip and retargeter, read back with
+    numpy only. Torobo has a fixed base: the root is the base body's reference pose, the same in both."""
+    from export_checks import check_beyondmimic_file, check_csv_file
+
+    make_clips(tmp_path / "clips", 10, frames=20)
+    out = tmp_path / "out"
+    r = run_cli("batch", str(pipeline), "--inputs", str(tmp_path / "clips"), "--out", str(out), "--workers", "2",
+                "--export", "beyondmimic", "--export", "csv", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"exported beyondmimic: 10 files under {out / 'export'}" in r.stdout
+    assert f"exported csv: 10 files under {out / 'export'}" in r.stdout
+    robot = get_robot("torobo")
+    for i in range(10):
+        joints = out / f"clip{i:02d}" / "mink" / "joints.csv"
+        d = check_beyondmimic_file(out / "export" / "beyondmimic" / "mink" / f"clip{i:02d}.npz", joints)
+        assert list(d["joint_names"]) == list(robot.joint_names) and d["joint_pos"].shape == (20, 20)
+        assert "world" not in d["body_names"] and len(d["body_names"]) == robot.kinematics.model.nbody - 1
+        base = list(d["body_names"]).index(robot.base_body)
+        reference = np.concatenate([d["body_pos_w"][0, base], d["body_quat_w"][0, base][[1, 2, 3, 0]]])
+        assert np.allclose(d["body_pos_w"][:, base], d["body_pos_w"][0, base]) and np.allclose(d["body_lin_vel_w"][:, base], 0)
+        rows = check_csv_file(out / "export" / "csv" / "mink" / f"clip{i:02d}.csv", joints, robot.joint_names,
+                              reference_root=reference)
+        assert rows.shape == (20, 27)
+    assert sorted(p.name for p in (out / "export").iterdir()) == ["beyondmimic", "csv"]

@@ -18,14 +18,16 @@ __all__ = ["add_core_commands", "cmd_batch", "cmd_eval", "cmd_report", "cmd_run"
 def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     """Add the pipeline commands to the CLI."""
     p = sub.add_parser("batch", help="retarget a folder of clips: resumable, in parallel (processes or Ray), "
-                                     "with a manifest and an NPZ export (docs/batch.md)")
+                                     "with a manifest and dataset exports (docs/batch.md)")
     p.add_argument("pipeline", help="pipeline YAML; its source.path is replaced per clip, its sinks by one run folder per clip")
     p.add_argument("--inputs", required=True, metavar="DIR_OR_GLOB", help="a folder (searched recursively) or a glob")
     p.add_argument("--out", required=True, metavar="DIR", help="DIR/<clip stem>/<retargeter>/, DIR/manifest.jsonl")
     p.add_argument("--workers", type=int, default=1, help="worker processes (or Ray actors), one thread each")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Ray: a local one without ADDRESS, else the cluster at ADDRESS (pip install 'retargetkit[ray]')")
-    p.add_argument("--export", choices=sorted(EXPORTS), help="also write DIR/export/<retargeter>.npz (layout: docs/batch.md)")
+    p.add_argument("--export", action="append", choices=sorted(EXPORTS), metavar="NAME",
+                   help=f"also write a dataset export under DIR/export/, repeatable: {', '.join(sorted(EXPORTS))} "
+                        "(layouts: docs/batch.md)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="progress bar even when not on a terminal")

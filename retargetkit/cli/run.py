@@ -94,8 +94,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise RetargetkitError(f"--workers: expected a positive integer, got {args.workers}")
     data = apply_overrides(load_yaml(args.pipeline), args.set or [])
-    parse_pipeline({**data, "source": {**(data.get("source") or {}), "path": "<clip>"}} if isinstance(data, dict)
-                   else data, args.pipeline)  # fail fast on a bad pipeline
+    spec = parse_pipeline({**data, "source": {**(data.get("source") or {}), "path": "<clip>"}}
+                          if isinstance(data, dict) else data, args.pipeline)  # fail fast on a bad pipeline
     clips = find_clips(args.inputs)
     out = Path(args.out)
     show = not args.quiet and (sys.stderr.isatty() or args.progress)
@@ -136,10 +136,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
               f"self-collision frames {s['self_collision_frames']}"
               + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else ""))
     if args.export:
-        from retargetkit.formats.exports import EXPORTS
+        from retargetkit.formats.exports import ExportContext, run_exports
 
-        for p in EXPORTS[args.export](out, all_rows(out)):
-            print(f"  exported {p}")
+        for name, paths in run_exports(args.export, ExportContext(out, all_rows(out), spec.robot)).items():
+            print(f"  exported {name}: " + ("nothing (no ok clips)" if not paths else
+                                           ", ".join(map(str, paths)) if len(paths) <= 3 else
+                                           f"{len(paths)} files under {out / 'export'}"))
     print(f"manifest: {out / 'manifest.jsonl'}")
     for r in result.failed:
         print(f"failed: {r['path']}: {r['error']}", file=sys.stderr)

@@ -2,11 +2,15 @@
 
 ``<dir>/<retargeter>/`` holds (a public contract; docs/viewer.md, README):
 
-* ``joints.csv``: ``time`` (s), then one column per robot joint (rad, named as in the robot
-  model), 6 decimals; live recordings add a last ``seq`` column (the command's sequence number).
+* ``joints.csv``: ``time`` (s); for a floating base's trajectory the root pose next,
+  ``root_x,root_y,root_z`` (m, world) and ``root_qw,root_qx,root_qy,root_qz`` (unit quaternion,
+  MuJoCo's w-first order); then one column per robot joint (rad, named as in the robot model);
+  6 decimals. A fixed base's file has no root columns. Live recordings add a last ``seq``
+  column (the command's sequence number).
 * ``metrics.json``: the result's metrics (``retargetkit.evaluation.metrics`` and every sink's
   ``metrics()``), indented JSON.
-* ``motion.bvh``: the trajectory on the robot's intermediate BVH skeleton.
+* ``motion.bvh``: the trajectory on the robot's intermediate BVH skeleton (its root following a
+  floating base).
 * ``targets.csv``: ``time``, then ``<frame>_x,<frame>_y,<frame>_z`` per scaled-human target frame
   (metres, robot world); ``ee.csv`` the same per robot end-effector role.
 
@@ -37,6 +41,10 @@ MOTION_BVH = "motion.bvh"
 TARGETS_CSV = "targets.csv"
 EE_CSV = "ee.csv"
 SEQ = "seq"
+#: the root-pose columns of a floating base's ``joints.csv``, right after ``time``
+ROOT_COLUMNS = ("root_x", "root_y", "root_z", "root_qw", "root_qx", "root_qy", "root_qz")
+#: how far from 1 a root quaternion's norm may be as read (6 decimals are written)
+QUAT_NORM_TOLERANCE = 1e-3
 
 
 def _row(time: float, values) -> list[str]:
@@ -46,11 +54,13 @@ def _row(time: float, values) -> list[str]:
 
 # -- joints.csv -------------------------------------------------------------------------------
 def write_joints_csv(path: str | Path, traj: JointTrajectory) -> None:
-    """``time,<joint...>`` rows, radians, 6 decimals."""
+    """``time,[root_x..root_qz,]<joint...>`` rows (the root columns for a trajectory with a root),
+    metres and radians, 6 decimals."""
+    values = traj.q if not traj.has_root else np.concatenate([traj.root_pos, traj.root_quat, traj.q], axis=1)
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["time", *traj.joint_names])
-        w.writerows(_row(t, row) for t, row in zip(traj.times, traj.q))
+        w.writerow(["time", *(ROOT_COLUMNS if traj.has_root else ()), *traj.joint_names])
+        w.writerows(_row(t, row) for t, row in zip(traj.times, values))
 
 
 class LiveJointsWriter:
@@ -83,11 +93,31 @@ def _read_table(path: Path) -> tuple[list[str], np.ndarray]:
     return rows[0], data
 
 
+def _root_pose(path: Path, header: list[str], data: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The root columns of a ``joints.csv`` (None, None without them); the quaternions normalised."""
+    if not any(h in ROOT_COLUMNS for h in header):
+        return None, None
+    if tuple(header[1:1 + len(ROOT_COLUMNS)]) != ROOT_COLUMNS:
+        raise RetargetkitError(f"{path}: expected the root columns {','.join(ROOT_COLUMNS)} right after 'time'")
+    pos, quat = data[:, 1:4], data[:, 4:8]
+    norm = np.linalg.norm(quat, axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > QUAT_NORM_TOLERANCE)
+    if len(bad):
+        raise RetargetkitError(f"{path}: row {bad[0] + 2}: the root quaternion has norm {norm[bad[0]]:.6g}, "
+                               "expected a unit quaternion (root_qw,root_qx,root_qy,root_qz)")
+    return pos, quat / norm[:, None]
+
+
 def read_joints_csv(path: str | Path) -> JointTrajectory:
-    """A ``joints.csv`` (offline or live) back as a trajectory; a live file's ``seq`` column is left out."""
-    header, data = _read_table(Path(path))
-    keep = [i for i, h in enumerate(header) if i > 0 and h != SEQ]
-    return JointTrajectory(tuple(header[i] for i in keep), data[:, 0], data[:, keep])
+    """A ``joints.csv`` (offline or live) back as a trajectory, with its root pose where it has one;
+    a live file's ``seq`` column is left out."""
+    path = Path(path)
+    header, data = _read_table(path)
+    root_pos, root_quat = _root_pose(path, header, data)
+    first = 1 if root_pos is None else 1 + len(ROOT_COLUMNS)
+    keep = [i for i, h in enumerate(header) if i >= first and h != SEQ]
+    return JointTrajectory(tuple(header[i] for i in keep), data[:, 0], data[:, keep], root_pos=root_pos,
+                           root_quat=root_quat)
 
 
 # -- targets.csv / ee.csv -----------------------------------------------------------------------
@@ -142,7 +172,8 @@ def ee_positions(result: "RetargetResult") -> tuple[np.ndarray, list[str], np.nd
     if not roles:
         return traj.times, [], None
     return traj.times, roles, robot.kinematics.trajectory(robot.trajectory_q(traj),
-                                                          [robot.end_effectors[r] for r in roles])
+                                                          [robot.end_effectors[r] for r in roles],
+                                                          traj.root_pos, traj.root_quat)
 
 
 # -- metrics.json -------------------------------------------------------------------------------
