@@ -81,11 +81,12 @@ class MinkRetargeter(IKRetargeter):
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
         self.whole_body_tasks = None
         self.root_adr = None
+        self.softened_frames = 0  #: frames whose planted soles were held as stiff tasks (see _solve)
         if self.whole_body:
             from .whole_body import WholeBodyTasks
 
             self.whole_body_tasks = WholeBodyTasks(self.model, robot, cfg)
-            self.limits.append(self.whole_body_tasks.limit)
+            self.limits += [self.whole_body_tasks.limit, self.whole_body_tasks.root_step]
             self.root_adr = int(self.model.jnt_qposadr[self.model.body(robot.base_body).jntadr[0]])
         self.reset()
 
@@ -114,13 +115,13 @@ class MinkRetargeter(IKRetargeter):
     def _solve(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None, dt: float | None,
                iterations: int) -> np.ndarray:
         cfg = self.config
-        self.target_tasks.set_targets(targets)
         tasks = self.tasks
         data = self.data
         if self.whole_body_tasks is not None:
             if not np.array_equal(data.qpos[self.qadr], q_prev):
                 self._set_state(q_prev)
-            tasks = list(tasks) + self.whole_body_tasks.set_targets(targets, data)
+            tasks = list(tasks) + self.whole_body_tasks.set_targets(targets, data, first=self._first)
+        self.target_tasks.set_targets(targets)
         if dt is not None and self.smoothing_tasks:
             tasks = list(tasks)
             if self.velocity_task is not None:
@@ -134,19 +135,43 @@ class MinkRetargeter(IKRetargeter):
         self.velocity_limit.start_frame(data.qpos, dt)
         limits = self.limits
         damping = cfg.damping_of(dt is None, self.whole_body)
+        wbt = self.whole_body_tasks
+        try:
+            self._iterate(tasks, limits, iterations, damping)
+        except mink.NoSolutionFound:
+            if wbt is None or not wbt.planted.held:
+                raise
+            self._set_state(q_prev)
+            self.velocity_limit.start_frame(data.qpos, dt)
+            try:  # hold the planted soles where they are (no correction towards the floor this frame)
+                wbt.planted.hold_as_is(data)
+                self._iterate(tasks, limits, iterations, damping)
+            except mink.NoSolutionFound:
+                # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
+                self._set_state(q_prev)
+                self.velocity_limit.start_frame(data.qpos, dt)
+                self._iterate(list(tasks) + wbt.soften(), limits, iterations, damping)
+                wbt.replant(data)
+                self.softened_frames += 1
+        if wbt is not None and self._first:
+            wbt.plant_first(targets, data)
+        elif wbt is not None:
+            self._settle_planted(limits, damping)
+        return data.qpos[self.qadr].copy()
+
+    def _iterate(self, tasks: list, limits: list, iterations: int, damping: float) -> None:
+        """A frame's warm-started IK iterations."""
+        data = self.data
         for it in range(iterations):
             if self.collision_limit is not None and (it == 0 or self._first):
                 # collision rows: linearised once per frame (every iteration of the first, long frame)
                 self.collision_limit.start_frame()
-            dq = mink.solve_ik(self.configuration, tasks, 1.0, cfg.solver, damping=damping, limits=limits)
+            dq = mink.solve_ik(self.configuration, tasks, 1.0, self.config.solver, damping=damping, limits=limits)
             mujoco.mj_integratePos(self.model, data.qpos, dq, 1.0)
             data.qpos[self.qadr] = np.clip(data.qpos[self.qadr], self.lo, self.hi)
             self.configuration.update()
-            if np.max(np.abs(dq)) < cfg.tolerance:
+            if np.max(np.abs(dq)) < self.config.tolerance:
                 break
-        if self.whole_body_tasks is not None:
-            self._settle_planted(limits, damping)
-        return data.qpos[self.qadr].copy()
 
     def _settle_planted(self, limits: list, damping: float, steps: int = 2, tolerance: float = 2e-4) -> None:
         """Newton steps of least joint motion that put planted soles back where they are held: the
@@ -156,8 +181,11 @@ class MinkRetargeter(IKRetargeter):
         for _ in range(steps):
             if not planted.held or max(float(np.abs(planted.error(self.data, s)).max()) for s in planted.held) < tolerance:
                 return
-            dq = mink.solve_ik(self.configuration, [], 1.0, self.config.solver, damping=max(damping, 1e-6),
-                               limits=limits)
+            try:
+                dq = mink.solve_ik(self.configuration, [], 1.0, self.config.solver, damping=max(damping, 1e-6),
+                                   limits=limits)
+            except mink.NoSolutionFound:  # held at a limit: keep the frame's solve
+                return
             mujoco.mj_integratePos(self.model, self.data.qpos, dq, 1.0)
             self.data.qpos[self.qadr] = np.clip(self.data.qpos[self.qadr], self.lo, self.hi)
             self.configuration.update()

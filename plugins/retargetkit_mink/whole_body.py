@@ -24,15 +24,27 @@ class GroundLimit(mink.Limit):
         del dt
         rows = [self.planted.rows(configuration.data)]
         if self.floor is not None:
-            rows.append(self.floor.rows(configuration.data, self.planted.held_bodies()))
+            rows.append(self.floor.rows(configuration.data))
         rows = [(G, h) for G, h in rows if G is not None]
         if not rows:
             return mink.Constraint()
         return mink.Constraint(G=np.vstack([G for G, _ in rows]), h=np.concatenate([h for _, h in rows]))
 
 
-def _yaw(R: np.ndarray) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+class RootStepLimit(mink.Limit):
+    """A trust region on the floating base: each QP step moves the root by at most ``translation``
+    metres and ``rotation`` radians per axis (a nearly singular row set cannot throw it away)."""
+
+    def __init__(self, model: mujoco.MjModel, dof_adr: int, translation: float = 0.05, rotation: float = 0.2):
+        n = model.nv
+        P = np.zeros((6, n))
+        P[np.arange(6), dof_adr + np.arange(6)] = 1.0
+        self.G = np.vstack([P, -P])
+        self.h = np.tile(np.array([translation] * 3 + [rotation] * 3), 2)
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
+        del configuration, dt
+        return mink.Constraint(G=self.G, h=self.h)
 
 
 class WholeBodyTasks:
@@ -47,32 +59,75 @@ class WholeBodyTasks:
         self.foot_sites = {s: site_name(robot.feet[s].frame) for s in self.sides}
         self.feet = {s: mink.FrameTask(self.foot_sites[s], "site", position_cost=wb.foot,
                                        orientation_cost=wb.foot_orientation) for s in self.sides}
+        #: a planted sole's pull towards lying flat (its toe edge is held; the heel may rise)
+        self.flat = {s: mink.FrameTask(self.foot_sites[s], "site", position_cost=0.0,
+                                       orientation_cost=wb.planted_flat) for s in self.sides}
         knees = [s for s in self.sides if f"{s}_knee" in robot.frames]
         self.knee_sides = tuple(knees)
         self.knees = (SitePositionsTask(model, [site_name(f"{s}_knee") for s in knees], [wb.knee] * len(knees))
                       if knees and wb.knee > 0 else None)
-        self.planted = PlantedSoles(model, self.foot_sites)
+        toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
+        self.planted = PlantedSoles(model, self.foot_sites, toes)
         self.limit = GroundLimit(self.planted, FloorRows(model) if wb.floor else None)
+        self.root_step = RootStepLimit(model, int(model.jnt_dofadr[model.body(robot.base_body).jntadr[0]]))
         self.site_ids = {s: model.site(n).id for s, n in self.foot_sites.items()}
+        self.reset()
 
     def reset(self) -> None:
         self.planted.held.clear()
+        self._softened: list[str] = []
+        self._pose: dict[str, mink.SE3] = {}  # a planted sole's pose on planting (for soften)
 
-    def set_targets(self, targets: FrameTargets, data: mujoco.MjData) -> list:
-        """Targets of one frame; plants a sole on its landing frame (where it is, flat on the floor)
-        and releases it at lift-off. Returns the frame's active tasks."""
+    def soften(self, position_cost: float = 1000.0, orientation_cost: float = 100.0) -> list:
+        """The held soles as stiff tasks at their held poses, released from the constraint (for a
+        frame where holding them all is infeasible); :meth:`replant` plants them again."""
+        tasks = []
+        self._softened = list(self.planted.held)
+        for s in self._softened:
+            self.planted.release(s)
+            task = mink.FrameTask(self.foot_sites[s], "site", position_cost=position_cost,
+                                  orientation_cost=orientation_cost)
+            task.set_target(self._pose[s])
+            tasks.append(task)
+        return tasks
+
+    def plant_first(self, targets: FrameTargets, data: mujoco.MjData) -> None:
+        """After the first frame's solve: plant the soles whose human foot is in contact."""
+        for s in self.sides:
+            if targets.feet[s][2] and self.config.plant_feet:
+                self._plant_here(s, data)
+
+    def replant(self, data: mujoco.MjData) -> None:
+        """Plant the softened soles where they are now (flat, on the floor)."""
+        for s in self._softened:
+            self._plant_here(s, data)
+        self._softened = []
+
+    def _plant_here(self, side: str, data: mujoco.MjData) -> None:
+        self.planted.hold_here(side, data)
+        sid = self.site_ids[side]
+        self._pose[side] = mink.SE3.from_rotation_and_translation(
+            mink.SO3.from_matrix(data.site_xmat[sid].reshape(3, 3).copy()), data.site_xpos[sid].copy())
+
+    def set_targets(self, targets: FrameTargets, data: mujoco.MjData, first: bool = False) -> list:
+        """Targets of one frame; plants a sole on its landing frame (where its toe edge is, on the
+        floor) and releases it at lift-off. Returns the frame's active tasks. On the ``first``
+        frame the soles go to their targets as tasks, and :meth:`plant_first` plants the contact
+        soles where they end up."""
+        for s in self.sides:
+            if targets.feet[s][2] and self.config.plant_feet and s not in self.planted.held and not first:
+                self._plant_here(s, data)  # the landing frame
         pos, yaw = targets.root
         self.root.set_target(mink.SE3.from_rotation_and_translation(
             mink.SO3.from_matrix(yaw_matrices(np.array([yaw]))[0]), np.asarray(pos)))
         tasks = [self.root]
         for s in self.sides:
             p, foot_yaw, contact = targets.feet[s]
-            if contact and self.config.plant_feet:
-                if s not in self.planted.held:
-                    sid = self.site_ids[s]
-                    here = data.site_xpos[sid]
-                    R = yaw_matrices(np.array([_yaw(data.site_xmat[sid].reshape(3, 3))]))[0]
-                    self.planted.hold(s, np.array([here[0], here[1], 0.0]), R)
+            if contact and self.config.plant_feet and not first:
+                if self.config.planted_flat > 0:
+                    self.flat[s].set_target(mink.SE3.from_rotation_and_translation(
+                        mink.SO3.from_matrix(yaw_matrices(np.array([foot_yaw]))[0]), np.asarray(p)))
+                    tasks.append(self.flat[s])
                 continue
             self.planted.release(s)
             self.feet[s].set_target(mink.SE3.from_rotation_and_translation(
@@ -83,3 +138,4 @@ class WholeBodyTasks:
                 self.knees.set_target(i, targets.knees[s])
             tasks.append(self.knees)
         return tasks
+

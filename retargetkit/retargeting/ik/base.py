@@ -335,7 +335,15 @@ class TargetTasks:
         w, robot = rt.position_weights, rt.robot
         self.position_frames, self.relative_frames = rt.position_frames, rt.relative_frames
         self.position = None
-        if self.position_frames:
+        #: a floating base's upper-body points are taken relative to its pelvis (they ride on the
+        #: robot's own pelvis, not on its target)
+        self.pelvis_relative = False
+        if self.position_frames and self.pelvis_relative:
+            n = len(self.position_frames)
+            self.position = RelativeSitePositionsTask(
+                model, [site_name(f) for f in self.position_frames], [site_name("pelvis")] * n, [robot.base_body] * n,
+                [w[f] for f in self.position_frames], gain=position_gain)
+        elif self.position_frames:
             self.position = SitePositionsTask(model, [site_name(f) for f in self.position_frames],
                                               [w[f] for f in self.position_frames], gain=position_gain)
         self.relative = None
@@ -360,8 +368,9 @@ class TargetTasks:
 
     def set_targets(self, targets: FrameTargets) -> None:
         if self.position is not None:
+            origin = targets.root[0] if self.pelvis_relative else 0.0
             for i, f in enumerate(self.position_frames):
-                self.position.set_target(i, targets.positions[f])
+                self.position.set_target(i, targets.positions[f] - origin)
         if self.relative is not None:
             for i, f in enumerate(self.relative_frames):
                 self.relative.set_target(i, targets.relative[f])

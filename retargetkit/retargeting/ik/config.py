@@ -44,6 +44,7 @@ A retargeter entry of a pipeline file, all keys optional::
         foot: 100.0           # a swinging sole's position task; a planted sole is held (a constraint)
         foot_orientation: 5.0 # a swinging sole's orientation (flat, at the human foot's yaw)
         knee: 1.0             # knee position tasks
+        planted_flat: 2.0     # a planted sole's pull towards lying flat (its toe edge is held, the heel may rise)
         damping: 0.2          # the damping of a floating base's frames (a travelling root needs long steps)
         plant_feet: true      # hold a sole where it landed while the human foot is in contact
         floor: true           # no collision geom below the floor (a constraint)
@@ -104,6 +105,7 @@ class WholeBodyConfig(Config):
     foot: float = field(default=100.0, metadata=bounds(0.0))
     foot_orientation: float = field(default=5.0, metadata=bounds(0.0))
     knee: float = field(default=1.0, metadata=bounds(0.0))
+    planted_flat: float = field(default=2.0, metadata=bounds(0.0))
     damping: float = field(default=0.2, metadata=bounds(0.0))
     plant_feet: bool = True
     floor: bool = True

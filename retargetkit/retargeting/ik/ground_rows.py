@@ -1,8 +1,8 @@
 """The whole body's hard constraints as linear QP rows ``G dq <= h`` (MuJoCo dof space).
 
-* :class:`PlantedSoles`: a sole in contact is held at a pose (where it landed, flat on the
-  floor): its 6-D pose error ``e`` must vanish after the step, ``J dq = -e``, given as two
-  inequalities with a small tolerance (QP solvers take them as an equality band).
+* :class:`PlantedSoles`: a sole in contact is held by its toe edge where it landed, on the
+  floor: the toe corners' position error ``e`` must vanish after the step, ``J dq = -e``,
+  given as two inequalities with a small tolerance (QP solvers take them as an equality band).
 * :class:`FloorRows`: no collision geom below the floor: the lowest point of every geom near
   the floor may not go below it, ``z_low + J_z dq >= floor``.
 
@@ -16,7 +16,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from retargetkit.retargeting.ik.tasks import rotation_log
 
 _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE),
                                                   int(mujoco.mjtGeom.mjGEOM_ELLIPSOID),
@@ -25,28 +24,46 @@ FLOOR_GEOM_TYPES = (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX)
 
 
 class PlantedSoles:
-    """Rows holding the planted soles (sites) at their poses: position and orientation, world axes.
+    """Rows holding planted soles by their toe edge: the two front corners of each sole stay where
+    they were planted (world x, y, z).
 
-    A sole is planted at its horizontal place on the landing frame, so its horizontal error is
-    zero from the start and stays so (no sliding). Its height and tilt may still be off the
-    floor's at landing: that part of the error is corrected by at most ``max_drop`` metres and
-    ``max_turn`` radians per step, so a late landing settles over a few steps instead of
-    asking for an infeasible jump.
+    Holding the toe edge, not the whole sole, leaves the foot free to roll about it: the heel
+    may rise (the floor rows keep it from going below the floor), as a human's does before the
+    toes leave the ground, so a long stride stays reachable while the toes neither slide nor
+    sink. A sole is planted at its horizontal place on the landing frame, so its horizontal
+    error is zero from the start and stays so; its height may still be above the floor at
+    landing, and that part of the error is corrected by at most ``max_drop`` metres per step,
+    so a late landing settles over a few steps instead of asking for an infeasible jump.
     """
 
-    def __init__(self, model: mujoco.MjModel, sites: dict[str, str], tolerance: float = 1e-5,
-                 max_drop: float = 0.01, max_turn: float = 0.1):
+    def __init__(self, model: mujoco.MjModel, sites: dict[str, str], toes: dict[str, np.ndarray],
+                 tolerance: float = 1e-5, max_drop: float = 0.01):
+        """``sites``: side -> the sole's site; ``toes``: side -> ``(2, 3)`` toe corners in the site's axes."""
         self.model = model
-        self.max_drop, self.max_turn = max_drop, max_turn
+        self.max_drop, self.tolerance = max_drop, tolerance
         self.site_ids = {side: model.site(name).id for side, name in sites.items()}
         self.bodies = {side: int(model.site_bodyid[i]) for side, i in self.site_ids.items()}
-        self.tolerance = tolerance
-        #: side -> (position (3,), rotation (3, 3)) of a planted sole; absent: the sole is free
-        self.held: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self._jac = np.zeros((6, model.nv))
+        self.toes = {side: np.asarray(t, dtype=np.float64) for side, t in toes.items()}
+        #: side -> ``(2, 3)`` held world positions of the toe corners; absent: the sole is free
+        self.held: dict[str, np.ndarray] = {}
+        self._jacp = np.zeros((3, model.nv))
 
-    def hold(self, side: str, position: np.ndarray, rotation: np.ndarray) -> None:
-        self.held[side] = (np.asarray(position, dtype=np.float64).copy(), np.asarray(rotation, dtype=np.float64).copy())
+    def points(self, data: mujoco.MjData, side: str) -> np.ndarray:
+        """``(2, 3)`` world positions of a sole's toe corners."""
+        sid = self.site_ids[side]
+        return data.site_xpos[sid] + self.toes[side] @ data.site_xmat[sid].reshape(3, 3).T
+
+    def hold_here(self, side: str, data: mujoco.MjData, floor: float = 0.0) -> None:
+        """Plant a sole where its toe edge is now, on the floor."""
+        p = self.points(data, side).copy()
+        p[:, 2] = floor
+        self.held[side] = p
+
+    def hold_as_is(self, data: mujoco.MjData) -> None:
+        """Hold every planted sole exactly where its toe edge is now (a frame that cannot also
+        bring it to the floor keeps it still)."""
+        for side in self.held:
+            self.held[side] = self.points(data, side).copy()
 
     def release(self, side: str) -> None:
         self.held.pop(side, None)
@@ -55,25 +72,38 @@ class PlantedSoles:
         """The bodies of the planted soles."""
         return frozenset(self.bodies[s] for s in self.held)
 
+    def _directions(self, side: str) -> np.ndarray:
+        """``(1, 3)``: the held toe edge's horizontal normal."""
+        d = self.held[side][1] - self.held[side][0]
+        n = np.array([-d[1], d[0], 0.0])
+        return (n / max(float(np.linalg.norm(n)), 1e-9))[None]
+
     def error(self, data: mujoco.MjData, side: str) -> np.ndarray:
-        """``(6,)`` pose error of a held sole: position, then the rotation vector of ``R R*^T``."""
-        sid = self.site_ids[side]
-        p, R = self.held[side]
-        return np.concatenate([data.site_xpos[sid] - p, rotation_log(data.site_xmat[sid].reshape(3, 3) @ R.T)])
+        """``(4,)`` error of a held sole: the toe edge's midpoint (x, y, z), then its yaw as the
+        edge's offset along the held edge's horizontal normal. The edge's length is fixed by the
+        body (holding both corners would over-determine it, and linearisation errors would make
+        the band infeasible), and its roll is left to the floor rows (a foot that lands rolled
+        past the ankle's range may not be able to put both corners down)."""
+        pts = self.points(data, side)
+        held = self.held[side]
+        mid = 0.5 * (pts[0] + pts[1]) - 0.5 * (held[0] + held[1])
+        return np.concatenate([mid, self._directions(side) @ ((pts[1] - pts[0]) - (held[1] - held[0]))])
 
     def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
         if not self.held:
             return None, None
         G, h = [], []
         for side in self.held:
-            jac = self._jac
-            mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], self.site_ids[side])
+            body = self.bodies[side]
+            pts = self.points(data, side)
+            J = []
+            for k in range(2):
+                mujoco.mj_jac(self.model, data, self._jacp, None, pts[k], body)
+                J.append(self._jacp.copy())
+            rows = np.vstack([0.5 * (J[0] + J[1]), self._directions(side) @ (J[1] - J[0])])
             e = self.error(data, side)
             e[2] = np.clip(e[2], -self.max_drop, self.max_drop)
-            turn = float(np.linalg.norm(e[3:]))
-            if turn > self.max_turn:
-                e[3:] *= self.max_turn / turn
-            G += [jac.copy(), -jac.copy()]
+            G += [rows, -rows]
             h += [-e + self.tolerance, e + self.tolerance]
         return np.vstack(G), np.concatenate(h)
 
@@ -86,7 +116,7 @@ class FloorRows:
     meshes needs primitive collision geoms (``robot init`` builds capsules).
     """
 
-    def __init__(self, model: mujoco.MjModel, floor: float = 0.0, distance: float = 0.25, tolerance: float = 1e-4):
+    def __init__(self, model: mujoco.MjModel, floor: float = 0.0, distance: float = 0.25, tolerance: float = 1e-3):
         self.model = model
         self.floor, self.distance, self.tolerance = float(floor), float(distance), float(tolerance)
         self.geoms = np.array([g for g in range(model.ngeom) if int(model.geom_type[g]) in FLOOR_GEOM_TYPES
