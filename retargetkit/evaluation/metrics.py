@@ -3,7 +3,9 @@
 End-effector errors compare robot frames with the *scaled human* targets of
 :class:`retargetkit.retargeting.targets.TargetBuilder` (per-limb scaling, heading
 removed, root-relative), so they measure how well the robot follows the
-human's motion at the robot's own size.
+human's motion at the robot's own size. A floating base's targets are in the world
+(turned by the heading and carried by the root target), and its trajectory adds the
+feet, the floor and the root (:mod:`retargetkit.evaluation.whole_body`).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def end_effector_errors_cm(robot: RobotBundle, traj: JointTrajectory, targets: T
     roles = tuple(r for r in roles if r in robot.end_effectors and robot.end_effectors[r] in targets.frames)
     bases = sorted({targets.arm_bases[f] for f in frames if f in targets.arm_bases})
     q = robot.trajectory_q(traj)
-    pos = kin.trajectory(q, frames + bases)
+    pos = kin.trajectory(q, frames + bases, traj.root_pos, traj.root_quat)
     out: dict[str, dict[str, float]] = {}
     for k, role in enumerate(roles):
         base = targets.arm_bases.get(frames[k])
@@ -52,7 +54,7 @@ def hand_orientation_errors_deg(robot: RobotBundle, traj: JointTrajectory, targe
     bodies = {r: kin.body_id(robot.frames[f].body) for r, f in frames.items()}
     got = {r: np.empty((len(q), 3, 3)) for r in frames}
     for t in range(len(q)):
-        kin.set_q(q[t])
+        kin.set_q(q[t], *((traj.root_pos[t], traj.root_quat[t]) if traj.has_root else ()))
         for r, b in bodies.items():
             got[r][t] = kin.data.xmat[b].reshape(3, 3)
     out: dict[str, dict[str, float]] = {}
@@ -147,6 +149,10 @@ def evaluate(robot: RobotBundle, traj: JointTrajectory, targets: Targets | None)
             out["hand_orientation_error_deg"] = orient
         out["scaling"] = {"method": "per-limb bone-length ratio, root-relative, heading removed",
                           "heading": targets.info.get("heading"), "scales": targets.scales}
+    if targets is not None and targets.whole_body is not None and traj.has_root:
+        from retargetkit.evaluation.whole_body import whole_body_metrics
+
+        out["whole_body"] = whole_body_metrics(robot, traj, targets.whole_body)
     out.update(limit_violations(robot, traj))
     out["velocity_feasible_share"] = velocity_feasible_share(robot, traj)
     out.update(jerk(traj))

@@ -43,7 +43,7 @@ one (arms sideways, spine up).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -158,6 +158,8 @@ class Targets:
             when the human profile has no usable T-pose; ``info["hand_rotations"]`` says why).
         arm_bases: arm frame -> the shoulder frame its relative target is measured from.
         yaw: ``(T,)`` the human heading removed from each frame (radians), or None.
+        whole_body: a floating base's :class:`~retargetkit.retargeting.whole_body.WholeBodyTargets`
+            these upper-body targets belong to, or None.
     """
 
     frames: tuple[str, ...]
@@ -169,6 +171,7 @@ class Targets:
     hand_rotations: dict[str, np.ndarray] = field(default_factory=dict)
     arm_bases: dict[str, str] = field(default_factory=dict)
     yaw: np.ndarray | None = None
+    whole_body: Any = None
 
     def position(self, frame: str) -> np.ndarray:
         return self.positions[:, self.frames.index(frame)]

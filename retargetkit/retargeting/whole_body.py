@@ -140,10 +140,10 @@ class WholeBodyTargetBuilder:
         knees = {side: place(pos[:, hj.role_index(f"{side}_lower_leg")]) for side in SIDES}
         points = {side: p @ A.T for side, p in foot_points(motion).items()}   # metres, robot axes
         feet = {side: self._foot(place(points[side]), contacts, side, yaw) for side in SIDES}
-        upper = self.upper.build(motion)
-        upper = self._upper_in_world(upper, root)
-        return WholeBodyTargets(root, yaw, knees, feet, upper, s, contacts,
-                                {"scale": s, "ground_m": float(contacts.ground)})
+        upper = self._upper_in_world(self.upper.build(motion), root)
+        out = WholeBodyTargets(root, yaw, knees, feet, upper, s, contacts, {"scale": s, "ground_m": float(contacts.ground)})
+        upper.whole_body = out
+        return out
 
     def _foot(self, points: np.ndarray, contacts: FootContacts, side: str, pelvis_yaw: np.ndarray) -> FootTargets:
         """A sole's targets from the placed foot points ``(T, K, 3)`` (foot joint first, toe last)."""

@@ -39,8 +39,8 @@ A retargeter entry of a pipeline file, all keys optional::
       up: null                # the human files' axes; null: the human profile's (mocopi, bandai: Y)
       forward: null           # null: the human profile's (mocopi, bandai: Z)
       whole_body:             # a floating-base robot only (robot.yaml base: floating)
-        pelvis: 10.0          # pelvis position task (per metre)
-        pelvis_orientation: 2.0  # pelvis yaw (upright) task (per radian)
+        pelvis: 50.0          # pelvis position task (per metre)
+        pelvis_orientation: 10.0  # pelvis yaw (upright) task (per radian)
         foot: 100.0           # a swinging sole's position task; a planted sole is held (a constraint)
         foot_orientation: 5.0 # a swinging sole's orientation (flat, at the human foot's yaw)
         knee: 1.0             # knee position tasks
@@ -100,8 +100,8 @@ _AXES = ("X", "Y", "Z", "-X", "-Y", "-Z", "+X", "+Y", "+Z")
 class WholeBodyConfig(Config):
     """``whole_body``: the tasks and constraints of a floating-base robot (module docstring)."""
 
-    pelvis: float = field(default=10.0, metadata=bounds(0.0))
-    pelvis_orientation: float = field(default=2.0, metadata=bounds(0.0))
+    pelvis: float = field(default=50.0, metadata=bounds(0.0))
+    pelvis_orientation: float = field(default=10.0, metadata=bounds(0.0))
     foot: float = field(default=100.0, metadata=bounds(0.0))
     foot_orientation: float = field(default=5.0, metadata=bounds(0.0))
     knee: float = field(default=1.0, metadata=bounds(0.0))
