@@ -25,7 +25,8 @@ import numpy as np
 
 from retargetkit.errors import ProfileError
 from retargetkit.kinematics.motion import Motion
-from retargetkit.retargeting.contacts import SIDES, ContactThresholds, FootContacts, detect_contacts, foot_points
+from retargetkit.retargeting.contacts import (SIDES, ContactThresholds, ContactTracker, FootContacts, detect_contacts,
+                                              foot_points, split_up)
 from retargetkit.retargeting.targets import TargetBuilder, Targets
 from retargetkit.robots.types import RobotBundle
 
@@ -124,46 +125,63 @@ class WholeBodyTargetBuilder:
     def build(self, motion: Motion, contacts: FootContacts | None = None) -> WholeBodyTargets:
         """Targets for every frame of ``motion``; ``contacts``: the human's (default: detected over the clip)."""
         contacts = contacts or detect_contacts(motion, self.thresholds)
-        A = self.upper.axes
-        s = self.scale = self.leg_scale(motion, contacts)
+        self.scale = self.leg_scale(motion, contacts)
+        pos = self._positions(motion)
+        return self._assemble(motion, pos, contacts, self.scale, self._hips(pos)[0, :2], self._hold_offline)
+
+    def _positions(self, motion: Motion) -> np.ndarray:
+        """``(T, J, 3)`` human joint positions in robot axes and metres."""
+        return motion.positions() @ self.upper.axes.T * self.human.scale_to_m
+
+    def _hips(self, pos: np.ndarray) -> np.ndarray:
         hj = self.human
-        pos = motion.positions() @ A.T * hj.scale_to_m          # (T, J, 3) robot axes, metres
-        pelvis = pos[:, hj.role_index("pelvis")]
-        hips = 0.5 * (pos[:, hj.role_index("left_upper_leg")] + pos[:, hj.role_index("right_upper_leg")])
-        # the contacts' ground is metres along the human's up axis, which A takes to robot z
-        origin = np.array([hips[0, 0], hips[0, 1], contacts.ground])
+        return 0.5 * (pos[:, hj.role_index("left_upper_leg")] + pos[:, hj.role_index("right_upper_leg")])
+
+    def _assemble(self, motion: Motion, pos: np.ndarray, contacts: FootContacts, s: float, origin_xy: np.ndarray,
+                  hold) -> WholeBodyTargets:
+        """The targets of ``motion``'s frames (``pos``: :meth:`_positions`), placed at scale ``s`` from
+        the human hips' ``origin_xy`` and the contacts' ground; ``hold(side, position, yaw, contact)``
+        holds the soles of the contact frames (offline: at the landing frame's place)."""
+        hj = self.human
+        # the contacts' ground is metres along the human's up axis, which the axes take to robot z
+        origin = np.array([origin_xy[0], origin_xy[1], contacts.ground])
         home_xy = np.array([self.home_hips[0], self.home_hips[1], 0.0])
         place = lambda p: home_xy + s * (p - origin)
         yaw = np.unwrap(self.upper.pelvis_yaw(pos))
         # the robot's pelvis where its hips go, at its own pelvis-over-hips offset turned by the heading
-        root = place(hips) + np.einsum("tij,j->ti", yaw_matrices(yaw), self.home_pelvis - self.home_hips)
+        root = place(self._hips(pos)) + np.einsum("tij,j->ti", yaw_matrices(yaw), self.home_pelvis - self.home_hips)
         knees = {side: place(pos[:, hj.role_index(f"{side}_lower_leg")]) for side in SIDES}
-        points = {side: p @ A.T for side, p in foot_points(motion).items()}   # metres, robot axes
-        feet = {side: self._foot(place(points[side]), contacts, side, yaw) for side in SIDES}
+        points = {side: p @ self.upper.axes.T for side, p in foot_points(motion).items()}   # metres, robot axes
+        feet = {}
+        for side in SIDES:
+            position, foot_yaw = self._sole(place(points[side]), s * contacts.height[side], yaw)
+            feet[side] = hold(side, position, foot_yaw, np.asarray(contacts.contact[side], dtype=bool))
         upper = self._upper_in_world(self.upper.build(motion), root)
         out = WholeBodyTargets(root, yaw, knees, feet, upper, s, contacts, {"scale": s, "ground_m": float(contacts.ground)})
         upper.whole_body = out
         return out
 
-    def _foot(self, points: np.ndarray, contacts: FootContacts, side: str, pelvis_yaw: np.ndarray) -> FootTargets:
-        """A sole's targets from the placed foot points ``(T, K, 3)`` (foot joint first, toe last)."""
+    @staticmethod
+    def _sole(points: np.ndarray, height: np.ndarray, pelvis_yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A sole's target position ``(T, 3)`` (between the foot joint and the toe, at the scaled height
+        of the foot's lowest point) and yaw ``(T,)`` from the placed foot points ``(T, K, 3)``."""
         heel, toe = points[:, 0], points[:, -1]
         centre = 0.5 * (heel + toe)
         d = toe - heel
         yaw = np.unwrap(np.arctan2(d[:, 1], d[:, 0])) if points.shape[1] > 1 else pelvis_yaw.copy()
-        height = np.maximum(self.scale * contacts.height[side], 0.0)
-        position = np.column_stack([centre[:, 0], centre[:, 1], height])
-        contact = np.asarray(contacts.contact[side], dtype=bool)
-        # planted: from each landing frame on, hold the landing frame's xy and yaw, flat on the floor
+        return np.column_stack([centre[:, 0], centre[:, 1], np.maximum(height, 0.0)]), yaw
+
+    @staticmethod
+    def _hold_offline(side: str, position: np.ndarray, yaw: np.ndarray, contact: np.ndarray) -> FootTargets:
+        """From each landing frame on, the landing frame's xy and yaw, on the floor; planted also the
+        frame after each contact."""
         start = contact & ~np.concatenate([[False], contact[:-1]])
         landing = np.maximum.accumulate(np.where(start, np.arange(len(contact)), 0))
-        held = contact.copy()
-        position[held] = np.column_stack([position[landing[held], 0], position[landing[held], 1],
-                                          np.zeros(int(held.sum()))])
-        yaw = yaw.copy()
-        yaw[held] = yaw[landing[held]]
-        planted = contact | np.concatenate([[False], contact[:-1]])
-        return FootTargets(position, yaw, contact, planted)
+        position, yaw = position.copy(), yaw.copy()
+        position[contact] = np.column_stack([position[landing[contact], 0], position[landing[contact], 1],
+                                             np.zeros(int(contact.sum()))])
+        yaw[contact] = yaw[landing[contact]]
+        return FootTargets(position, yaw, contact, contact | np.concatenate([[False], contact[:-1]]))
 
     def _upper_in_world(self, tg: Targets, root: np.ndarray) -> Targets:
         """The upper body's heading-removed targets turned by the heading and carried by the root."""
@@ -173,3 +191,66 @@ class WholeBodyTargetBuilder:
         hand = {f: R @ r for f, r in tg.hand_rotations.items()}
         torso = None if tg.torso_rotation is None else R @ tg.torso_rotation
         return Targets(tg.frames, positions, torso, tg.scales, tg.fps, dict(tg.info), hand, tg.arm_bases, tg.yaw)
+
+
+class WholeBodyStream:
+    """The whole body's targets live, frame by frame and causal: the ground is a low percentile of
+    the lowest foot point over the frames seen (the last ``history``), each foot's contact goes
+    through a :class:`~retargetkit.retargeting.contacts.ContactTracker`, and the leg scale and
+    the origin are fixed on the first frame after :meth:`reset`."""
+
+    def __init__(self, builder: WholeBodyTargetBuilder, history: int = 300):
+        self.builder, self.history = builder, history
+        self.reset()
+
+    def reset(self) -> None:
+        from collections import deque
+
+        self._lowest: deque[float] = deque(maxlen=self.history)
+        self._trackers = {s: ContactTracker(self.builder.thresholds) for s in SIDES}
+        self._prev: dict[str, np.ndarray] = {}
+        self._held: dict[str, tuple[np.ndarray, float]] = {}
+        self._was: dict[str, bool] = {s: False for s in SIDES}
+        self._scale: float | None = None
+        self._origin: np.ndarray | None = None
+
+    def __call__(self, motion: Motion) -> WholeBodyTargets:
+        """The targets of ``motion``'s newest frame (``len() == 1``)."""
+        b = self.builder
+        last = motion.slice(motion.n_frames - 1, motion.n_frames)
+        points = foot_points(last)
+        up = last.skeleton.up
+        heights, speeds = {}, {}
+        for side, p in points.items():
+            h, horizontal = split_up(p[0], up)
+            k = int(np.argmin(h))
+            prev = self._prev.get(side)
+            speeds[side] = 0.0 if prev is None else float(np.linalg.norm(horizontal[k] - prev[k]) * motion.fps)
+            self._prev[side] = horizontal
+            heights[side] = float(h[k])
+        self._lowest.append(min(heights.values()))
+        ground = float(np.percentile(np.asarray(self._lowest), b.thresholds.ground_percentile))
+        contact = {s: np.array([self._trackers[s].update(heights[s] - ground, speeds[s])]) for s in SIDES}
+        contacts = FootContacts(contact, ground, {s: np.array([heights[s] - ground]) for s in SIDES},
+                                {s: np.array([speeds[s]]) for s in SIDES})
+        pos = b._positions(last)
+        if self._scale is None:
+            self._scale = b.leg_scale(last, contacts)
+            self._origin = b._hips(pos)[0, :2]
+        b.scale = self._scale
+        return b._assemble(last, pos, contacts, self._scale, self._origin, self._hold)
+
+    def _hold(self, side: str, position: np.ndarray, yaw: np.ndarray, contact: np.ndarray) -> FootTargets:
+        """Hold a contact sole at its landing frame's place (planted also the frame after a contact)."""
+        position, yaw = position.copy(), yaw.copy()
+        if contact[0]:
+            if side not in self._held:
+                self._held[side] = (position[0, :2].copy(), float(yaw[0]))
+            xy, y = self._held[side]
+            position[0] = [xy[0], xy[1], 0.0]
+            yaw[0] = y
+        else:
+            self._held.pop(side, None)
+        planted = np.array([bool(contact[0]) or self._was[side]])
+        self._was[side] = bool(contact[0])
+        return FootTargets(position, yaw, contact, planted)

@@ -70,7 +70,10 @@ class IKRetargeter(Retargeter):
         if self.whole_body:
             from retargetkit.retargeting.whole_body import WholeBodyTargetBuilder
 
+            from retargetkit.retargeting.whole_body import WholeBodyStream
+
             self.whole = WholeBodyTargetBuilder(robot, human, self.builder, cfg.whole_body.thresholds())
+            self._stream = WholeBodyStream(self.whole)  # the live step's (causal) targets
         self._heading = self.builder.heading_tracker()  # the stream's (step); retarget uses a fresh one
         weights = cfg.position_weights()
         #: frames with a position task, in TargetBuilder order
@@ -148,6 +151,8 @@ class IKRetargeter(Retargeter):
         self._q_prev2 = None
         self._first = True
         self._heading.reset()
+        if self.whole is not None:
+            self._stream.reset()
         self.failures = 0
         if self.collision_guard is not None:
             self.collision_guard.backtracks = 0
@@ -157,7 +162,11 @@ class IKRetargeter(Retargeter):
         """The newest frame of ``motion``; the heading filter carries over from earlier steps,
         so a stream of steps gives what :meth:`retarget` gives on the whole clip."""
         n = motion.n_frames
-        frames = self.frame_targets(motion.slice(n - 1, n), self._heading)
+        if self.whole is not None:  # a floating base: causal contacts and ground over the stream
+            motion, self.nonfinite_frames = self._finite(motion)
+            frames = self._frame_targets(self._stream(motion).upper)
+        else:
+            frames = self.frame_targets(motion.slice(n - 1, n), self._heading)
         return self._advance(frames[-1], 1.0 / motion.fps)
 
     def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
@@ -250,13 +259,16 @@ class IKRetargeter(Retargeter):
         """Per-frame targets of a motion (world and shoulder-relative positions, torso and hand
         rotations); ``heading``: the heading tracker (default a fresh one)."""
         motion, self.nonfinite_frames = self._finite(motion)
-        wb = None
         if self.whole is not None:
-            wb = self.whole.build(motion)
-            tg = wb.upper
+            tg = self.whole.build(motion).upper
+            wb = tg.whole_body
             self._whole_info = dict(wb.info, contact_share={s: float(f.contact.mean()) for s, f in wb.feet.items()})
         else:
             tg = self.builder.build(motion, heading)
+        return self._frame_targets(tg)
+
+    def _frame_targets(self, tg: Targets) -> list[FrameTargets]:
+        """Per-frame targets from a clip's targets (and their whole-body part)."""
         pos = {f: tg.position(f) for f in self.position_frames}
         rel = {f: tg.relative(f) for f in self.relative_frames}
         torso = tg.torso_rotation if self.use_torso else None
@@ -264,6 +276,7 @@ class IKRetargeter(Retargeter):
         out = [FrameTargets({f: p[t] for f, p in pos.items()}, None if torso is None else torso[t],
                             {f: r[t] for f, r in hands.items()}, {f: v[t] for f, v in rel.items()})
                for t in range(len(tg))]
+        wb = tg.whole_body
         if wb is not None:
             for t, ft in enumerate(out):
                 ft.root = (wb.root_position[t], float(wb.root_yaw[t]))
