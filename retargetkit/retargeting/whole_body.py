@@ -150,11 +150,17 @@ class WholeBodyTargetBuilder:
         yaw = np.unwrap(self.upper.pelvis_yaw(pos))
         # the robot's pelvis where its hips go, at its own pelvis-over-hips offset turned by the heading
         root = place(self._hips(pos)) + np.einsum("tij,j->ti", yaw_matrices(yaw), self.home_pelvis - self.home_hips)
-        knees = {side: place(pos[:, hj.role_index(f"{side}_lower_leg")]) for side in SIDES}
+        # each leg hangs from the robot's own hip (its hip width, not the scaled human's: a narrow
+        # human gait would cross the robot's legs), along the human leg's scaled vector
+        R = yaw_matrices(yaw)
+        hip = {side: root + np.einsum("tij,j->ti", R, self.home[f"{side}_hip"] - self.home_pelvis) for side in SIDES}
+        human_hip = {side: pos[:, hj.role_index(f"{side}_upper_leg")] for side in SIDES}
+        knees = {side: hip[side] + s * (pos[:, hj.role_index(f"{side}_lower_leg")] - human_hip[side]) for side in SIDES}
         points = {side: p @ self.upper.axes.T for side, p in foot_points(motion).items()}   # metres, robot axes
         feet = {}
         for side in SIDES:
-            position, foot_yaw = self._sole(place(points[side]), s * contacts.height[side], yaw)
+            placed = hip[side][:, None] + s * (points[side] - human_hip[side][:, None])
+            position, foot_yaw = self._sole(placed, s * contacts.height[side], yaw)
             feet[side] = hold(side, position, foot_yaw, np.asarray(contacts.contact[side], dtype=bool))
         upper = self._upper_in_world(self.upper.build(motion), root)
         out = WholeBodyTargets(root, yaw, knees, feet, upper, s, contacts, {"scale": s, "ground_m": float(contacts.ground)})

@@ -40,7 +40,7 @@ A retargeter entry of a pipeline file, all keys optional::
       forward: null           # null: the human profile's (mocopi, bandai: Z)
       whole_body:             # a floating-base robot only (robot.yaml base: floating)
         pelvis: 50.0          # pelvis position task (per metre)
-        pelvis_orientation: 10.0  # pelvis yaw (upright) task (per radian)
+        pelvis_orientation: 30.0  # pelvis yaw (upright) task (per radian)
         foot: 100.0           # a swinging sole's position task; a planted sole is held (a constraint)
         foot_orientation: 5.0 # a swinging sole's orientation (flat, at the human foot's yaw)
         knee: 1.0             # knee position tasks
@@ -101,7 +101,7 @@ class WholeBodyConfig(Config):
     """``whole_body``: the tasks and constraints of a floating-base robot (module docstring)."""
 
     pelvis: float = field(default=50.0, metadata=bounds(0.0))
-    pelvis_orientation: float = field(default=10.0, metadata=bounds(0.0))
+    pelvis_orientation: float = field(default=30.0, metadata=bounds(0.0))
     foot: float = field(default=100.0, metadata=bounds(0.0))
     foot_orientation: float = field(default=5.0, metadata=bounds(0.0))
     knee: float = field(default=1.0, metadata=bounds(0.0))
