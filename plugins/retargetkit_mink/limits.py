@@ -28,10 +28,13 @@ class FrameVelocityLimit(VelocityLimit):
         self._budget: np.ndarray | None = None
         self._G = None if self.projection_matrix is None else np.vstack([self.projection_matrix, -self.projection_matrix])
 
-    def start_frame(self, qpos: np.ndarray, frame_dt: float | None) -> None:
-        """Record the frame's starting configuration; ``frame_dt=None`` disables the limit."""
+    def start_frame(self, qpos: np.ndarray, frame_dt: float | None, unlimited: np.ndarray | None = None) -> None:
+        """Record the frame's starting configuration; ``frame_dt=None`` disables the limit,
+        ``unlimited`` (a mask in the limit's joint order) lifts it for some joints."""
         self._start[:] = qpos[self.qpos_indices]
         self._budget = None if frame_dt is None else self.limit * frame_dt
+        if self._budget is not None and unlimited is not None:
+            self._budget = np.where(unlimited, 1e6, self._budget)
 
     def compute_qp_inequalities(self, configuration: Configuration, dt: float) -> Constraint:
         del dt  # the budget is per frame, not per QP step

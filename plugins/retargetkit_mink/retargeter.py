@@ -132,7 +132,8 @@ class MinkRetargeter(IKRetargeter):
                 tasks.append(self.acceleration_task)
         if not np.array_equal(data.qpos[self.qadr], q_prev):
             self._set_state(q_prev)
-        self.velocity_limit.start_frame(data.qpos, dt)
+        free = ~self.leg_mask if self.whole_body and self._unlimited else None  # (retarget's first pass)
+        self.velocity_limit.start_frame(data.qpos, dt, free)
         limits = self.limits
         damping = cfg.damping_of(dt is None, self.whole_body)
         wbt = self.whole_body_tasks
@@ -142,14 +143,14 @@ class MinkRetargeter(IKRetargeter):
             if wbt is None or not wbt.planted.held:
                 raise
             self._set_state(q_prev)
-            self.velocity_limit.start_frame(data.qpos, dt)
+            self.velocity_limit.start_frame(data.qpos, dt, free)
             try:  # hold the planted soles where they are (no correction towards the floor this frame)
                 wbt.planted.hold_as_is(data)
                 self._iterate(tasks, limits, iterations, damping)
             except mink.NoSolutionFound:
                 # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
                 self._set_state(q_prev)
-                self.velocity_limit.start_frame(data.qpos, dt)
+                self.velocity_limit.start_frame(data.qpos, dt, free)
                 self._iterate(list(tasks) + wbt.soften(), limits, iterations, damping)
                 wbt.replant(data)
                 self.softened_frames += 1

@@ -110,6 +110,8 @@ class IKRetargeter(Retargeter):
         self._q_prev2: np.ndarray | None = None
         self._first = True
         self._unlimited = False  # retarget's first pass (offline_velocity: nearest): no velocity limit
+        #: a floating base's leg joints: they keep their velocity limit in the first pass
+        self.leg_mask = np.isin(robot.joint_names, [j for leg in robot.legs.values() for j in leg])
         self._metric: TaskMetric | None = None
         self.failures = 0
         self.nonfinite_frames = 0
@@ -188,9 +190,9 @@ class IKRetargeter(Retargeter):
         compute = np.empty(T)
         cpu = np.empty(T)
         dt = 1.0 / motion.fps
-        # a floating base's clip is solved causally (velocity limits in the QP): a later pass over the
-        # joints alone would move planted feet
-        nearest = self.config.offline_velocity == "nearest" and not self.whole_body
+        # a floating base's first pass keeps its legs' velocity limits (a later pass over the legs would
+        # move planted soles); only the other joints are made velocity-feasible afterwards
+        nearest = self.config.offline_velocity == "nearest"
         self._unlimited = nearest
         share = build_s / max(T, 1)
         try:
@@ -293,19 +295,24 @@ class IKRetargeter(Retargeter):
             self._metric = TaskMetric(self)
         step = self.vmax * dt
         out = np.clip(nearest_velocity_feasible(q, step, metric=self._metric(q)), self.lo, self.hi)
+        if self.whole_body:  # the legs were solved within their limits and carry the planted soles
+            out[:, self.leg_mask] = q[:, self.leg_mask]
         guard = self.collision_guard
         if guard is not None:
             if guard.min_distance(out[0], 0.0) < min(guard.min_distance(q[0], 0.0), 0.0):
                 out[0] = q[0]  # the first pass's first frame was solved with the collision constraint
             for t in range(1, len(out)):
                 # a shortened step moves the next frame's box: clamp into it, then towards the previous frame
-                out[t] = np.clip(out[t], out[t - 1] - step, out[t - 1] + step)
-                out[t] = guard.backtrack(out[t - 1], out[t])
+                prev = out[t - 1].copy()
+                prev[self.leg_mask] = out[t, self.leg_mask]  # (the legs stay: the step is the other joints')
+                out[t] = np.clip(out[t], prev - step, prev + step)
+                out[t] = guard.backtrack(prev, out[t])
         return out
 
     def _advance(self, targets: FrameTargets, dt: float) -> np.ndarray:
         q_prev = self._q
-        first = self._first or self._unlimited  # no velocity limit for this frame
+        # no velocity limit for this frame (a floating base's legs keep theirs: :meth:`retarget`)
+        first = self._first or (self._unlimited and not self.whole_body)
         q_pred = None if first or self._q_prev2 is None else np.clip(2.0 * q_prev - self._q_prev2, self.lo, self.hi)
         try:
             q = self._solve(targets, q_prev, q_pred, None if first else dt,
@@ -332,6 +339,8 @@ class IKRetargeter(Retargeter):
         """Last guard: within the per-frame velocity box, then within the joint range."""
         if dt is not None:
             step = self.vmax * dt
+            if self._unlimited:  # a floating base's first pass: only the legs are limited
+                step = np.where(self.leg_mask, step, np.inf)
             q = np.clip(q, q_prev - step, q_prev + step)
         return np.clip(q, self.lo, self.hi)
 
