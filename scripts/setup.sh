@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Set up retargetkit in ./.venv: system libraries (offscreen OpenGL, browser for
 # viewer tests), the CPU build of torch, the package, its built-in plugins and
-# the Torobo robot bundle.  Usage: bash scripts/setup.sh [--test]
+# the robot bundles (Torobo, the whole G1 and the upper-body G1).  Usage: bash scripts/setup.sh [--test]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WITH_TEST=0
@@ -29,5 +29,5 @@ PY=${PYTHON:-python3}
 [[ -x .venv/bin/python ]] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 extra=""; [[ $WITH_TEST == 1 ]] && extra="[test]"
-.venv/bin/python -m pip install -q "torch==2.13.0" -e ".${extra}" -e robots/torobo -e robots/g1
+.venv/bin/python -m pip install -q "torch==2.13.0" -e ".${extra}" -e robots/torobo -e robots/g1 -e robots/g1_upper
 echo "retargetkit is set up in .venv (activate: . .venv/bin/activate)"

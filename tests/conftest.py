@@ -74,7 +74,7 @@ def shared_clip(rel: str, seconds: float):
 
 
 def load_robot(name: str = "torobo"):
-    """The robot bundle ``name``: an installed robot (``torobo``, ``g1``: shipped in robots/) or a bundle
+    """The robot bundle ``name``: an installed robot (``torobo``, ``g1``, ``g1_upper``: shipped in robots/) or a bundle
     folder / ``robot.yaml``. A bundle that does not load fails the test, so a broken loader cannot pass for
     a missing package; the only skip is for a bundle under ``../shared`` that is absent there."""
     from retargetkit.robots.bundle import get_robot, is_bundle_path
@@ -89,7 +89,7 @@ def load_robot(name: str = "torobo"):
 @pytest.fixture(scope="session")
 def robot(request):
     """The shipped Torobo bundle (see :func:`load_robot`: never skipped). Another robot for one test:
-    ``@pytest.mark.parametrize("robot", ["g1"], indirect=True)``."""
+    ``@pytest.mark.parametrize("robot", ["g1_upper"], indirect=True)``."""
     return load_robot(getattr(request, "param", "torobo"))
 
 

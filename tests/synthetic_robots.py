@@ -1,5 +1,7 @@
 """Synthetic humanoid MJCFs for the robot generator's tests: arms of 4-7 hinges, with and without a
-waist, a head or legs, opaque names, rotated body frames, a floating base, missing meshes."""
+waist, a head or legs, opaque names, rotated body frames, a floating base, missing meshes; legs of
+3 hinges (hip, knee, ankle) or 6 (hip pitch, roll, yaw, knee, ankle pitch, roll), with or without
+a toe hinge, foot geometry, or a foot tilted at q = 0."""
 
 from __future__ import annotations
 
@@ -36,10 +38,18 @@ class Humanoid:
     rotated_frames: bool = False  # arm bodies' frames rotated; axes given in them
     missing_mesh: bool = False
     elbow_straight_at_zero: bool = True  # False: the zero pose has the forearms forward (as G1)
+    leg_dof: int = 3           # 3: hip pitch, knee, ankle; 6: hip pitch, roll, yaw, knee, ankle pitch, roll (as G1)
+    toe: bool = False          # a toe hinge at the front of the foot
+    foot_geom: str = "capsule"  # the foot's collision geometry: capsule, box (a sole plate) or none
+    foot_tilt: float = 0.0     # rad: the foot body pitched by this at q = 0 (its ankle levels it)
 
     def name(self) -> str:
+        legs = ""
+        if self.legs:
+            legs = (f"_legs{self.leg_dof}{'_toe' if self.toe else ''}{'' if self.foot_geom == 'capsule' else '_' + self.foot_geom}"
+                    f"{f'_tilt{self.foot_tilt:g}' if self.foot_tilt else ''}{'' if self.floating else '_nofree'}")
         return (f"arm{self.arm_dof}_waist{self.waist}_neck{self.neck_above_arms}_head{self.head}"
-                f"{'_legs' if self.legs else ''}{'_opaque' if self.opaque_names else ''}"
+                f"{legs}{'_opaque' if self.opaque_names else ''}"
                 f"{'_rot' if self.rotated_frames else ''}{'_mesh' if self.missing_mesh else ''}"
                 f"{'' if self.elbow_straight_at_zero else '_bent'}_s{self.scale:g}")
 
@@ -107,16 +117,49 @@ class Humanoid:
             return "".join(out) + "".join(reversed(close))
 
         def leg(side: str, sign: float) -> str:
-            parts = [f'<body name="{bn(f"{side}_hip_link")}" pos="0 {sign * 0.09 * s:.4f} -0.05">{inertial()}'
-                     f'<joint name="{jn(f"{side}_hip_pitch_joint")}" axis="0 1 0" range="-2 2"/>'
-                     f'{geom([0, 0, 0, 0, 0, -0.4 * s], 0.05 * s)}',
-                     f'<body name="{bn(f"{side}_knee_link")}" pos="0 0 {-0.4 * s:.4f}">{inertial()}'
-                     f'<joint name="{jn(f"{side}_knee_joint")}" axis="0 1 0" range="0 2.5"/>'
-                     f'{geom([0, 0, 0, 0, 0, -0.4 * s], 0.045 * s)}',
-                     f'<body name="{bn(f"{side}_ankle_link")}" pos="0 0 {-0.4 * s:.4f}">{inertial()}'
-                     f'<joint name="{jn(f"{side}_ankle_joint")}" axis="0 1 0" range="-1 1"/>'
-                     f'{geom([0, 0, 0, 0.1 * s, 0, 0], 0.03 * s)}</body></body></body>']
-            return "".join(parts)
+            """Hip, thigh (0.4 s), shin (0.4 s, its capsule ending above the ankle), foot; body frames
+            in world axes at q = 0 but the foot's (pitched by ``foot_tilt``)."""
+            hips = [("hip_pitch", "0 1 0", "-2 2")]
+            if self.leg_dof == 6:
+                hips += [("hip_roll", "1 0 0", "-0.5 0.5" if sign > 0 else "-0.5 0.5"), ("hip_yaw", "0 0 1", "-1 1")]
+            ankles = [("ankle_pitch" if self.leg_dof == 6 else "ankle", "0 1 0", "-1 1")]
+            if self.leg_dof == 6:
+                ankles.append(("ankle_roll", "1 0 0", "-0.4 0.4"))
+            parts, close = [], []
+            for k, (n, axis, rng) in enumerate(hips):
+                pos = f"0 {sign * 0.09 * s:.4f} -0.05" if k == 0 else "0 0 0"
+                parts.append(f'<body name="{bn(f"{side}_{n}_link")}" pos="{pos}">{inertial()}'
+                             f'<joint name="{jn(f"{side}_{n}_joint")}" axis="{axis}" range="{rng}"/>')
+                close.append("</body>")
+            parts.append(geom([0, 0, 0, 0, 0, -0.4 * s], 0.05 * s))
+            parts.append(f'<body name="{bn(f"{side}_knee_link")}" pos="0 0 {-0.4 * s:.4f}">{inertial()}'
+                         f'<joint name="{jn(f"{side}_knee_joint")}" axis="0 1 0" range="0 2.5"/>'
+                         f'{geom([0, 0, 0, 0, 0, -0.34 * s], 0.045 * s)}')
+            close.append("</body>")
+            c, sn = np.cos(self.foot_tilt), np.sin(self.foot_tilt)
+            for k, (n, axis, rng) in enumerate(ankles):
+                pos = f"0 0 {-0.4 * s:.4f}" if k == 0 else "0 0 0"
+                last = k == len(ankles) - 1
+                quat = f' quat="{np.cos(self.foot_tilt / 2):.7f} 0 {np.sin(self.foot_tilt / 2):.7f} 0"' if last and self.foot_tilt else ""
+                ax = axis
+                if last and self.foot_tilt:  # the axis in the pitched foot frame
+                    w = np.array([float(v) for v in axis.split()])
+                    ax = " ".join(f"{v:.6f}" for v in np.array([[c, 0, -sn], [0, 1, 0], [sn, 0, c]]) @ w)
+                parts.append(f'<body name="{bn(f"{side}_{n}_link")}" pos="{pos}"{quat}>{inertial()}'
+                             f'<joint name="{jn(f"{side}_{n}_joint")}" axis="{ax}" range="{rng}"/>')
+                close.append("</body>")
+            length = 0.15 if self.toe else 0.1
+            if self.foot_geom == "capsule":
+                parts.append(geom([0, 0, 0, length * s, 0, 0], 0.03 * s))
+            elif self.foot_geom == "box":
+                parts.append(f'<geom type="box" pos="{0.04 * s:.4f} 0 {-0.05 * s:.4f}" size="{0.09 * s:.4f} {0.04 * s:.4f} '
+                             f'{0.01 * s:.4f}"/>')
+            if self.toe:  # its plate's underside level with the sole's
+                toe_z = (-0.03 if self.foot_geom == "capsule" else -0.06) + 0.005
+                parts.append(f'<body name="{bn(f"{side}_toe_link")}" pos="{length * s:.4f} 0 {toe_z * s:.4f}">{inertial()}'
+                             f'<joint name="{jn(f"{side}_toe_joint")}" axis="0 1 0" range="-0.5 0.8"/>'
+                             f'<geom type="box" pos="{0.025 * s:.4f} 0 0" size="{0.025 * s:.4f} {0.03 * s:.4f} {0.005 * s:.4f}"/></body>')
+            return "".join(parts) + "".join(reversed(close))
 
         waist_axes = ["0 0 1", "1 0 0", "0 1 0"]
         head_axes = ["0 0 1", "0 1 0"]

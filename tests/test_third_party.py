@@ -98,7 +98,7 @@ def test_third_party_robot_and_retargeter_pass_in_a_fresh_venv(fresh_python, tmp
     # the robot: drafted by robot init from the third party's MJCF
     src = tmp_path / "acmebot.xml"
     src.write_text(Humanoid(arm_dof=6, waist=1, head=1, scale=0.8).xml())
-    robot_pkg = write_bundle(draft_bundle(src, "acmebot"), tmp_path / "retargetkit-robot-acmebot")
+    robot_pkg = write_bundle(draft_bundle(src, "acmebot", upper_body=True), tmp_path / "retargetkit-robot-acmebot")
     # the retargeter: its own distribution with an entry point
     rt_pkg = write_distribution(tmp_path / "acme-retargeter",
                                 plugin_pyproject("acme-retargeter", "acme_retargeter", "acme", version="1.0"),

@@ -564,10 +564,10 @@ def test_report_cycle_error_column_and_partial_outputs(run_dir, tmp_path):
 
 
 @needs_chromium
-def test_compare_on_the_g1_bundle_renders(tmp_path):
-    """The compare viewer on a robot drafted by `robot init` (primitive geometry, no meshes)."""
-    out = tmp_path / "g1.html"
-    r = cli("compare", str(QUICKSTART), *short("--set", "robot=g1"), "--static", str(out))
+def test_compare_on_the_g1_upper_bundle_renders(tmp_path):
+    """The compare viewer on a robot drafted by `robot init --upper-body` (primitive geometry, no meshes)."""
+    out = tmp_path / "g1_upper.html"
+    r = cli("compare", str(QUICKSTART), *short("--set", "robot=g1_upper"), "--static", str(out))
     assert r.returncode == 0, r.stderr
     objects = {c["path"] for c in _commands(out) if c["type"] == "set_object"}
     assert any("/robot_mink/bodies/left_wrist_yaw_link/" in p for p in objects)

@@ -30,7 +30,7 @@ def add_commands(sub) -> None:
     p = sub.add_parser("robot-data", help="build a robot motion set (IK of human clips + random motions) for GAN training")
     p.add_argument("config", help="YAML, e.g. examples/gan/robot_data.yaml")
     p.add_argument("--out", help="override the output folder")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key, e.g. --set robot=g1")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key, e.g. --set robot=g1_upper")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_robot_data)
 

@@ -51,7 +51,7 @@ def cmd_robot_fk(args: argparse.Namespace) -> int:
 def cmd_robot_init(args: argparse.Namespace) -> int:
     from retargetkit.robots.generator.package import draft_bundle, write_bundle
 
-    draft = draft_bundle(args.model, args.name)
+    draft = draft_bundle(args.model, args.name, upper_body=args.upper_body)
     out = write_bundle(draft, args.out, force=args.force)
     print(f"drafted robot bundle {draft.name!r} from {draft.source.name} in {out}")
     print("guessed (confirm):")
@@ -87,6 +87,9 @@ def add_robot_commands(sub: "argparse._SubParsersAction") -> None:
     rp.add_argument("--name", required=True, help="robot name (a Python identifier, e.g. g1)")
     rp.add_argument("--out", required=True, metavar="DIR", help="package folder to write")
     rp.add_argument("--force", action="store_true", help="overwrite a non-empty --out folder")
+    rp.add_argument("--upper-body", action="store_true",
+                    help="draft the upper body on a fixed base, legs frozen (default for a legged model: the whole body "
+                         "on a floating base)")
     rp.set_defaults(func=cmd_robot_init)
     rp = rsub.add_parser("check", help="run the bundle contract suite (retargetkit.testing) on a bundle")
     rp.add_argument("bundle", help="an installed robot name, a bundle folder or its robot.yaml")

@@ -5,12 +5,13 @@ A bundle is a folder with a ``robot.yaml`` next to its MJCF model; the file::
 
     name: torobo
     model: torobo.xml                 # MJCF, relative to robot.yaml
-    height: 1.32                      # m, base to the top of the head
+    height: 1.32                      # m, floor (or lowest point) to the top of the head
     base_body: base_link
-    base: fixed                       # or floating: the base body has a free joint (legged robots)
+    base: fixed                       # or floating: the base body has a free joint (legged robots);
+                                      # its reference pose (MuJoCo qpos0) is the home root pose
     feet:                             # a floating base's soles: a *_foot frame and the sole's size (m)
-      left: {frame: left_foot, size: [0.2, 0.06]}
-    legs: {left: [left_hip_pitch_joint, ...]}   # hinges from the hip to the ankle
+      left: {frame: left_foot, size: [0.2, 0.06]}   # length along the foot body's x, width along y
+    legs: {left: [left_hip_pitch_joint, ...]}   # hinges from the hip to the ankle (no toe)
     velocity_limits: {default: 3.0, torso/joint_1: 1.5}   # rad/s
     home: {left_arm/joint_2: -0.2}    # rad, joints not named are 0
     frames:                           # named robot frames: body + offset (m)
@@ -147,7 +148,9 @@ class RobotYaml(Config):
     description: str = ""
     license: str = ""
     model: str  # MJCF, relative to robot.yaml
-    height: float = field(metadata=bounds(0.01))  # m, base to the top of the head
+    #: m, the robot standing: the floor (z = 0), or its lowest point where lower, to the top of its
+    #: geometry (a floating base: at home, the soles on the floor)
+    height: float = field(metadata=bounds(0.01))
     base_body: str = "world"
     #: ``floating``: the base body has a free joint (a legged robot whose pelvis travels)
     base: str = field(default="fixed", metadata={"choices": BASES})

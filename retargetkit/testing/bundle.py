@@ -1,5 +1,6 @@
-"""The robot-bundle contract: model and intermediate skeleton agree, rest poses are sound, and the
-installed IK retargeters run on it."""
+"""The robot-bundle contract: model and intermediate skeleton agree (with the root moved, for a
+floating base), rest poses are sound, a floating base declares its legs and feet and stands with
+its soles flat on the floor at home, and the installed IK retargeters run on it."""
 
 from __future__ import annotations
 
@@ -12,8 +13,13 @@ import numpy as np
 from retargetkit.kinematics import rotations as rot
 from retargetkit.kinematics.motion import Motion
 from retargetkit.robots.bundle import RobotBundle
+from retargetkit.robots.schema import LEG_FRAME_NAMES, SIDES
 from retargetkit.testing.contract import (AXIS_TOLERANCE, FK_TOLERANCE_M, ContractReport, demo_motion, load_bundle)
 from retargetkit.testing.retargeter import check_retargeter
+
+FLOOR_TOLERANCE_M = 1e-3  # the soles' corners at home vs the floor (z = 0); no geom lower than this below it
+FLAT_TOLERANCE_DEG = 1.0  # a sole's tilt at home
+LEG_ROLES = tuple(f"{s}_{p}" for s in SIDES for p in ("upper_leg", "lower_leg", "foot"))
 
 
 def ik_retargeters() -> tuple[str, ...]:
@@ -28,9 +34,11 @@ def ik_retargeters() -> tuple[str, ...]:
 
 def check_robot_bundle(robot: RobotBundle | str | Path, *, retargeters: Iterable[str] | None = None,
                        clip: Motion | None = None, seconds: float = 6.0, strict: bool = True) -> ContractReport:
-    """The bundle contract: the model and skeleton agree (FK within 1 mm, the model's own axes),
-    home and T-pose are in range and collision-free, the T-pose is a T, and each installed
-    retargeter in ``retargeters`` (default: :func:`ik_retargeters`) passes :func:`check_retargeter` on it."""
+    """The bundle contract: the model and skeleton agree (FK within 1 mm, the model's own axes; for
+    a floating base with the root moved and turned too), home and T-pose are in range and
+    collision-free, the T-pose is a T, a floating base declares its legs and feet and has its soles
+    flat on the floor at home, and each installed retargeter in ``retargeters`` (default:
+    :func:`ik_retargeters`) passes :func:`check_retargeter` on it."""
     from retargetkit import registry
 
     report = ContractReport(f"robot {robot if not isinstance(robot, RobotBundle) else robot.name}")
@@ -43,6 +51,8 @@ def check_robot_bundle(robot: RobotBundle | str | Path, *, retargeters: Iterable
     report.add("loads", True, f"{bundle.n_joints} joints, model {bundle.model_path.name}")
     report.run("end effectors and frames", lambda: _frames(bundle))
     report.run("skeleton drives each robot joint once", lambda: _skeleton_shape(bundle))
+    report.run("feet and legs declared for a floating base", lambda: _legs_and_feet(bundle))
+    report.run(f"soles flat on the floor at home (<= {FLOOR_TOLERANCE_M * 1000:g} mm)", lambda: _soles_on_floor(bundle))
     report.run("home and T-pose in range, collision-free", lambda: _rest_poses(bundle))
     report.run("T-pose: arms straight out sideways", lambda: _tpose_is_a_t(bundle))
     report.run(f"skeleton FK matches the robot (<= {FK_TOLERANCE_M * 1000:g} mm)", lambda: _fk_consistency(bundle, report))
@@ -70,6 +80,93 @@ def _frames(bundle: RobotBundle) -> str:
         assert sk.children(sk.index(e)) == [], f"end joint {e} has children"
     ik = [f for f in ("left_shoulder", "right_shoulder", "torso", "waist") if f not in bundle.frames]
     return f"frames {', '.join(bundle.frames)}" + (f"; without {', '.join(ik)} the IK uses fewer tasks" if ik else "")
+
+
+def _legs_and_feet(bundle: RobotBundle) -> str:
+    """A floating base: both legs (hinges in chain order, hip to ankle), both soles on a body the
+    leg's last hinge moves, the leg frames, and the skeleton's leg roles and foot ends."""
+    if not bundle.floating_base:
+        return "fixed base" + (f"; legs {', '.join(bundle.legs)} declared" if bundle.legs else "")
+    missing = [f"legs.{s}" for s in SIDES if s not in bundle.legs] + [f"feet.{s}" for s in SIDES if s not in bundle.feet]
+    missing += [f"frames.{f}" for f in LEG_FRAME_NAMES if f not in bundle.frames]
+    sk = bundle.intermediate.skeleton
+    missing += [f"role {r}" for r in LEG_ROLES if r not in sk.roles]
+    missing += [f"skeleton end effector {s}_foot" for s in SIDES if f"{s}_foot" not in sk.end_effectors]
+    assert not missing, f"a floating base needs {', '.join(missing)}"
+    kin = bundle.kinematics
+    m = kin.model
+    for side in SIDES:
+        bodies = [int(m.jnt_bodyid[m.joint(j).id]) for j in bundle.legs[side]]
+        for a, b in zip(bodies, bodies[1:]):
+            assert a in _ancestors(m, b), f"legs.{side}: {m.joint(int(m.body_jntadr[b])).name} is not below the previous hinge"
+        foot = kin.body_id(bundle.frames[bundle.feet[side].frame].body)
+        assert bodies[-1] in _ancestors(m, foot), \
+            f"feet.{side}: frame {bundle.feet[side].frame!r} is not on a body the leg's last hinge moves"
+    both = set(bundle.legs["left"]) & set(bundle.legs["right"])
+    assert not both, f"joints in both legs: {', '.join(sorted(both))}"
+    return ", ".join(f"{s} leg {len(bundle.legs[s])} hinges, sole {bundle.feet[s].length:.3f} x {bundle.feet[s].width:.3f} m"
+                     for s in SIDES)
+
+
+def _ancestors(model, body: int) -> list[int]:
+    """``body`` and the bodies above it, up to the world."""
+    out = [body]
+    while out[-1] != 0:
+        out.append(int(model.body_parentid[out[-1]]))
+    return out
+
+
+def _soles_on_floor(bundle: RobotBundle) -> str:
+    """At home (the root at the model's reference pose) every sole corner is on z = 0 and each sole
+    level; no collision geom is more than the tolerance below the floor."""
+    if not bundle.floating_base:
+        return "fixed base: no soles"
+    kin = bundle.kinematics
+    kin.set_q(bundle.home)
+    out = []
+    for side, sole in bundle.feet.items():
+        f = bundle.frames[sole.frame]
+        b = kin.body_id(f.body)
+        R = kin.data.xmat[b].reshape(3, 3)
+        z = (kin.data.xpos[b] + (np.asarray(f.pos) + sole.corners()) @ R.T)[:, 2]
+        tilt = math.degrees(math.acos(min(1.0, abs(float(R[2, 2])))))
+        assert tilt <= FLAT_TOLERANCE_DEG, f"{side} sole tilted {tilt:.2f} deg at home"
+        assert np.all(np.abs(z) <= FLOOR_TOLERANCE_M), \
+            f"{side} sole corners at z = {', '.join(f'{v * 1000:.1f}' for v in z)} mm at home (floor: 0)"
+        out.append(f"{side} lowest corner {z.min() * 1000:+.2f} mm")
+    low, geom = _lowest_geom(kin.model, kin.data)
+    assert low >= -FLOOR_TOLERANCE_M, f"geom {geom} of body {kin.body_names[kin.model.geom_bodyid[geom]]} " \
+                                      f"{-low * 1000:.1f} mm below the floor at home"
+    return ", ".join(out) + f"; lowest geom {low * 1000:+.2f} mm"
+
+
+def _lowest_geom(model, data) -> tuple[float, int]:
+    """The lowest world z of the robot's collision geoms (closed forms; meshes by their vertices)
+    and the geom it is on."""
+    import mujoco
+
+    T = mujoco.mjtGeom
+    best, which = math.inf, -1
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == 0 or not (model.geom_contype[g] or model.geom_conaffinity[g]):
+            continue
+        c, R, s, t = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g], int(model.geom_type[g])
+        if t == T.mjGEOM_SPHERE:
+            low = c[2] - s[0]
+        elif t == T.mjGEOM_CAPSULE:
+            low = c[2] - abs(R[2, 2]) * s[1] - s[0]
+        elif t == T.mjGEOM_CYLINDER:
+            low = c[2] - abs(R[2, 2]) * s[1] - math.sqrt(max(0.0, 1.0 - R[2, 2] ** 2)) * s[0]
+        elif t in (T.mjGEOM_BOX, T.mjGEOM_ELLIPSOID):
+            low = c[2] - float(np.abs(R[2]) @ s[:3])  # the box (an ellipsoid's bounding box)
+        elif t == T.mjGEOM_MESH:
+            adr, n = int(model.mesh_vertadr[model.geom_dataid[g]]), int(model.mesh_vertnum[model.geom_dataid[g]])
+            low = float((model.mesh_vert[adr:adr + n] @ R.T)[:, 2].min()) + c[2]
+        else:  # planes, height fields: not robot geometry
+            continue
+        if low < best:
+            best, which = float(low), g
+    return best, which
 
 
 def _skeleton_shape(bundle: RobotBundle) -> str:
@@ -145,18 +242,37 @@ def _fk_consistency(bundle: RobotBundle, report: ContractReport) -> str:
         carrier.append(kin.body_id(bundle.base_body) if a < 0 else int(m.jnt_bodyid[jid[inter.robot_joint[a]]]))
     local = [kin.data.xmat[b].reshape(3, 3).T @ (M.T @ (rest[j] - root_shift) - kin.data.xpos[b]) for j, b in enumerate(carrier)]
     lo, hi = bundle.joint_ranges[:, 0], bundle.joint_ranges[:, 1]
-    qs = np.random.default_rng(2).uniform(lo, hi, size=(100, len(names)))
-    pos, _ = forward_kinematics(sk.parents, sk.offsets, inter.rotations_from_q(qs, names))
+    rng = np.random.default_rng(2)
+    qs = rng.uniform(lo, hi, size=(100, len(names)))
+    rotations = inter.rotations_from_q(qs, names)
+    offsets = np.broadcast_to(sk.offsets, (len(qs),) + sk.offsets.shape).copy()
+    root_pos = root_quat = [None] * len(qs)
+    if bundle.floating_base:  # the root moved and turned: the skeleton's root follows the base body
+        p0 = kin.model.qpos0[kin.root_adr:kin.root_adr + 3]
+        root_pos = p0 + rng.uniform(-1.0, 1.0, size=(len(qs), 3))
+        root_quat = rot.normalize(rng.normal(size=(len(qs), 4)))
+        offsets[:, 0], turn = bundle.bvh_root(root_pos, root_quat)
+        rotations[:, 0] = rot.multiply(turn, rotations[:, 0])
+    pos, _ = forward_kinematics(sk.parents, offsets, rotations)
     pos = pos / per_m
     worst = 0.0
+    frame_of = {sk.index(j): bundle.end_effectors[r] for r, j in sk.end_effectors.items()
+                if r in bundle.end_effectors and bundle.floating_base}
+    worst_frame = 0.0
     for t, q in enumerate(qs):
-        kin.set_q(q)
+        kin.set_q(q, root_pos[t], root_quat[t])
         for j, b in enumerate(carrier):
             world = kin.data.xpos[b] + kin.data.xmat[b].reshape(3, 3) @ local[j]
             worst = max(worst, float(np.linalg.norm(pos[t, j] - (M @ world + root_shift))))
+        for j, f in frame_of.items():  # the end joints are the robot's end-effector frames
+            worst_frame = max(worst_frame, float(np.linalg.norm(pos[t, j] - (M @ kin.frame_position(f) + root_shift))))
     report.numbers["fk_error_mm"] = worst * 1000
     assert worst <= FK_TOLERANCE_M, f"max joint distance {worst * 1000:.3f} mm over 100 random poses"
-    return f"max {worst * 1000:.4f} mm over 100 random poses"
+    assert worst_frame <= FK_TOLERANCE_M, \
+        f"max end joint to end-effector frame distance {worst_frame * 1000:.3f} mm over 100 random poses"
+    poses = "joint and root poses" if bundle.floating_base else "poses"
+    ends = f"; end joints vs end-effector frames {worst_frame * 1000:.4f} mm" if frame_of else ""
+    return f"max {worst * 1000:.4f} mm over 100 random {poses}{ends}"
 
 
 def _axes(bundle: RobotBundle) -> str:

@@ -1,8 +1,8 @@
-# Robot motion set for the Unitree G1 leave-content-out model (the Torobo recipe, examples/gan/robot_data_content.yaml): mink IK of the robot-source clips of
+# Robot motion set for the upper-body Unitree G1 (g1_upper) leave-content-out model (the Torobo recipe, examples/gan/robot_data_content.yaml): mink IK of the robot-source clips of
 # splits/bandai_content.json (bandai2 + bandai1, no clip of an unseen content) + smooth random
 # joint motions. Usage:
 #   retargetkit robot-data examples/gan/g1/robot_data.yaml
-robot: g1
+robot: g1_upper
 out: runs/robot_data/g1_content
 human_dir: [../shared/data/human/bandai2, ../shared/data/human/bandai1]
 profile: bandai

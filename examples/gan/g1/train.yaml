@@ -1,12 +1,12 @@
-# The GAN retargeter for the Unitree G1 (robots/g1, drafted by `retargetkit robot init`), trained with
+# The GAN retargeter for the upper-body Unitree G1 (robots/g1_upper, drafted by `retargetkit robot init --upper-body`), trained with
 # Torobo's recipe (examples/gan/train_content.yaml) on the leave-content-out split: nothing here is
 # G1-specific but the robot name and its robot data. Usage:
 #   retargetkit robot-data examples/gan/g1/robot_data.yaml
 #   retargetkit train examples/gan/g1/train.yaml [--resume]
-#   retargetkit eval examples/gan/eval.yaml --set robot=g1 --set "retargeters=[{type: gan, checkpoint: runs/gan/g1_bandai_content/model.safetensors}, {type: mink}]"
+#   retargetkit eval examples/gan/eval.yaml --set robot=g1_upper --set "retargeters=[{type: gan, checkpoint: runs/gan/g1_bandai_content/model.safetensors}, {type: mink}]"
 name: g1_bandai_content
 run_dir: runs/gan/g1_bandai_content
-robot: g1
+robot: g1_upper
 human:
   dir: [../shared/data/human/bandai2, ../shared/data/human/bandai1]
   profile: bandai

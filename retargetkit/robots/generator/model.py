@@ -1,11 +1,13 @@
-"""Turning a robot description (MJCF or URDF) into the upper-body model a bundle ships.
+"""Turning a robot description (MJCF or URDF) into the model a bundle ships: the upper body on a
+fixed base, or the whole body on a floating base.
 
 Through MuJoCo's model editing API (``mujoco.MjSpec``):
 
 * meshes whose files are missing are dropped, with the geoms that use them;
-* a floating base becomes a fixed one (free joints removed);
-* hinges outside the upper body (legs, fingers) are frozen at 0: the joint is removed, so
-  the legs stand straight;
+* upper body: a floating base becomes a fixed one (free joints removed); whole body: the base
+  keeps its free joint, or gets one (a URDF's root link is fixed to the world);
+* hinges outside the driven ones (the legs of an upper body, fingers) are frozen at 0: the joint
+  is removed, so frozen legs stand straight;
 * where robot bodies are left without collision geometry, primitive capsules are built
   between the joint origins (:func:`add_primitive_geometry`);
 * body pairs already touching at rest are excluded from contacts, as a hand-made model does.
@@ -49,8 +51,9 @@ def urdf_velocity_limits(path: Path) -> dict[str, float]:
     return out
 
 
-def load_model(path: Path) -> LoadedModel:
-    """Parse ``path``; drop missing meshes and free joints (what was done goes to ``notes``)."""
+def load_model(path: Path, keep_free: bool = False) -> LoadedModel:
+    """Parse ``path``; drop missing meshes and (unless ``keep_free``) free joints (what was done
+    goes to ``notes``)."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(str(path))
@@ -72,7 +75,7 @@ def load_model(path: Path) -> LoadedModel:
             spec.delete(m)
         out.notes.append(f"{len(missing)} mesh files are missing: dropped them and their {len(dropped)} geoms")
     out.mesh_files = {m.name: _mesh_path(spec, path, m.file) for m in spec.meshes}
-    free = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+    free = [] if keep_free else [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
     for j in free:
         spec.delete(j)
     if free:
@@ -80,9 +83,30 @@ def load_model(path: Path) -> LoadedModel:
     keys = list(spec.keys)
     for k in keys:  # their qpos no longer matches the joints
         spec.delete(k)
-    if keys and (free or missing):
+    if keys and (free or missing or keep_free):
         out.notes.append(f"{len(keys)} keyframes dropped ({', '.join(k.name or '(unnamed)' for k in keys)})")
     return out
+
+
+def has_free_joint(model, body: int) -> bool:
+    """True if ``body`` of the compiled ``model`` moves on a free joint."""
+    import mujoco
+
+    return any(int(model.jnt_bodyid[j]) == body and int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE)
+               for j in range(model.njnt))
+
+
+def add_free_joint(spec, body_name: str) -> None:
+    """Give ``body_name`` (a child of the world) a free joint: the floating base of a legged robot."""
+    body = spec.body(body_name)
+    j = body.add_freejoint()
+    j.name = "floating_base"
+
+
+def raise_base(spec, body_name: str, dz: float) -> None:
+    """Move the base body (and with it the free joint's reference pose) up by ``dz`` (m)."""
+    body = spec.body(body_name)
+    body.pos = (np.asarray(body.pos, dtype=float) + np.array([0.0, 0.0, dz])).tolist()
 
 
 def freeze_joints(spec, names: list[str], model=None) -> None:
@@ -145,12 +169,15 @@ class PrimitiveSizes:
         return cls(arm=0.08 * L, leg=0.1 * L, hand=0.07 * L, head=0.2 * L, trunk=0.7 * w)
 
 
-def add_primitive_geometry(spec, model, plan: BodyPlan, points: dict[str, np.ndarray], rgba=(0.7, 0.7, 0.75, 1.0)) -> int:
+def add_primitive_geometry(spec, model, plan: BodyPlan, points: dict[str, np.ndarray], rgba=(0.7, 0.7, 0.75, 1.0),
+                           floor: float | None = None) -> int:
     """Capsules between joint origins on every robot body that has no collision geometry.
 
     ``model`` is the compiled ``spec`` at q = 0; ``points`` holds world points at q = 0:
     ``left_shoulder``/``right_shoulder`` (first arm anchors), ``chest``, ``head`` (head end),
-    ``left_hand``/``right_hand`` (hand ends). Returns the number of geoms added.
+    ``left_hand``/``right_hand`` (hand ends). With ``floor`` (the world z of the soles at q = 0),
+    leg capsules are kept 5 mm above it (thinner near the ankle; none where that leaves less than
+    1 cm). Returns the number of geoms added.
     """
     import mujoco
 
@@ -169,6 +196,10 @@ def add_primitive_geometry(spec, model, plan: BodyPlan, points: dict[str, np.nda
 
     def capsule(b: int, p0: np.ndarray, p1: np.ndarray, r: float, world: bool = True) -> None:
         nonlocal added
+        if floor is not None and b in leg_bodies:
+            r = min(r, min(float(p0[2]), float(p1[2])) - floor - 0.005)
+            if r < 0.01:
+                return
         a, c = (local(b, p0), local(b, p1)) if world else (np.asarray(p0), np.asarray(p1))
         body = spec.body(model.body(b).name)
         g = body.add_geom()

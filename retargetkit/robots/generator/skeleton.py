@@ -14,6 +14,10 @@ Construction (Yagi et al., Section V-A, for any humanoid's model):
   parent segment beyond the last hinge: the hand along the last arm body's axis that is
   closest to the arm's direction, the head straight up. Without a head hinge the head end
   is the model's highest head body (else half a shoulder width above the chest).
+* **Legs** (a whole-body draft, :mod:`.legs`). Both leg chains hang from ``Root``, one skeleton
+  joint per hinge at its anchor, at their home values (straight: 0 or the neutral value, the
+  ankles levelling a tilted foot); a foot end joint per leg (``LeftFootEnd``, end effector
+  ``left_foot``) at the sole's centre, on its underside, rides on the foot body.
 * **Axes.** BVH = ``M @`` robot world (``M`` = :data:`AXES_FROM_ROBOT`: Y up, facing +Z,
   robot's left = +X), in cm. Each hinge's axis is ``M @`` its world axis at the T-pose, sign +1.
 """
@@ -23,10 +27,14 @@ from __future__ import annotations
 import itertools
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from retargetkit.robots.generator.tree import BodyPlan, Chain, KinematicTree
+from retargetkit.robots.generator.tree import SIDES, BodyPlan, Chain, KinematicTree
+
+if TYPE_CHECKING:
+    from retargetkit.robots.generator.legs import LegDraft
 
 AXES_FROM_ROBOT = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 LATERAL = {"left": np.array([0.0, 1.0, 0.0]), "right": np.array([0.0, -1.0, 0.0])}
@@ -130,10 +138,12 @@ def _grid(model, joint: int) -> list[float]:
     return out
 
 
-def solve_tpose(model, plan: BodyPlan) -> dict[int, float]:
-    """The T-pose (joint id -> rad) of the plan's upper-body hinges (see the module docstring)."""
+def solve_tpose(model, plan: BodyPlan, legs_home: dict[int, float] | None = None) -> dict[int, float]:
+    """The T-pose (joint id -> rad) of the plan's driven hinges (see the module docstring); the
+    legs at ``legs_home`` (default: neutral)."""
     pose = Pose(model)
-    q = {j: neutral(model, j) for j in plan.upper_joints()}
+    q = {j: neutral(model, j) for j in plan.driven_joints()}
+    q.update(legs_home or {})
     for side, arm in plan.arms.items():
         options = [_grid(model, j) for j in arm.joints]
         scored = []
@@ -209,8 +219,9 @@ def _fmt(v, nd: int = 4) -> list[float]:
     return [0.0 if abs(x) < 0.5 * 10**-nd else round(float(x), nd) for x in v]
 
 
-def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> GeneratedSkeleton:
-    """The intermediate skeleton block, the named frames and the notes (model at ``tpose``)."""
+def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float], legs: "LegDraft | None" = None) -> GeneratedSkeleton:
+    """The intermediate skeleton block, the named frames and the notes (model at ``tpose``);
+    with ``legs``, the leg chains, the foot ends and the leg frames too."""
     import mujoco
 
     pose = Pose(model)
@@ -295,6 +306,14 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
             hand_p[side] = wrist_p[side]
             notes.append(f"the {side} arm has no wrist hinge: its hand end is the far end of the forearm body")
         add(f"{side.capitalize()}HandEnd", last, hand_p[side], end_effector=f"{side}_hand")
+    leg_names: dict[str, list[str]] = {}
+    for side in SIDES if legs is not None else ():
+        parts, sole = legs.parts[side], legs.soles[side]
+        _, names = add_chain(parts.chain, root)
+        leg_names[side] = names
+        foot_parent = names[(parts.toe if parts.toe is not None else len(names)) - 1]
+        sole_p = pose.body_pos(sole.body) + pose.body_rot(sole.body) @ sole.centre
+        add(f"{side.capitalize()}FootEnd", foot_parent, sole_p, end_effector=f"{side}_foot")
 
     # the block
     pos = {j["name"]: j["p"] for j in joints}
@@ -325,6 +344,13 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         roles[f"{side}_upper_arm"] = names[min(1, k_elbow - 1)] if k_elbow > 1 else names[0]
         roles[f"{side}_forearm"] = names[k_elbow]
         roles[f"{side}_hand"] = names[k_wrist] if k_wrist is not None else f"{side.capitalize()}HandEnd"
+    for side, names in leg_names.items():
+        parts = legs.parts[side]
+        roles[f"{side}_upper_leg"] = names[0]
+        roles[f"{side}_lower_leg"] = names[parts.knee]
+        roles[f"{side}_foot"] = names[parts.ankle]
+        if parts.toe is not None:
+            roles[f"{side}_toes"] = names[parts.toe]
     block = {
         "units": "cm",
         "axes_from_robot": AXES_FROM_ROBOT.astype(int).tolist(),
@@ -348,10 +374,25 @@ def intermediate_skeleton(model, plan: BodyPlan, tpose: dict[int, float]) -> Gen
         frames[f"{side}_shoulder"] = {"body": bname(arm.bodies[0])}
     frames["torso"] = {"body": bname(plan.chest_body), "pos": local(plan.chest_body, chest_p)}
     frames["waist"] = {"body": bname(plan.waist.bodies[0] if plan.waist.joints else plan.base_body)}
+    if legs is not None:
+        frames.update(_leg_frames(pose, plan, legs, bname, local))
     for f in frames.values():
         if "pos" in f and not any(f["pos"]):
             del f["pos"]
     return GeneratedSkeleton(block, frames, notes)
+
+
+def _leg_frames(pose: Pose, plan: BodyPlan, legs: "LegDraft", bname, local) -> dict[str, dict]:
+    """``pelvis`` (the base body) and per side the hip, knee and ankle (their hinges' anchors on the
+    bodies they move) and the foot (the sole's centre on the foot body)."""
+    frames = {"pelvis": {"body": bname(plan.base_body)}}
+    for side in SIDES:
+        parts, sole = legs.parts[side], legs.soles[side]
+        ch = parts.chain
+        for name, k in (("hip", 0), ("knee", parts.knee), ("ankle", parts.ankle)):
+            frames[f"{side}_{name}"] = {"body": bname(ch.bodies[k]), "pos": local(ch.bodies[k], pose.anchor(ch.joints[k]))}
+        frames[f"{side}_foot"] = {"body": bname(sole.body), "pos": _fmt(sole.centre, 6)}
+    return frames
 
 
 def _wrist_index(pose: Pose, arm: Chain, k_elbow: int) -> int | None:

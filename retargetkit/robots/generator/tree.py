@@ -2,7 +2,8 @@
 
 Works on a compiled MuJoCo model at ``q = 0`` and assumes MuJoCo's humanoid convention
 (z up, the robot faces +x, its left is +y). Names are not needed: the arms are the highest
-pair of mirrored sibling chains (at least three hinges each), the legs any pair below them,
+pair of mirrored sibling chains (at least three hinges each), the legs the next pair below them
+(outside the arms),
 the waist the hinges on the path from the base to the arms' common body (the chest body),
 the head the hinges of the chest body's other chains. Names only break ties and pick a
 fixed head body when the head has no joint.
@@ -31,10 +32,11 @@ class Chain:
 
 @dataclass
 class BodyPlan:
-    """The upper-body plan of a humanoid model.
+    """The body plan of a humanoid model.
 
-    ``frozen`` are the joints the bundle fixes (legs, fingers, grippers, ball joints: anything
-    not a waist, head or arm hinge).
+    ``frozen`` are the joints the bundle fixes (fingers, grippers, ball joints, and the legs
+    unless they are kept: anything not a waist, head, arm or kept leg hinge). ``keep_legs``: the
+    leg hinges are driven (a whole-body bundle on a floating base).
     """
 
     base_body: int
@@ -45,9 +47,18 @@ class BodyPlan:
     arms: dict[str, Chain]
     legs: dict[str, Chain] = field(default_factory=dict)
     frozen: list[int] = field(default_factory=list)
+    keep_legs: bool = False
 
     def upper_joints(self) -> list[int]:
         return self.waist.joints + self.head.joints + self.arms["left"].joints + self.arms["right"].joints
+
+    def leg_joints(self) -> list[int]:
+        """The kept leg hinges (none unless ``keep_legs``)."""
+        return [j for side in SIDES for j in self.legs[side].joints] if self.keep_legs and self.legs else []
+
+    def driven_joints(self) -> list[int]:
+        """Every hinge the bundle drives: the upper body's, then the kept legs'."""
+        return self.upper_joints() + self.leg_joints()
 
 
 class ModelTreeError(ValueError):
@@ -152,8 +163,9 @@ def _mirrored_pairs(tree: KinematicTree) -> list[tuple[int, int, int]]:
     return pairs
 
 
-def plan_upper_body(model) -> BodyPlan:
-    """Find the waist, head and arm chains of a humanoid model (see the module docstring)."""
+def plan_upper_body(model, keep_legs: bool = False) -> BodyPlan:
+    """Find the waist, head, arm and leg chains of a humanoid model (see the module docstring);
+    ``keep_legs``: the leg hinges are driven, not frozen (where legs are found)."""
     tree = KinematicTree(model)
     roots = tree.children[0]
     bases = [b for b in roots if tree.subtree_hinges(b) > 0]
@@ -201,8 +213,9 @@ def plan_upper_body(model) -> BodyPlan:
         cand = [b for c in others for b in tree.subtree(c) if "head" in tree.name(b).lower()]
         if cand:
             head_body = max(cand, key=lambda b: tree.pos(b)[2])
-    used = set(waist.joints + head.joints + arms["left"].joints + arms["right"].joints)
+    plan = BodyPlan(base_body=base, chest_body=chest, waist=waist, head=head, head_body=head_body,
+                    arms=arms, legs=legs, keep_legs=keep_legs and bool(legs))
+    used = set(plan.driven_joints())
     free = int(tree.mj.mjtJoint.mjJNT_FREE)
-    frozen = [j for j in range(model.njnt) if j not in used and int(model.jnt_type[j]) != free]  # legs, fingers, slides, balls
-    return BodyPlan(base_body=base, chest_body=chest, waist=waist, head=head, head_body=head_body,
-                    arms=arms, legs=legs, frozen=sorted(frozen))
+    plan.frozen = sorted(j for j in range(model.njnt) if j not in used and int(model.jnt_type[j]) != free)  # fingers, slides, balls
+    return plan

@@ -30,28 +30,34 @@
   <worldbody>
     <geom name="floor" size="0 0 0.01" type="plane" conaffinity="0" priority="1" friction="0.6" material="groundplane"/>
     <light pos="-3 -3 5" dir="0.457496 0.457496 -0.762493" diffuse="0.5 0.5 0.5"/>
-    <body name="pelvis" pos="0 0 0.793">
+    <body name="pelvis" pos="0 0 0.791864">
       <inertial pos="0 0 -0.07605" quat="1 0 -0.000399148 0" mass="3.813" diaginertia="0.010549 0.0093089 0.0079184"/>
-      <geom size="0.0701505 0.0606246" pos="0 0.032226 -0.05135" quat="0.960993 0.276571 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
-      <geom size="0.0701505 0.0606246" pos="0 -0.032226 -0.05135" quat="0.960993 -0.276571 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+      <joint name="pelvis" type="free"/>
+      <geom size="0.0318412 0.064452" pos="0 0 -0.1027" quat="0.707107 -0.707107 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
       <site name="imu_in_pelvis" size="0.01" pos="0.04525 0 -0.08339"/>
       <body name="left_hip_pitch_link" pos="0 0.064452 -0.1027">
         <inertial pos="0.002741 0.047791 -0.02606" quat="0.954862 0.293964 0.0302556 0.030122" mass="1.35" diaginertia="0.00181517 0.00153422 0.00116212"/>
-        <geom size="0.0701505 0.0301335" pos="0 0.026 -0.0152325" quat="0.867612 0.497242 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+        <joint name="left_hip_pitch_joint" range="-1.57 1.57" actuatorfrcrange="-88 88" armature="0.1" axis="0 1 0"/>
+        <geom size="0.0318412 0.0301335" pos="0 0.026 -0.0152325" quat="0.867612 0.497242 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
         <body name="left_hip_roll_link" pos="0 0.052 -0.030465" quat="0.996179 0 -0.0873386 0">
           <inertial pos="0.029812 -0.001045 -0.087934" quat="0.977808 -1.97119e-05 0.205576 -0.0403793" mass="1.52" diaginertia="0.00254986 0.00241169 0.00148755"/>
-          <geom size="0.0701505 0.0633064" pos="0.0125005 0 -0.06206" quat="0.995066 0 -0.0992197 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+          <joint name="left_hip_roll_joint" range="-0.5236 1.57" actuatorfrcrange="-139 139" armature="0.1" axis="1 0 0"/>
+          <geom size="0.0318412 0.0633064" pos="0.0125005 0 -0.06206" quat="0.995066 0 -0.0992197 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
           <body name="left_hip_yaw_link" pos="0.025001 0 -0.12412">
             <inertial pos="-0.057709 -0.010981 -0.15078" quat="0.600598 0.15832 0.223482 0.751181" mass="1.702" diaginertia="0.00776166 0.00717575 0.00160139"/>
-            <geom size="0.0701505 0.0969288" pos="-0.0391365 0.00107445 -0.08867" quat="0.978467 0.00566444 0.206326 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+            <joint name="left_hip_yaw_joint" range="-1.57 1.57" actuatorfrcrange="-88 88" armature="0.1"/>
+            <geom size="0.0318412 0.0969288" pos="-0.0391365 0.00107445 -0.08867" quat="0.978467 0.00566444 0.206326 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
             <body name="left_knee_link" pos="-0.078273 0.0021489 -0.17734" quat="0.996179 0 0.0873386 0">
               <inertial pos="0.005457 0.003964 -0.12074" quat="0.923418 -0.0327699 0.0158246 0.382067" mass="1.932" diaginertia="0.0113804 0.0112778 0.00146458"/>
-              <geom size="0.0701505 0.150005" pos="0 -4.72225e-05 -0.150005" quat="1 -0.000157403 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+              <joint name="left_knee_joint" range="-0.087267 2.8798" actuatorfrcrange="-139 139" armature="0.1" axis="0 1 0"/>
+              <geom size="0.0318412 0.150005" pos="0 -4.72225e-05 -0.150005" quat="1 -0.000157403 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
               <body name="left_ankle_pitch_link" pos="0 -9.4445e-05 -0.30001">
                 <inertial pos="-0.007269 0 0.011137" quat="0.603053 0.369225 0.369225 0.603053" mass="0.074" diaginertia="1.89e-05 1.40805e-05 6.9195e-06"/>
-                <geom size="0.0701505 0.008779" pos="0 0 -0.008779" type="capsule" rgba="0.7 0.7 0.75 1"/>
+                <joint name="left_ankle_pitch_joint" range="-0.87267 0.5236" actuatorfrcrange="-50 50" armature="0.1" axis="0 1 0"/>
+                <geom size="0.03 0.008779" pos="0 0 -0.008779" type="capsule" rgba="0.7 0.7 0.75 1"/>
                 <body name="left_ankle_roll_link" pos="0 0 -0.017558">
                   <inertial pos="0.026505 0 -0.016425" quat="-0.000481092 0.728482 -0.000618967 0.685065" mass="0.608" diaginertia="0.00167218 0.0016161 0.000217621"/>
+                  <joint name="left_ankle_roll_joint" range="-0.2618 0.2618" actuatorfrcrange="-50 50" armature="0.1" axis="1 0 0"/>
                   <geom size="0.005" pos="-0.05 0.025 -0.03" rgba="0.2 0.2 0.2 1"/>
                   <geom size="0.005" pos="-0.05 -0.025 -0.03" rgba="0.2 0.2 0.2 1"/>
                   <geom size="0.005" pos="0.12 0.03 -0.03" rgba="0.2 0.2 0.2 1"/>
@@ -66,21 +72,27 @@
       <body name="pelvis_contour_link"/>
       <body name="right_hip_pitch_link" pos="0 -0.064452 -0.1027">
         <inertial pos="0.002741 -0.047791 -0.02606" quat="0.954862 -0.293964 0.0302556 -0.030122" mass="1.35" diaginertia="0.00181517 0.00153422 0.00116212"/>
-        <geom size="0.0701505 0.0301335" pos="0 -0.026 -0.0152325" quat="0.867612 -0.497242 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+        <joint name="right_hip_pitch_joint" range="-1.57 1.57" actuatorfrcrange="-88 88" armature="0.1" axis="0 1 0"/>
+        <geom size="0.0318412 0.0301335" pos="0 -0.026 -0.0152325" quat="0.867612 -0.497242 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
         <body name="right_hip_roll_link" pos="0 -0.052 -0.030465" quat="0.996179 0 -0.0873386 0">
           <inertial pos="0.029812 0.001045 -0.087934" quat="0.977808 1.97119e-05 0.205576 0.0403793" mass="1.52" diaginertia="0.00254986 0.00241169 0.00148755"/>
-          <geom size="0.0701505 0.0633064" pos="0.0125005 0 -0.06206" quat="0.995066 0 -0.0992197 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+          <joint name="right_hip_roll_joint" range="-1.57 0.5236" actuatorfrcrange="-139 139" armature="0.1" axis="1 0 0"/>
+          <geom size="0.0318412 0.0633064" pos="0.0125005 0 -0.06206" quat="0.995066 0 -0.0992197 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
           <body name="right_hip_yaw_link" pos="0.025001 0 -0.12412">
             <inertial pos="-0.057709 0.010981 -0.15078" quat="0.751181 0.223482 0.15832 0.600598" mass="1.702" diaginertia="0.00776166 0.00717575 0.00160139"/>
-            <geom size="0.0701505 0.0969288" pos="-0.0391365 -0.00107445 -0.08867" quat="0.978467 -0.00566444 0.206326 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+            <joint name="right_hip_yaw_joint" range="-1.57 1.57" actuatorfrcrange="-88 88" armature="0.1"/>
+            <geom size="0.0318412 0.0969288" pos="-0.0391365 -0.00107445 -0.08867" quat="0.978467 -0.00566444 0.206326 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
             <body name="right_knee_link" pos="-0.078273 -0.0021489 -0.17734" quat="0.996179 0 0.0873386 0">
               <inertial pos="0.005457 -0.003964 -0.12074" quat="0.923439 0.0345276 0.0116333 -0.382012" mass="1.932" diaginertia="0.011374 0.0112843 0.00146452"/>
-              <geom size="0.0701505 0.150005" pos="0 4.72225e-05 -0.150005" quat="1 0.000157403 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
+              <joint name="right_knee_joint" range="-0.087267 2.8798" actuatorfrcrange="-139 139" armature="0.1" axis="0 1 0"/>
+              <geom size="0.0318412 0.150005" pos="0 4.72225e-05 -0.150005" quat="1 0.000157403 0 0" type="capsule" rgba="0.7 0.7 0.75 1"/>
               <body name="right_ankle_pitch_link" pos="0 9.4445e-05 -0.30001">
                 <inertial pos="-0.007269 0 0.011137" quat="0.603053 0.369225 0.369225 0.603053" mass="0.074" diaginertia="1.89e-05 1.40805e-05 6.9195e-06"/>
-                <geom size="0.0701505 0.008779" pos="0 0 -0.008779" type="capsule" rgba="0.7 0.7 0.75 1"/>
+                <joint name="right_ankle_pitch_joint" range="-0.87267 0.5236" actuatorfrcrange="-50 50" armature="0.1" axis="0 1 0"/>
+                <geom size="0.03 0.008779" pos="0 0 -0.008779" type="capsule" rgba="0.7 0.7 0.75 1"/>
                 <body name="right_ankle_roll_link" pos="0 0 -0.017558">
                   <inertial pos="0.026505 0 -0.016425" quat="0.000481092 0.728482 0.000618967 0.685065" mass="0.608" diaginertia="0.00167218 0.0016161 0.000217621"/>
+                  <joint name="right_ankle_roll_joint" range="-0.2618 0.2618" actuatorfrcrange="-50 50" armature="0.1" axis="1 0 0"/>
                   <geom size="0.005" pos="-0.05 0.025 -0.03" rgba="0.2 0.2 0.2 1"/>
                   <geom size="0.005" pos="-0.05 -0.025 -0.03" rgba="0.2 0.2 0.2 1"/>
                   <geom size="0.005" pos="0.12 0.03 -0.03" rgba="0.2 0.2 0.2 1"/>
@@ -191,12 +203,9 @@
   </worldbody>
 
   <contact>
-    <exclude body1="pelvis" body2="waist_yaw_link"/>
+    <exclude body1="pelvis" body2="left_hip_roll_link"/>
+    <exclude body1="pelvis" body2="right_hip_roll_link"/>
     <exclude body1="pelvis" body2="torso_link"/>
-    <exclude body1="left_hip_pitch_link" body2="waist_yaw_link"/>
-    <exclude body1="left_hip_pitch_link" body2="torso_link"/>
-    <exclude body1="right_hip_pitch_link" body2="waist_yaw_link"/>
-    <exclude body1="right_hip_pitch_link" body2="torso_link"/>
     <exclude body1="waist_yaw_link" body2="torso_link"/>
     <exclude body1="torso_link" body2="left_shoulder_roll_link"/>
     <exclude body1="torso_link" body2="right_shoulder_roll_link"/>
@@ -207,6 +216,18 @@
   </contact>
 
   <actuator>
+    <general name="left_hip_pitch_joint" joint="left_hip_pitch_joint" ctrlrange="-1.57 1.57" forcelimited="true" forcerange="-88 88" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_hip_roll_joint" joint="left_hip_roll_joint" ctrlrange="-0.5236 1.57" forcelimited="true" forcerange="-139 139" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_hip_yaw_joint" joint="left_hip_yaw_joint" ctrlrange="-1.57 1.57" forcelimited="true" forcerange="-88 88" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_knee_joint" joint="left_knee_joint" ctrlrange="-0.087267 2.8798" forcelimited="true" forcerange="-139 139" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_ankle_pitch_joint" joint="left_ankle_pitch_joint" ctrlrange="-0.87267 0.5236" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="left_ankle_roll_joint" joint="left_ankle_roll_joint" ctrlrange="-0.2618 0.2618" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_hip_pitch_joint" joint="right_hip_pitch_joint" ctrlrange="-1.57 1.57" forcelimited="true" forcerange="-88 88" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_hip_roll_joint" joint="right_hip_roll_joint" ctrlrange="-1.57 0.5236" forcelimited="true" forcerange="-139 139" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_hip_yaw_joint" joint="right_hip_yaw_joint" ctrlrange="-1.57 1.57" forcelimited="true" forcerange="-88 88" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_knee_joint" joint="right_knee_joint" ctrlrange="-0.087267 2.8798" forcelimited="true" forcerange="-139 139" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_ankle_pitch_joint" joint="right_ankle_pitch_joint" ctrlrange="-0.87267 0.5236" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
+    <general name="right_ankle_roll_joint" joint="right_ankle_roll_joint" ctrlrange="-0.2618 0.2618" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
     <general name="waist_yaw_joint" joint="waist_yaw_joint" ctrlrange="-1.57 1.57" forcelimited="true" forcerange="-88 88" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
     <general name="waist_roll_joint" joint="waist_roll_joint" ctrlrange="-0.52 0.52" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>
     <general name="waist_pitch_joint" joint="waist_pitch_joint" ctrlrange="-0.52 0.52" forcelimited="true" forcerange="-50 50" input="pos" biastype="affine" gainprm="100" biasprm="0 -100 -10"/>

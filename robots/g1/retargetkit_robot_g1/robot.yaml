@@ -5,12 +5,32 @@
 name: g1
 model: g1.xml
 license: BSD-3-Clause, from g1_mocap_29dof.xml's licence (LICENSE, kept in this package)
-description: 'g1: upper body drafted by `retargetkit robot init` from g1_mocap_29dof.xml: 3 waist, 0 head
-  and 2 x 7 arm hinges (17 in all) on a fixed base. Faces +x, left = +y, z up.'
-height: 1.3347
+description: 'g1: whole body drafted by `retargetkit robot init` from g1_mocap_29dof.xml: 2 x 6 leg, 3
+  waist, 0 head and 2 x 7 arm hinges (29 in all) on a floating base. Faces +x, left = +y, z up, the soles
+  on the floor (z = 0) at home.'
+height: 1.2995
 base_body: pelvis
+base: floating
+feet:
+  left: {frame: left_foot, size: [0.18, 0.07]}
+  right: {frame: right_foot, size: [0.18, 0.07]}
+legs:
+  left: [left_hip_pitch_joint, left_hip_roll_joint, left_hip_yaw_joint, left_knee_joint, left_ankle_pitch_joint, left_ankle_roll_joint]
+  right: [right_hip_pitch_joint, right_hip_roll_joint, right_hip_yaw_joint, right_knee_joint, right_ankle_pitch_joint, right_ankle_roll_joint]
 velocity_limits:
   default: 3.0
+  left_hip_pitch_joint: 10.0
+  left_hip_roll_joint: 10.0
+  left_hip_yaw_joint: 10.0
+  left_knee_joint: 10.0
+  left_ankle_pitch_joint: 10.0
+  left_ankle_roll_joint: 10.0
+  right_hip_pitch_joint: 10.0
+  right_hip_roll_joint: 10.0
+  right_hip_yaw_joint: 10.0
+  right_knee_joint: 10.0
+  right_ankle_pitch_joint: 10.0
+  right_ankle_roll_joint: 10.0
 acceleration_limits:
   default: 15.0
 home: {}
@@ -26,10 +46,21 @@ frames:                     # body + offset in the body frame (m)
   right_shoulder: {body: right_shoulder_pitch_link}
   torso: {body: torso_link, pos: [0.003956, 5.0e-06, 0.24778]}
   waist: {body: waist_yaw_link}
+  pelvis: {body: pelvis}
+  left_hip: {body: left_hip_pitch_link}
+  left_knee: {body: left_knee_link}
+  left_ankle: {body: left_ankle_pitch_link}
+  left_foot: {body: left_ankle_roll_link, pos: [0.035, 0.0, -0.035]}
+  right_hip: {body: right_hip_pitch_link}
+  right_knee: {body: right_knee_link}
+  right_ankle: {body: right_ankle_pitch_link}
+  right_foot: {body: right_ankle_roll_link, pos: [0.035, 0.0, -0.035]}
 end_effectors:
   head: head
   left_hand: left_hand
   right_hand: right_hand
+  left_foot: left_foot
+  right_foot: right_foot
 intermediate_skeleton:
   units: cm
   axes_from_robot: [[0, 1, 0], [0, 0, 1], [1, 0, 0]]   # BVH = M @ robot: Y up, facing +Z, robot's left = +X
@@ -51,8 +82,20 @@ intermediate_skeleton:
     right_wrist_roll_joint: 0.0
     right_wrist_pitch_joint: 0.0
     right_wrist_yaw_joint: 0.0
+    left_hip_pitch_joint: 0.0
+    left_hip_roll_joint: 0.0
+    left_hip_yaw_joint: 0.0
+    left_knee_joint: 0.0
+    left_ankle_pitch_joint: 0.0
+    left_ankle_roll_joint: 0.0
+    right_hip_pitch_joint: 0.0
+    right_hip_roll_joint: 0.0
+    right_hip_yaw_joint: 0.0
+    right_knee_joint: 0.0
+    right_ankle_pitch_joint: 0.0
+    right_ankle_roll_joint: 0.0
   joints:
-    - {name: Root, offset: [0.0, 79.3, 0.0]}
+    - {name: Root, offset: [0.0, 79.1864, 0.0]}
     - {name: WaistYaw, parent: Root, offset: [0.0, 0.0, 0.0], robot_joint: waist_yaw_joint, axis: [0.0, 1.0, 0.0], sign: 1}
     - {name: WaistRoll, parent: WaistYaw, offset: [0.0, 4.4, -0.3963], robot_joint: waist_roll_joint, axis: [0.0, 0.0, 1.0], sign: 1}
     - {name: WaistPitch, parent: WaistRoll, offset: [0.0, 0.0, 0.0], robot_joint: waist_pitch_joint, axis: [1.0, 0.0, 0.0], sign: 1}
@@ -74,6 +117,20 @@ intermediate_skeleton:
     - {name: RightWristPitch, parent: RightWristRoll, offset: [-3.7996, -0.0579, 0.0], robot_joint: right_wrist_pitch_joint, axis: [0.015237, -0.999884, -0.000632], sign: 1}
     - {name: RightWristYaw, parent: RightWristPitch, offset: [-4.5995, -0.0701, 0.0001], robot_joint: right_wrist_yaw_joint, axis: [2.3e-05, -0.000632, 1.0], sign: 1}
     - {name: RightHandEnd, parent: RightWristYaw, offset: [-4.5995, -0.0701, 0.0001], end_effector: right_hand}
+    - {name: LeftHipPitch, parent: Root, offset: [6.4452, -10.27, 0.0], robot_joint: left_hip_pitch_joint, axis: [1.0, 0.0, 0.0], sign: 1}
+    - {name: LeftHipRoll, parent: LeftHipPitch, offset: [5.2, -3.0465, 0.0], robot_joint: left_hip_roll_joint, axis: [0.0, 0.17401, 0.984744], sign: 1}
+    - {name: LeftHipYaw, parent: LeftHipRoll, offset: [0.0, -11.7876, 4.6218], robot_joint: left_hip_yaw_joint, axis: [0.0, 0.984744, -0.17401], sign: 1}
+    - {name: LeftKnee, parent: LeftHipYaw, offset: [0.2149, -18.8255, -4.622], robot_joint: left_knee_joint, axis: [1.0, 0.0, 0.0], sign: 1}
+    - {name: LeftAnklePitch, parent: LeftKnee, offset: [-0.0094, -30.001, 0.0], robot_joint: left_ankle_pitch_joint, axis: [1.0, 0.0, 0.0], sign: 1}
+    - {name: LeftAnkleRoll, parent: LeftAnklePitch, offset: [0.0, -1.7558, 0.0], robot_joint: left_ankle_roll_joint, axis: [0.0, 0.0, 1.0], sign: 1}
+    - {name: LeftFootEnd, parent: LeftAnkleRoll, offset: [0.0, -3.5, 3.5], end_effector: left_foot}
+    - {name: RightHipPitch, parent: Root, offset: [-6.4452, -10.27, 0.0], robot_joint: right_hip_pitch_joint, axis: [1.0, 0.0, 0.0], sign: 1}
+    - {name: RightHipRoll, parent: RightHipPitch, offset: [-5.2, -3.0465, 0.0], robot_joint: right_hip_roll_joint, axis: [0.0, 0.17401, 0.984744], sign: 1}
+    - {name: RightHipYaw, parent: RightHipRoll, offset: [0.0, -11.7876, 4.6218], robot_joint: right_hip_yaw_joint, axis: [0.0, 0.984744, -0.17401], sign: 1}
+    - {name: RightKnee, parent: RightHipYaw, offset: [-0.2149, -18.8255, -4.622], robot_joint: right_knee_joint, axis: [1.0, 0.0, 0.0], sign: 1}
+    - {name: RightAnklePitch, parent: RightKnee, offset: [0.0094, -30.001, 0.0], robot_joint: right_ankle_pitch_joint, axis: [1.0, 0.0, 0.0], sign: 1}
+    - {name: RightAnkleRoll, parent: RightAnklePitch, offset: [0.0, -1.7558, 0.0], robot_joint: right_ankle_roll_joint, axis: [0.0, 0.0, 1.0], sign: 1}
+    - {name: RightFootEnd, parent: RightAnkleRoll, offset: [0.0, -3.5, 3.5], end_effector: right_foot}
   roles:
     pelvis: Root
     chest: Chest
@@ -87,3 +144,9 @@ intermediate_skeleton:
     right_upper_arm: RightShoulderRoll
     right_forearm: RightElbow
     right_hand: RightWristPitch
+    left_upper_leg: LeftHipPitch
+    left_lower_leg: LeftKnee
+    left_foot: LeftAnklePitch
+    right_upper_leg: RightHipPitch
+    right_lower_leg: RightKnee
+    right_foot: RightAnklePitch
