@@ -86,7 +86,7 @@ class MinkRetargeter(IKRetargeter):
             from .whole_body import WholeBodyTasks
 
             self.whole_body_tasks = WholeBodyTasks(self.model, robot, cfg)
-            self.limits += [self.whole_body_tasks.limit, self.whole_body_tasks.root_step]
+            self.limits.append(self.whole_body_tasks.limit)
             self.root_adr = int(self.model.jnt_qposadr[self.model.body(robot.base_body).jntadr[0]])
         self.reset()
 
@@ -174,7 +174,7 @@ class MinkRetargeter(IKRetargeter):
             if np.max(np.abs(dq)) < self.config.tolerance:
                 break
 
-    def _settle_planted(self, limits: list, damping: float, steps: int = 2, tolerance: float = 2e-4) -> None:
+    def _settle_planted(self, limits: list, damping: float, steps: int = 4, tolerance: float = 2e-4) -> None:
         """Newton steps of least joint motion that put planted soles back where they are held: the
         frame's iterations step far (the tasks pull), and the planted rows are exact only to first
         order, so a long step leaves a residual of millimetres."""

@@ -31,22 +31,6 @@ class GroundLimit(mink.Limit):
         return mink.Constraint(G=np.vstack([G for G, _ in rows]), h=np.concatenate([h for _, h in rows]))
 
 
-class RootStepLimit(mink.Limit):
-    """A trust region on the floating base: each QP step moves the root by at most ``translation``
-    metres and ``rotation`` radians per axis (a nearly singular row set cannot throw it away)."""
-
-    def __init__(self, model: mujoco.MjModel, dof_adr: int, translation: float = 0.05, rotation: float = 0.2):
-        n = model.nv
-        P = np.zeros((6, n))
-        P[np.arange(6), dof_adr + np.arange(6)] = 1.0
-        self.G = np.vstack([P, -P])
-        self.h = np.tile(np.array([translation] * 3 + [rotation] * 3), 2)
-
-    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
-        del configuration, dt
-        return mink.Constraint(G=self.G, h=self.h)
-
-
 class WholeBodyTasks:
     """The whole body's tasks and ground limit on a model with frame sites."""
 
@@ -69,7 +53,6 @@ class WholeBodyTasks:
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
         self.planted = PlantedSoles(model, self.foot_sites, toes)
         self.limit = GroundLimit(self.planted, FloorRows(model) if wb.floor else None)
-        self.root_step = RootStepLimit(model, int(model.jnt_dofadr[model.body(robot.base_body).jntadr[0]]))
         self.site_ids = {s: model.site(n).id for s, n in self.foot_sites.items()}
         self.reset()
 

@@ -1,0 +1,119 @@
+"""The whole body on the floating-base G1 (mink): the robot walks, planted soles hold, nothing goes
+below the floor, the first frame stands, the live step is causal and stays on the floor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import REPO, load_robot, shared_path
+
+from retargetkit.evaluation.metrics import evaluate
+from retargetkit.formats.bvh import read_bvh
+from retargetkit.humans.profiles import profile_motion
+from retargetkit.trajectory import JointTrajectory
+
+pytest.importorskip("mink")
+from retargetkit_mink.retargeter import MinkRetargeter  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return load_robot("g1")
+
+
+def _clip(name: str):
+    return profile_motion(read_bvh(shared_path("data", "human", "bandai2", name)))
+
+
+def _retarget(robot, motion):
+    rt = MinkRetargeter(robot, motion.skeleton)
+    traj = rt.retarget(motion)
+    return rt, traj, evaluate(robot, traj, rt.targets(motion))
+
+
+@pytest.mark.parametrize("clip", ["dataset-2_walk_active_001.bvh", "dataset-2_run_active_001.bvh",
+                                  "dataset-2_walk-turn-left_active_001.bvh"])
+def test_the_g1_walks_with_planted_feet_and_nothing_below_the_floor(g1, clip):
+    motion = _clip(clip)
+    rt, traj, m = _retarget(g1, motion)
+    wb = m["whole_body"]
+    assert traj.has_root and traj.root_pos.shape == (motion.n_frames, 3)
+    # the root travels the scaled distance
+    assert wb["root_target_travel_m"] > 2.0
+    assert wb["root_travel_m"] == pytest.approx(wb["root_target_travel_m"], rel=0.05)
+    assert wb["root_error_m"]["mean"] < 0.10
+    # the feet: planted soles do not slide, none floats, no geom more than 1 cm below the floor
+    assert wb["foot_sliding_share"] <= 0.05
+    assert wb["floating_share"] <= 0.10
+    assert wb["penetration_share"] == 0.0
+    assert m["joint_limit_violations"] == 0
+    assert m["ee_error_cm"]["head"]["mean"] < 10.0
+
+
+def test_the_legs_alternate_on_a_walk(g1):
+    motion = _clip("dataset-2_walk_active_001.bvh")
+    _, traj, _ = _retarget(g1, motion)
+    kin = g1.kinematics
+    soles = kin.trajectory(g1.trajectory_q(traj), ["left_foot", "right_foot"], traj.root_pos, traj.root_quat)
+    lead = np.sign(soles[:, 0, 0] - soles[:, 1, 0])  # which foot is ahead along the walk (+x)
+    switches = int((np.diff(lead[lead != 0]) != 0).sum())
+    assert switches >= 6  # a 7 s walk: more than six steps, each foot in turn
+
+
+def test_a_planted_sole_does_not_move(g1):
+    motion = _clip("dataset-2_walk_active_001.bvh")
+    rt, traj, _ = _retarget(g1, motion)
+    from retargetkit.evaluation.whole_body import sole_points
+
+    contact = rt.whole.build(motion).feet
+    soles = sole_points(g1, traj)
+    for side in ("left", "right"):
+        toe = soles[side][:, :2].mean(axis=1)
+        c = contact[side].contact
+        starts = np.flatnonzero(c & ~np.r_[False, c[:-1]])
+        ends = np.flatnonzero(c & ~np.r_[c[1:], False])
+        for a, b in zip(starts, ends):
+            if b - a < 3:
+                continue
+            # while planted the toe edge keeps its place to the millimetre, and stays on the floor
+            drift = np.linalg.norm(toe[a + 1:b + 1, :2] - toe[a + 1, :2], axis=1).max()
+            assert drift < 0.003, (side, a, b, drift)
+            assert np.abs(toe[a + 2:b + 1, 2]).max() < 0.02, (side, a, b)
+
+
+def test_the_first_frame_stands(g1):
+    motion = _clip("dataset-2_walk_active_001.bvh")
+    _, traj, _ = _retarget(g1, motion)
+    kin = g1.kinematics
+    kin.set_q(g1.home)
+    standing = kin.frame_position("pelvis")[2]
+    # solved from the standing pose: the pelvis near standing height, not collapsed to the floor
+    assert traj.root_pos[0, 2] > 0.85 * standing
+    soles = kin.trajectory(traj.q[:1], ["left_foot", "right_foot"], traj.root_pos[:1], traj.root_quat[:1])[0]
+    assert np.abs(soles[:, 2]).max() < 0.02
+
+
+def test_standing_gestures_keep_the_feet_still(g1):
+    motion = profile_motion(read_bvh(REPO / "retargetkit" / "data" / "demo.bvh"))  # shipped: no ../shared needed
+    _, traj, m = _retarget(g1, motion)
+    wb = m["whole_body"]
+    assert wb["penetration_share"] == 0.0
+    assert wb["root_travel_m"] < 0.3
+    assert wb["foot_sliding_share"] <= 0.05
+    assert m["joint_limit_violations"] == 0
+
+
+def test_the_live_step_is_causal_and_stays_on_the_floor(g1):
+    motion = _clip("dataset-2_walk_active_001.bvh").slice(0, 120)
+    rt = MinkRetargeter(g1, motion.skeleton)
+    rt.reset()
+    q, root = [], []
+    for t in range(motion.n_frames):
+        q.append(rt.step(motion.slice(max(0, t - 3), t + 1)))  # only the past
+        root.append(rt._root.copy())
+    root = np.array(root)
+    traj = JointTrajectory(g1.joint_names, motion.times, np.array(q), root_pos=root[:, :3], root_quat=root[:, 3:])
+    wb = evaluate(g1, traj, rt.targets(motion))["whole_body"]
+    assert wb["root_travel_m"] == pytest.approx(wb["root_target_travel_m"], rel=0.15)
+    assert wb["penetration_share"] == 0.0
+    assert wb["foot_sliding_share"] <= 0.15
