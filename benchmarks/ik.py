@@ -6,10 +6,15 @@ Usage::
     python benchmarks/ik.py --json          # one JSON document
     python benchmarks/ik.py --pin 1         # also pin the process to CPU 1
     python benchmarks/ik.py --backends mink --repeat 3
+    python benchmarks/ik.py --robot g1 --clips ten   # the whole G1 (floating base) on 10 bandai2 clips
 
 Clips: a few real Bandai and mocopi clips from ``../shared/data/human``
 next to the repository (the benchmark prints a skip message and exits 0
-when that folder is absent). The robot is the installed ``torobo`` bundle.
+when that folder is absent); ``--clips ten``: ten bandai2 clips of every
+content (walks, runs, turns, waves, raises), the set GMR's figure on this
+machine is compared with. The robot is an installed bundle (``--robot``,
+default ``torobo``); for a floating base the table adds the feet (toe sliding
+while the human's foot is in contact, floating, geoms below the floor).
 
 * per-frame: ``JointTrajectory.compute_s`` of :meth:`retarget` (the IK
   iterations of one frame, plus its share of the batched target building and,
@@ -53,6 +58,11 @@ CLIPS = (
     "bandai2/dataset-2_walk_active_001.bvh",
     "mocopi/chair.bvh",
 )
+#: ten bandai2 clips, two of each content with legs or arms moving
+TEN = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
+    "walk_active_001", "walk_normal_001", "run_active_001", "run_normal_001", "walk-turn-left_active_001",
+    "walk-turn-right_normal_001", "wave-both-hands_normal_001", "wave-left-hand_feminine_001",
+    "raise-up-both-hands_feminine_001", "raise-up-right-hand_normal_001"))
 BACKENDS = ("mink", "placo")
 EE = ("head", "left_hand", "right_hand")
 
@@ -105,7 +115,15 @@ def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
         first.append(c[0])
         walls += wall
         frames += motion.n_frames
-        err = {r: v["mean"] for r, v in end_effector_errors_cm(robot, traj, rt.targets(motion), EE).items()}
+        targets = rt.targets(motion)
+        err = {r: v["mean"] for r, v in end_effector_errors_cm(robot, traj, targets, EE).items()}
+        feet = {}
+        if traj.has_root and targets.whole_body is not None:
+            from retargetkit.evaluation.whole_body import whole_body_metrics
+
+            w = whole_body_metrics(robot, traj, targets.whole_body)
+            feet = {k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share")}
+            feet["contact_frames"] = sum(f["contact_frames"] for f in w["feet"].values())
         rt.reset()
         for t in range(motion.n_frames):
             t1 = time.perf_counter()
@@ -118,7 +136,7 @@ def run_backend(name: str, robot, motions, config: dict, repeat: int) -> dict:
             "cpu_ms_p50": float(np.percentile(cpu[1:], 50) * 1e3), "cpu_ms_p99": float(np.percentile(cpu[1:], 99) * 1e3),
             "first_ms": float(c[0] * 1e3), "offline_fps": motion.n_frames / wall,
             "ee_error_cm": err, "max_velocity_ratio": float(vel.max()) if vel.size else 0.0,
-            "solver_failures": int(traj.info.get("solver_failures", 0)),
+            "solver_failures": int(traj.info.get("solver_failures", 0)), "feet": feet,
         })
     s = np.concatenate(steady)
     sc = np.concatenate(steady_cpu)
@@ -139,6 +157,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per clip; the fastest is kept (default 1)")
     ap.add_argument("--pin", type=int, default=None, metavar="CPU", help="pin the process to one CPU")
     ap.add_argument("--config", default="{}", help="JSON retargeter config applied to every back end")
+    ap.add_argument("--robot", default="torobo", help="an installed robot bundle (default torobo)")
+    ap.add_argument("--clips", default="default", choices=("default", "ten"),
+                    help="default: the clips above; ten: ten bandai2 clips of every content")
     args = ap.parse_args(argv)
     if not HUMAN.is_dir():
         print(f"skipped: ../shared not found ({HUMAN} is absent; the benchmark clips live next to the repository)")
@@ -149,15 +170,15 @@ def main(argv=None) -> int:
     from retargetkit.robots.bundle import get_robot
 
     try:
-        robot = get_robot("torobo")
+        robot = get_robot(args.robot)
     except Exception as e:  # noqa: BLE001
-        print(f"skipped: robot bundle torobo not installed ({e})")
+        print(f"skipped: robot bundle {args.robot} not installed ({e})")
         return 0
     if "torch" in sys.modules:
         import torch
 
         torch.set_num_threads(1)
-    motions = load_clips([c for c in CLIPS if (HUMAN / c).is_file()])
+    motions = load_clips([c for c in (TEN if args.clips == "ten" else CLIPS) if (HUMAN / c).is_file()])
     config = json.loads(args.config)
     results = [run_backend(b.strip(), robot, motions, config, max(1, args.repeat)) for b in args.backends.split(",")]
     meta = {
@@ -193,6 +214,16 @@ def main(argv=None) -> int:
             print(f"{r['retargeter']:10s} {c['clip'][-44:]:44s} {c['frames']:6d} {c['frame_ms_p50']:6.2f} {c['frame_ms_p99']:6.2f} "
                   f"{c['offline_fps']:6.0f}  {e['head']:5.2f} {e['left_hand']:5.2f} {e['right_hand']:5.2f}        "
                   f"{c['max_velocity_ratio']:.3f}")
+    if any(c["feet"] for r in results for c in r["clips"]):
+        print()
+        print(f"{'retargeter':10s} {'feet (frames weighted by contact)':44s} {'sliding':>8s} {'floating':>9s} {'below floor':>12s}")
+        for r in results:
+            cs = [c["feet"] for c in r["clips"] if c["feet"]]
+            n = sum(f["contact_frames"] for f in cs)
+            w = lambda k: sum(f[k] * f["contact_frames"] for f in cs) / max(n, 1)
+            below = float(np.mean([f["penetration_share"] for f in cs]))
+            print(f"{r['retargeter']:10s} {f'{len(cs)} clips, {n} contact frames':44s} {100 * w('foot_sliding_share'):7.1f}% "
+                  f"{100 * w('floating_share'):8.1f}% {100 * below:11.1f}%")
     return 0
 
 

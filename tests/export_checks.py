@@ -34,7 +34,7 @@ def check_beyondmimic_file(path, joints_csv):
     header = open(joints_csv).readline().strip().split(",")
     T, n, B = len(table), len(d["joint_names"]), len(d["body_names"])
     fps = float(d["fps"])
-    assert d["fps"].shape == () and abs(fps - 50.0) < 1e-9
+    assert d["fps"].shape == () and abs(fps - 1.0 / np.median(np.diff(table[:, 0]))) < 1e-3 * fps  # joints.csv's rate
     assert d["joint_pos"].shape == d["joint_vel"].shape == (T, n)
     assert d["body_pos_w"].shape == d["body_lin_vel_w"].shape == d["body_ang_vel_w"].shape == (T, B, 3)
     assert d["body_quat_w"].shape == (T, B, 4)

@@ -184,3 +184,39 @@ def test_batch_exports_beyondmimic_and_csv(tmp_path, pipeline):
                               reference_root=reference)
         assert rows.shape == (20, 27)
     assert sorted(p.name for p in (out / "export").iterdir()) == ["beyondmimic", "csv"]
+
+
+def test_batch_exports_the_whole_g1_walking(tmp_path):
+    """The whole G1 on 10 real clips (walks, runs, turns; 60 frames each): the exports carry the
+    travelling root, read back with numpy only, and the manifest keeps the feet."""
+    from conftest import shared_path
+    from export_checks import check_beyondmimic_file, check_csv_file
+
+    src = shared_path("data", "human", "bandai2")
+    names = [f"dataset-2_{c}.bvh" for c in ("walk_active_001", "walk_normal_001", "walk_feminine_001", "run_active_001",
+                                            "run_normal_001", "run_feminine_001", "walk-turn-left_active_001",
+                                            "walk-turn-left_normal_001", "walk-turn-right_active_001",
+                                            "walk-turn-right_normal_001")]
+    (tmp_path / "clips").mkdir()
+    for n in names:
+        write_bvh(read_bvh(src / n).slice(0, 60), tmp_path / "clips" / n)
+    p = tmp_path / "batch.yaml"
+    p.write_text("source: {type: bvh, path: any.bvh}\nrobot: g1\nretargeters: [{type: mink}]\n")
+    out = tmp_path / "out"
+    r = run_cli("batch", str(p), "--inputs", str(tmp_path / "clips"), "--out", str(out), "--workers", "2",
+                "--export", "beyondmimic", "--export", "csv", timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "feet sliding" in r.stdout
+    robot = get_robot("g1")
+    for n in names:
+        stem = n[:-4]
+        joints = out / stem / "mink" / "joints.csv"
+        d = check_beyondmimic_file(out / "export" / "beyondmimic" / "mink" / f"{stem}.npz", joints)
+        assert d["joint_pos"].shape == (60, 29)
+        rows = check_csv_file(out / "export" / "csv" / "mink" / f"{stem}.csv", joints, robot.joint_names)
+        assert rows.shape == (60, 36)  # root xyz, quaternion xyzw, 29 joints
+        assert np.linalg.norm(rows[-1, :2] - rows[0, :2]) > 0.5  # the root travels
+    manifest = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+    for row in manifest:
+        wb = row["metrics"]["mink"]["whole_body"]
+        assert wb["penetration_share"] == 0.0 and wb["contact_frames"] > 0

@@ -157,7 +157,7 @@ class MinkRetargeter(IKRetargeter):
         if wbt is not None and self._first:
             wbt.plant_first(targets, data)
         elif wbt is not None:
-            self._settle_planted(limits, damping)
+            self._settle(limits, damping)
         return data.qpos[self.qadr].copy()
 
     def _iterate(self, tasks: list, limits: list, iterations: int, damping: float) -> None:
@@ -174,13 +174,14 @@ class MinkRetargeter(IKRetargeter):
             if np.max(np.abs(dq)) < self.config.tolerance:
                 break
 
-    def _settle_planted(self, limits: list, damping: float, steps: int = 4, tolerance: float = 2e-4) -> None:
-        """Newton steps of least joint motion that put planted soles back where they are held: the
-        frame's iterations step far (the tasks pull), and the planted rows are exact only to first
-        order, so a long step leaves a residual of millimetres."""
-        planted = self.whole_body_tasks.planted
+    def _settle(self, limits: list, damping: float, steps: int = 4, tolerance: float = 2e-4) -> None:
+        """Newton steps of least joint motion that put planted soles back where they are held and
+        every geom above the floor: the frame's iterations step far (the tasks pull), and the rows
+        are exact only to first order, so a long step leaves a residual of millimetres."""
+        planted, floor = self.whole_body_tasks.planted, self.whole_body_tasks.limit.floor
         for _ in range(steps):
-            if not planted.held or max(float(np.abs(planted.error(self.data, s)).max()) for s in planted.held) < tolerance:
+            held_ok = not planted.held or max(float(np.abs(planted.error(self.data, s)).max()) for s in planted.held) < tolerance
+            if held_ok and (floor is None or floor.min_height(self.data) > -floor.tolerance):
                 return
             try:
                 dq = mink.solve_ik(self.configuration, [], 1.0, self.config.solver, damping=max(damping, 1e-6),

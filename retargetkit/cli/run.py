@@ -20,6 +20,12 @@ def _tracking_text(group: Mapping[str, Any]) -> str:
     return txt
 
 
+def _feet_text(wb: dict) -> str:
+    """A floating base's feet and floor, for a summary line."""
+    return (f"  feet sliding {100 * wb['foot_sliding_share']:.1f}% floating {100 * wb['floating_share']:.1f}% "
+            f"below floor {100 * wb['penetration_share']:.1f}%")
+
+
 def _summary_line(result) -> str:
     from retargetkit.evaluation.metrics import physics_tracking
 
@@ -29,6 +35,10 @@ def _summary_line(result) -> str:
     parts = [f"{result.name:<8}", f"ee error cm (mean) {ee_txt}" if ee_txt else "",
              f"limit violations {m.get('joint_limit_violations', 0)}",
              f"velocity violations {m.get('velocity_limit_violations', 0)}"]
+    wb = m.get("whole_body")
+    if wb:  # a floating base: the feet and the root
+        parts.append(_feet_text(wb).strip() + f"  root {wb['root_travel_m']:.2f} m (target "
+                     f"{wb['root_target_travel_m']:.2f}, error {100 * wb['root_error_m']['mean']:.1f} cm)")
     if "compute_fps" in m:
         parts.append(f"{m['compute_fps']:.0f} frames/s")
     parts.append(_tracking_text(physics_tracking(m)))  # a physics sink's declared group
@@ -134,7 +144,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(f"  {name:<8} {s['clips']} clips, {s['frames']} frames  ee error cm (mean) {ee}  limit violations "
               f"{s['joint_limit_violations']}  velocity violations {s['velocity_limit_violations']}  "
               f"self-collision frames {s['self_collision_frames']}"
-              + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else ""))
+              + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else "")
+              + (_feet_text(s["whole_body"]) if "whole_body" in s else ""))
     if args.export:
         from retargetkit.formats.exports import ExportContext, run_exports
 

@@ -84,7 +84,16 @@ def _summary(metrics: dict) -> dict:
     out["ee_error_cm"] = {k: round(float(v["mean"]), 4) for k, v in (metrics.get("ee_error_cm") or {}).items()}
     if "compute_fps" in metrics:
         out["compute_fps"] = round(float(metrics["compute_fps"]), 2)
+    wb = metrics.get("whole_body")
+    if wb:  # a floating base: the feet, the floor and the root
+        out["whole_body"] = {k: round(float(wb[k]), 4) for k in WHOLE_BODY_SUMMARY}
+        out["whole_body"]["contact_frames"] = int(sum(f["contact_frames"] for f in wb["feet"].values()))
     return out
+
+
+#: the whole-body figures a manifest row keeps (retargetkit.evaluation.whole_body)
+WHOLE_BODY_SUMMARY = ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m",
+                      "root_travel_m", "root_target_travel_m")
 
 
 class ClipRunner:
@@ -326,6 +335,14 @@ def summary_table(rows: list[dict]) -> dict[str, dict]:
             **{k: int(sum(m.get(k) or 0 for _, m in items)) for k in
                ("joint_limit_violations", "velocity_limit_violations", "self_collision_frames")},
         }
+        wb = [m["whole_body"] for _, m in items if m.get("whole_body")]
+        if wb:  # shares weighted by contact frames (sliding, floating) or by clip (below the floor)
+            n = sum(w["contact_frames"] for w in wb)
+            out[name]["whole_body"] = {
+                "foot_sliding_share": sum(w["foot_sliding_share"] * w["contact_frames"] for w in wb) / max(n, 1),
+                "floating_share": sum(w["floating_share"] * w["contact_frames"] for w in wb) / max(n, 1),
+                "penetration_share": float(np.mean([w["penetration_share"] for w in wb])),
+                "penetration_max_m": max(w["penetration_max_m"] for w in wb)}
         timed = [(f, m["compute_fps"]) for f, m in items if m.get("compute_fps")]
         if timed:  # frames over the retargeter's own compute time (one worker's view)
             out[name]["compute_fps"] = float(sum(f for f, _ in timed) / sum(f / v for f, v in timed))
