@@ -116,6 +116,9 @@ def _describe_bvh(path: str, profile: str | None) -> dict:
         units, up, forward = axes.units, axes.up, axes.forward
     out["units"], out["up"], out["forward"] = units, up, forward
     out["height_m"] = round(axes.height_units * UNIT_SCALE[units], 3)
+    chain = profiled.skeleton.bone_chain_height() if profiled is not None else None
+    if chain is not None:  # pose-independent: hip-knee-ankle plus pelvis-to-head bone lengths
+        out["bone_chain_height_m"] = round(chain * UNIT_SCALE[units], 3)
     if profiled is not None and all(profiled.skeleton.has_role(f"{side}_foot") for side in ("left", "right")):
         from retargetkit.retargeting.contacts import detect_contacts
 
@@ -146,7 +149,8 @@ def cmd_info(args: argparse.Namespace) -> int:
               f"'retargetkit profile init {args.file}' drafts one)")
     print(f"  joints:   {info['n_joints']}  ({', '.join(info['joints'])})")
     print(f"  frames:   {info['frames']} at {info['fps']:.3f} fps = {info['duration_s']:.2f} s")
-    print(f"  units:    {info['units']}, up {info['up']}, forward {info['forward']}, height {info['height_m']:.2f} m")
+    chain = f", bone chains {info['bone_chain_height_m']:.2f} m (ankle to head joint)" if "bone_chain_height_m" in info else ""
+    print(f"  units:    {info['units']}, up {info['up']}, forward {info['forward']}, height {info['height_m']:.2f} m{chain}")
     if info["end_effectors"]:
         print("  end effectors: " + ", ".join(f"{k}={v}" for k, v in info["end_effectors"].items()))
     feet = info.get("foot_contacts")

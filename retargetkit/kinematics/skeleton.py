@@ -150,6 +150,19 @@ class Skeleton:
         lengths = self.bone_lengths()
         return float(sum(lengths[j] for j in self.chain(start, end)[1:]))
 
+    def bone_chain_height(self) -> float | None:
+        """The standing height from bone lengths, which no pose changes (skeleton units): hip to knee
+        to ankle (the mean of both legs) plus the pelvis-to-head chain; the ankle's height above the
+        sole and the head above its joint are not bones and are left out. None without the roles."""
+        legs = []
+        for side in ("left", "right"):
+            if not all(self.has_role(f"{side}_{r}") for r in ("upper_leg", "foot")):
+                return None
+            legs.append(self.chain_length(self.role_index(f"{side}_upper_leg"), self.role_index(f"{side}_foot")))
+        if not (self.has_role("pelvis") and self.has_role("head")):
+            return None
+        return float(np.mean(legs)) + self.chain_length(self.role_index("pelvis"), self.role_index("head"))
+
     @property
     def scale_to_m(self) -> float:
         """Multiply positions by this to get metres."""
