@@ -58,12 +58,23 @@ def format_table(result: Mapping[str, Any]) -> str:
                 f"  {_f(None if feas is None else 100 * feas, '{:.0f}%'):>5}"
                 f"  {s['self_collision_frames']:>6}  {s['jerk_rms']:>8.0f}"
                 f"  {s['ms_per_frame']:>6.2f}")
+        legged = {n: s for n, s in sums.items() if s.get("whole_body")}
+        if legged:  # a floating base: the feet, the floor, the root
+            lines.append(f"{'':<12} {'feet vs human (cm)':^15}  {'sliding':>7}  {'floating':>8}  {'below floor':>11}"
+                         f"  {'root err':>8}")
+            for name, s in legged.items():
+                fe, w = s.get("foot_error_cm", {}), s["whole_body"]
+                lines.append(f"{name:<12} {_f(fe.get('left_foot')):>7} {_f(fe.get('right_foot')):>7}"
+                             f"  {100 * w['foot_sliding_share']:>6.1f}%  {100 * w['floating_share']:>7.1f}%"
+                             f"  {100 * w['penetration_share']:>10.1f}%  {100 * w['root_error_m']:>6.1f}cm")
         lines.append("")
     lines.append("ee error: limb-relative (each end effector from its limb base, limb-length scaled, one rotation);"
                  " ee vs IK targets: head/palm frames vs each retargeter's own targets (else the scaled-human ones);"
                  " hand deg: hand orientation vs the human hand's (mean); cycle: human -> robot -> human"
                  " (retargeters that can reconstruct); violations in joint-frames; vel. feas.: frames with no joint"
-                 " at its velocity limit; self-coll. in frames")
+                 " at its velocity limit; self-coll. in frames; feet (a floating base): ankles from the hips, limb-relative;"
+                 " sliding: contact frames with the toes moving > 1 cm/s; floating: contact soles > 2 cm above the floor;"
+                 " below floor: frames with a geom > 1 cm below it; root err: the pelvis against its scaled target")
     return "\n".join(lines)
 
 

@@ -5,7 +5,8 @@ that body role, i.e. the head joint and the wrists) the vector from its limb
 base to it is taken in both skeletons:
 
 * human: base of the head is the pelvis; base of a hand is its
-  ``*_upper_arm`` joint (the shoulder);
+  ``*_upper_arm`` joint (the shoulder); base of a foot (a legged robot's, :data:`FOOT_ROLES`,
+  fitted on their own) is its ``*_upper_leg`` joint (the hip);
 * robot (its intermediate skeleton): base of the head is the first actuated
   joint on the way from the root to the head (the waist: the base is fixed);
   base of a hand is its ``*_upper_arm`` joint.
@@ -29,6 +30,8 @@ from retargetkit.kinematics.skeleton import Skeleton
 from retargetkit.trajectory import JointTrajectory
 
 EE_ROLES = ("head", "left_hand", "right_hand")
+#: a legged robot's feet (the ankles), each from its hip (``*_upper_leg``); fitted on their own
+FOOT_ROLES = ("left_foot", "right_foot")
 
 
 @dataclass(frozen=True)
@@ -48,10 +51,13 @@ def _role_joint(sk: Skeleton, role: str) -> int:
 
 def _limb(sk: Skeleton, role: str, head_base: int) -> Limb:
     j = _role_joint(sk, role)
+    side = role.split("_")[0]
     if role == "head":
         base = head_base
+    elif role in FOOT_ROLES:
+        base = sk.role_index(f"{side}_upper_leg")
     else:
-        base = sk.role_index(f"{role.split('_')[0]}_upper_arm")
+        base = sk.role_index(f"{side}_upper_arm")
     return Limb(role, j, base, sk.chain_length(base, j) * sk.scale_to_m)
 
 

@@ -42,7 +42,8 @@ from retargetkit import registry
 from retargetkit.context import BuildContext
 from retargetkit.errors import RetargetkitError
 from retargetkit.evaluation.eval_config import EvalSpec, load_eval, parse_eval
-from retargetkit.evaluation.limb_error import EE_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m
+from retargetkit.evaluation.limb_error import (EE_ROLES, FOOT_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs,
+                                               robot_positions_m)
 from retargetkit.evaluation.splits import clip_content, spread
 from retargetkit.evaluation.eval_tables import format_table, to_json
 from retargetkit.kinematics.motion import Motion
@@ -85,7 +86,9 @@ def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np
         "frames": traj.n_frames,
         "ee_error_cm": ee,
         "ee_target_error_cm": {k: v["rms"] for k, v in tgt.items()},
-        "hand_orientation_error_deg": {k: v["mean"] for k, v in hand_orientation_errors_deg(robot, traj, targets).items()},
+        # (a floating base's hands turn with its root: against its own world targets)
+        "hand_orientation_error_deg": {k: v["mean"] for k, v in hand_orientation_errors_deg(
+            robot, traj, own if robot.floating_base and own is not None else targets).items()},
         "velocity_feasible_share": velocity_feasible_share(robot, traj),
         "cycle_error_mm": cycle_error(retargeter, motion, traj),
         "joint_limit_violations": lim["joint_limit_violations"],
@@ -95,6 +98,16 @@ def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np
         "self_collision_frames": self_collisions(robot, traj)["self_collision_frames"],
         "ms_per_frame": 1000.0 * wall / max(traj.n_frames, 1),
     }
+    if robot.floating_base and all(motion.skeleton.has_role(f"{s}_upper_leg") for s in ("left", "right")):
+        row["foot_error_cm"] = limb_relative_errors_cm(human_pos, human_limbs(motion.skeleton, FOOT_ROLES), r_pos,
+                                                       robot_limbs(robot, FOOT_ROLES))
+    if own is not None and own.whole_body is not None and traj.has_root:
+        from retargetkit.evaluation.whole_body import whole_body_metrics
+
+        w = whole_body_metrics(robot, traj, own.whole_body)
+        row["whole_body"] = {k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share")}
+        row["whole_body"]["root_error_m"] = w["root_error_m"]["mean"]
+        row["whole_body"]["contact_frames"] = sum(f["contact_frames"] for f in w["feet"].values())
     raw = traj.info.get("beyond_limits_before_clamp")
     if isinstance(raw, (int, float)):
         row["beyond_limits_before_clamp"] = int(raw)
@@ -105,7 +118,7 @@ def summarise(rows: list[dict[str, Any]], n_joints: int) -> dict[str, Any]:
     """One retargeter's summary over its clip rows."""
     frames = np.array([r["frames"] for r in rows], float)
     out: dict[str, Any] = {"clips": len(rows), "frames": int(frames.sum())}
-    for key in ("ee_error_cm", "ee_target_error_cm", "hand_orientation_error_deg"):
+    for key in ("ee_error_cm", "ee_target_error_cm", "hand_orientation_error_deg", "foot_error_cm"):
         roles = rows[0].get(key, {}) if rows else {}
         out[key] = {k: float(np.mean([r[key][k] for r in rows if k in r.get(key, {})])) for k in roles}
     if rows and all("velocity_feasible_share" in r for r in rows):
@@ -120,6 +133,12 @@ def summarise(rows: list[dict[str, Any]], n_joints: int) -> dict[str, Any]:
     jerks = np.array([r["jerk_rms"] for r in rows])
     out["jerk_rms"] = float(np.sqrt(np.sum(frames * jerks ** 2) / max(frames.sum(), 1)))
     out["ms_per_frame"] = float(np.sum([r["ms_per_frame"] * r["frames"] for r in rows]) / max(frames.sum(), 1))
+    wb = [r["whole_body"] for r in rows if "whole_body" in r]
+    if wb:  # sliding and floating per contact frame, the floor and the root per clip
+        n = max(sum(w["contact_frames"] for w in wb), 1)
+        out["whole_body"] = {k: float(sum(w[k] * w["contact_frames"] for w in wb) / n)
+                             for k in ("foot_sliding_share", "floating_share")}
+        out["whole_body"].update({k: float(np.mean([w[k] for w in wb])) for k in ("penetration_share", "root_error_m")})
     if rows and all("beyond_limits_before_clamp" in r for r in rows):
         out["beyond_limits_before_clamp_fraction"] = (sum(r["beyond_limits_before_clamp"] for r in rows)
                                                       / max(frames.sum() * n_joints, 1.0))
@@ -153,8 +172,10 @@ def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None
                 ctx.key = s.key
                 built[s.name] = registry.build("retargeter", s.type, s.config, ctx)
             builder = TargetBuilder(robot, skeleton, heading=spec.heading)
+            # a floating base turns with the human: its limbs are compared with the heading kept
+            human_heading_kept = TargetBuilder(robot, skeleton, heading="keep")
         targets = builder.build(motion)
-        human_pos = builder.human_world(motion)
+        human_pos = (human_heading_kept.human_world(motion) if robot.floating_base else builder.human_world(motion))
         for s in spec.retargeters:
             if progress:
                 progress(f"{s.name} {clip}")

@@ -9,9 +9,9 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from retargetkit.evaluation.report.plots import plot_ee, plot_error, plot_joints
+from retargetkit.evaluation.report.plots import plot_ee, plot_error, plot_joints, plot_root
 from retargetkit.evaluation.report.run import EE_ROLES, find_robot, load_run
-from retargetkit.evaluation.report.tables import detail_rows, summary_rows
+from retargetkit.evaluation.report.tables import detail_rows, summary_rows, whole_body_detail_rows, whole_body_rows
 
 
 @dataclass
@@ -31,6 +31,12 @@ img { max-width: 100%; border: 1px solid #ddd; margin: 4px 0 16px; }
 h2 { border-bottom: 1px solid #ddd; padding-bottom: 4px; margin-top: 32px; }
 .note { color: #666; font-size: 13px; }
 """
+
+
+WHOLE_BODY_NOTE = ("A floating base's metrics (metrics.json's whole_body group): foot sliding and floating count the "
+                   "frames a human foot is in contact; penetration, the frames with any collision geom below the "
+                   "floor (z = 0); the root and the feet (relative to their hips) are measured against the "
+                   "scaled-human targets.")
 
 
 def _html_table(header: list[str] | None, rows: list[list[str]], table_id: str, cls: str) -> str:
@@ -63,7 +69,7 @@ def write_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None =
     out = Path(out_dir) if out_dir else run / "report"
     out.mkdir(parents=True, exist_ok=True)
     joint_union = sorted({n for e in entries for n in e.joint_names})
-    robot = find_robot(joint_union)
+    robot = find_robot(joint_union, floating=any(e.root_pos is not None for e in entries))
     figs: list[Figure] = []
     for role in EE_ROLES:
         f = Figure(f"plot-ee-{role}", f"{role}: human target vs robot", f"ee_{role}.png")
@@ -83,7 +89,11 @@ def write_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None =
             f = Figure(f"sheet-{e.name}", f"{e.name}: MuJoCo contact sheet", f"contact_sheet_{e.name}.png")
             shutil.copyfile(e.contact_sheet, out / f.file)
             sheets[e.name] = f
+    root_fig = Figure("plot-root", "root path, top view: robot vs target", "root_path.png")
+    if not plot_root(entries, robot, out / root_fig.file):
+        root_fig = None
     header, rows = summary_rows(entries)
+    whole = whole_body_rows(entries)
     title = f"retargetkit report: {run.resolve().name}"
     robot_txt = robot.name if robot else "unknown (no installed robot has these joints)"
     names = ", ".join(e.name for e in entries)
@@ -97,9 +107,19 @@ def write_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None =
          "<h2>Comparison</h2>", _html_table(header, rows, "summary", "metrics"),
          "<p class='note'>End-effector errors are distances to the scaled human targets (per-limb scaling, "
          "root-relative, heading removed); violations count joint-frames.</p>"]
+    if whole is not None or root_fig is not None:
+        h.append("<h2 id='whole-body-metrics'>Whole body</h2>")
+        if whole is not None:
+            h += [_html_table(*whole, "whole-body", "metrics"), f"<p class='note'>{html.escape(WHOLE_BODY_NOTE)}</p>"]
+        if root_fig is not None:
+            h.append(_img(out, root_fig))
     for e in entries:
         h.append(f"<h2 id='retargeter-{html.escape(e.name)}'>{html.escape(e.name)}</h2>")
         h.append(_html_table(["metric", "value"], detail_rows(e), f"metrics-{e.name}", "metrics retargeter"))
+        wb_rows = whole_body_detail_rows(e)
+        if wb_rows:
+            h.append("<h3>Whole body</h3>")
+            h.append(_html_table(["metric", "value"], wb_rows, f"whole-body-{e.name}", "metrics retargeter whole-body"))
         if e.video is not None:
             rel = os.path.relpath(e.video, out)
             h.append(f"<p>video: <a href='{html.escape(rel)}'>{html.escape(rel)}</a></p>")
@@ -118,8 +138,17 @@ def write_report(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None =
     # markdown
     md = [f"# {title}", "", f"Run directory `{run}` · robot **{robot_txt}** · retargeters: {names}", "",
           "## Comparison", "", _md_table(header, rows), ""]
+    if whole is not None or root_fig is not None:
+        md += ["## Whole body", ""]
+        if whole is not None:
+            md += [_md_table(*whole), "", WHOLE_BODY_NOTE, ""]
+        if root_fig is not None:
+            md += [f"![{root_fig.title}]({root_fig.file})", ""]
     for e in entries:
         md += [f"## {e.name}", "", _md_table(["metric", "value"], detail_rows(e)), ""]
+        wb_rows = whole_body_detail_rows(e)
+        if wb_rows:
+            md += ["### Whole body", "", _md_table(["metric", "value"], wb_rows), ""]
         if e.video is not None:
             md += [f"Video: [{e.video.name}]({os.path.relpath(e.video, out)})", ""]
         if e.name in joint_figs:

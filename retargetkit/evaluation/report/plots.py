@@ -123,3 +123,64 @@ def plot_joints(e: RunEntry, robot, path: Path) -> bool:
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return True
+
+
+#: names a root target may have in targets.csv (the robot's pelvis frame first)
+ROOT_TARGETS = ("pelvis", "root")
+
+
+def root_target(entries: list[RunEntry], robot=None):
+    """``(name, times, (T, 3))`` of the scaled-human root target in a targets.csv, or None."""
+    names = list(ROOT_TARGETS)
+    if robot is not None and getattr(robot, "base_body", None):
+        names += [f for f, spec in robot.frames.items() if spec.body == robot.base_body and f not in names]
+    for e in entries:
+        for n in names:
+            if e.targets is not None and e.targets.get(n) is not None:
+                return n, e.targets.times, e.targets.get(n)
+    return None
+
+
+def plot_root(entries: list[RunEntry], robot, path: Path) -> bool:
+    """Top view of each floating-base robot's root path (joints.csv) against the scaled-human root
+    target (targets.csv's pelvis, where it has one; else the head target and each robot's head)."""
+    have = [e for e in entries if e.root_pos is not None and len(e.root_pos)]
+    if not have:
+        return False
+    plt = _pyplot()
+    xy = np.concatenate([e.root_pos[:, :2] for e in have])
+    span = np.ptp(xy, axis=0) + 1.0
+    fig, ax = plt.subplots(figsize=(9, float(np.clip(9 * span[1] / span[0], 3.4, 7.0))))  # a long walk: a wide one
+    target = root_target(entries, robot)
+    if target is not None:
+        ax.plot(target[2][:, 0], target[2][:, 1], color="black", ls=(0, (1, 1)), lw=1.6,
+                label="human root (scaled target)", zorder=5)
+        title = "root path, top view: robot vs the scaled-human root target (m)"
+    else:
+        head = next((e for e in entries if e.targets is not None and e.targets.get(_role_frame("head", robot)) is not None
+                     and e.ee is not None and e.ee.get("head") is not None), None)
+        if head is not None:
+            tgt = head.targets.get(_role_frame("head", robot))
+            ax.plot(tgt[:, 0], tgt[:, 1], color="black", ls=(0, (1, 1)), lw=1.4, label="human head (scaled target)",
+                    zorder=5)
+        title = "root path, top view (m; targets.csv has no root target" + (": head target for reference)"
+                                                                            if head is not None else ")")
+    for i, e in enumerate(have):
+        st = _style(i)
+        p = e.root_pos
+        ax.plot(p[:, 0], p[:, 1], label=f"{e.name} root", **st)
+        ax.plot(p[0, 0], p[0, 1], "o", color=st["color"], ms=6)
+        ax.plot(p[-1, 0], p[-1, 1], "s", color=st["color"], ms=6)
+        if target is None and e.ee is not None and e.ee.get("head") is not None:
+            h = e.ee.get("head")
+            ax.plot(h[:, 0], h[:, 1], color=st["color"], lw=0.8, alpha=0.6, label=f"{e.name} head")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.3)
+    ax.set_title(title + "; o start, \u25a1 end", fontsize=10)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True

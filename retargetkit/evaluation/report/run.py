@@ -25,6 +25,9 @@ class RunEntry:
     joint_names: list[str] = field(default_factory=list)
     times: np.ndarray | None = None
     q: np.ndarray | None = None
+    #: a floating base's root pose from joints.csv: ``(T, 3)`` m and ``(T, 4)`` w x y z, else None
+    root_pos: np.ndarray | None = None
+    root_quat: np.ndarray | None = None
     targets: Positions | None = None
     ee: Positions | None = None
     contact_sheet: Path | None = None
@@ -54,6 +57,7 @@ def load_run(run_dir: str | os.PathLike) -> list[RunEntry]:
         if joints.is_file():
             traj = runfolder.read_joints_csv(joints)
             e.joint_names, e.times, e.q = list(traj.joint_names), traj.times, traj.q
+            e.root_pos, e.root_quat = traj.root_pos, traj.root_quat
         else:
             e.notes.append("no joints.csv")
         e.targets = _positions(folder / runfolder.TARGETS_CSV)
@@ -72,18 +76,25 @@ def load_run(run_dir: str | os.PathLike) -> list[RunEntry]:
     return entries
 
 
-def find_robot(joint_names: list[str]):
-    """The installed robot bundle whose joints include every column of joints.csv, or None."""
+def find_robot(joint_names: list[str], floating: bool | None = None):
+    """The installed robot bundle whose joints include every column of joints.csv, or None.
+
+    Of several, the one with the fewest joints besides those (the upper-body G1 for a run of its
+    17 joints, not the whole G1 that has them too), a floating base first where ``floating`` says
+    the run has root columns (False: a fixed base first).
+    """
     from retargetkit import registry
     from retargetkit.robots.bundle import get_robot
 
     if not joint_names:
         return None
+    found = []
     for name in sorted(registry.all_registered("robot")):
         try:
             bundle = get_robot(name)
         except RetargetkitError:
             continue
         if set(joint_names) <= set(bundle.joint_names):
-            return bundle
-    return None
+            base = 0 if floating is None or bool(bundle.floating_base) == floating else 1
+            found.append((base, len(bundle.joint_names) - len(set(joint_names)), name, bundle))
+    return min(found, key=lambda f: f[:3])[3] if found else None

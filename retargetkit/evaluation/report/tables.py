@@ -101,3 +101,79 @@ def detail_rows(e: RunEntry) -> list[list[str]]:
     for n in e.notes:
         rows.append(["note", n])
     return rows
+
+
+# -- the whole body -------------------------------------------------------------------------------
+def _whole_body(e: RunEntry) -> dict[str, Any]:
+    wb = e.metrics.get("whole_body")
+    return wb if isinstance(wb, dict) else {}
+
+
+def _pct(v: Any) -> str:
+    return "–" if not isinstance(v, (int, float)) or isinstance(v, bool) else f"{100.0 * v:.1f} %"
+
+
+def _num(v: Any, scale: float = 1.0, digits: int = 2) -> str:
+    return "–" if not isinstance(v, (int, float)) or isinstance(v, bool) else _fmt(float(v) * scale, digits)
+
+
+def _travel(wb: dict[str, Any]) -> str:
+    got, want = wb.get("root_travel_m"), wb.get("root_target_travel_m")
+    if not isinstance(got, (int, float)):
+        return "–"
+    if not isinstance(want, (int, float)):
+        return _num(got)
+    ratio = f" ({100.0 * got / want:.0f} %)" if want > 1e-6 else ""
+    return f"{_num(got)} / {_num(want)}{ratio}"
+
+
+def _feet(wb: dict[str, Any]) -> list[str]:
+    return list(wb.get("foot_error_cm", {})) or [f"{s}_foot" for s in wb.get("feet", {})]
+
+
+def whole_body_rows(entries: list[RunEntry]) -> tuple[list[str], list[list[str]]] | None:
+    """The whole-body comparison (one row per retargeter with a ``whole_body`` group in metrics.json:
+    a floating-base run), or None when no retargeter has one."""
+    have = [e for e in entries if _whole_body(e)]
+    if not have:
+        return None
+    feet = list(dict.fromkeys(f for e in have for f in _feet(_whole_body(e))))
+    header = ["retargeter", "foot sliding (contact frames > 1 cm/s)", "floating (contact frames > 2 cm up)",
+              "penetration (frames > 1 cm below) / max depth (cm)", "root error mean / p95 (cm)",
+              "root travel / target (m)"] + [f"{f.replace('_', ' ')} error mean / p95 (cm)" for f in feet]
+    rows = []
+    for e in have:
+        wb = _whole_body(e)
+        root = wb.get("root_error_m", {})
+        row = [e.name, _pct(wb.get("foot_sliding_share")), _pct(wb.get("floating_share")),
+               f"{_pct(wb.get('penetration_share'))} / {_num(wb.get('penetration_max_m'), 100.0)}",
+               f"{_num(root.get('mean'), 100.0, 1)} / {_num(root.get('p95'), 100.0, 1)}", _travel(wb)]
+        err = wb.get("foot_error_cm", {})
+        row += [f"{_num(err[f].get('mean'), 1.0, 1)} / {_num(err[f].get('p95'), 1.0, 1)}" if f in err else "–"
+                for f in feet]
+        rows.append(row)
+    return header, rows
+
+
+def whole_body_detail_rows(e: RunEntry) -> list[list[str]]:
+    """One retargeter's whole-body metrics, per foot too (empty for a fixed-base run)."""
+    wb = _whole_body(e)
+    if not wb:
+        return []
+    stats = lambda s, scale=1.0: " · ".join(f"{k} {_num(v, scale)}" for k, v in s.items()) or "–"
+    rows = [["foot sliding share (contact frames, toe faster than 1 cm/s)", _pct(wb.get("foot_sliding_share"))],
+            ["floating share (contact frames, sole more than 2 cm above the floor)", _pct(wb.get("floating_share"))],
+            ["ground penetration share (frames, a geom more than 1 cm below the floor)",
+             _pct(wb.get("penetration_share"))],
+            ["ground penetration max depth (cm)", _num(wb.get("penetration_max_m"), 100.0)],
+            ["root error vs the scaled-human root target (cm)", stats(wb.get("root_error_m", {}), 100.0)],
+            ["root travel / target travel (m)", _travel(wb)]]
+    for f, s in wb.get("foot_error_cm", {}).items():
+        rows.append([f"{f.replace('_', ' ')} error relative to its hip (cm)", stats(s)])
+    for side, f in wb.get("feet", {}).items():
+        rows.append([f"{side} foot", f"contact frames {_fmt(f.get('contact_frames'))} · sliding "
+                                     f"{_pct(f.get('sliding_share'))} (mean {_num(f.get('sliding_speed_mean'), 100.0)} "
+                                     f"cm/s) · floating {_pct(f.get('floating_share'))}"])
+    if "leg_scale" in wb:
+        rows.append(["leg scale (robot / human)", _num(wb["leg_scale"], 1.0, 3)])
+    return rows
