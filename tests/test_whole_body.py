@@ -117,3 +117,22 @@ def test_the_live_step_is_causal_and_stays_on_the_floor(g1):
     assert wb["root_travel_m"] == pytest.approx(wb["root_target_travel_m"], rel=0.15)
     assert wb["penetration_share"] == 0.0
     assert wb["foot_sliding_share"] <= 0.15
+
+
+def test_eval_reports_the_feet_of_a_floating_base(tmp_path):
+    from conftest import run_cli
+
+    from retargetkit.formats.bvh import write_bvh
+
+    write_bvh(read_bvh(shared_path("data", "human", "bandai2", "dataset-2_walk_active_001.bvh")).slice(0, 90),
+              tmp_path / "dataset-2_walk_active_001.bvh")
+    spec = tmp_path / "eval.yaml"
+    spec.write_text(f"name: wb\nrobot: g1\nhuman: {{dir: {tmp_path}, profile: bandai}}\nretargeters: [{{type: mink}}]\n")
+    r = run_cli("eval", str(spec), "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    import json
+
+    s = json.loads(r.stdout)["retargeters"]["mink"]["summary"]
+    assert set(s["foot_error_cm"]) == {"left_foot", "right_foot"} and max(s["foot_error_cm"].values()) < 15.0
+    assert s["whole_body"]["penetration_share"] == 0.0 and s["whole_body"]["foot_sliding_share"] <= 0.05
+    assert s["hand_orientation_error_deg"]["left_hand"] < 30.0  # against the world targets, as the root turns
