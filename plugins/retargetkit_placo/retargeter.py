@@ -4,7 +4,7 @@ The arm tasks relative to the shoulders are placo relative position tasks
 from a link at the shoulder fixed to the chest, their world-axes targets
 re-expressed in the chest's axes every iteration (what mink's
 RelativeSitePositionsTask computes). The bundle's MJCF is exported to URDF (:mod:`retargetkit_placo.urdf`) and
-loaded from the string. placo always has a floating base; it is masked.
+loaded from the string. placo always has a floating base; on a fixed-base robot it is masked.
 Per frame, warm-started from the previous solution, a few QP iterations
 minimise the same weighted sum as the mink retargeter (placo weights are the
 squared mink costs, its regularisation is the damping), under placo's joint
@@ -19,6 +19,14 @@ placo's own self-collision constraint needs collision geometry in the URDF
 (no capsules) and computes every pair's distance at every solve, about
 5 ms per frame on Torobo's 141 body pairs, where MuJoCo's broadphase skips
 the far ones.
+
+A floating-base robot (``base: floating``) is the mink back end's whole-body problem with placo's
+floating base unmasked (:mod:`retargetkit_placo.whole_body`): the pelvis, swinging soles, knees
+and a pull towards flat as tasks (mink's costs, and mink's frame-task error for the pelvis and the
+soles), planted soles and the floor as hard rows; a frame whose planted soles cannot be held keeps
+them where they are, then holds them as stiff tasks and plants them again; a few Newton steps put
+planted soles back where they are held. Its QP is assembled on placo's Problem from the solver's
+tasks (the solver's own ``solve()`` cannot take rows on the floating base).
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ from retargetkit.retargeting.ik.model import shoulder_base_body
 from .urdf import bundle_to_urdf
 
 _FREE = 1e6  # a box bound that never binds
+LIMIT_GAIN = 0.95  # a floating base's joint-limit rows: the share of the way to a limit one step may cover (mink's)
 
 
 def _anchor_link(shoulder_frame: str) -> str:
@@ -127,7 +136,36 @@ class PlacoRetargeter(IKRetargeter):
             self._no_rows = (np.zeros((1, nq)), np.ones(1))
             self.collision_constraint = s.add_joint_space_half_spaces_constraint(*self._no_rows)
             self.collision_constraint.configure("self_collisions", "hard", 1.0)
+        self.whole_body_tasks = None
+        self.softened_frames = 0  #: frames whose planted soles were held as stiff tasks (see _solve_whole_body)
+        if self.whole_body:
+            self._init_whole_body()
         self.reset()
+
+    # -- the whole body (a floating base) ---------------------------------------
+    def _init_whole_body(self) -> None:
+        from .whole_body import RowQP, WholeBodyTasks
+
+        robot = self.robot
+        self.solver.mask_fbase(False)
+        wbt = self.whole_body_tasks = WholeBodyTasks(robot, self.config, self.solver, self.wrapper, self.frame_links)
+        dmap = wbt.map
+        self.qp = RowQP(dmap.nv)
+        # joint limits of every hinge in the map's order (the bundle's, with its margin, for its joints)
+        names = [wbt.model.joint(int(j)).name for j in wbt.model.dof_jntid[dmap.dof]]
+        lo = np.array([self.wrapper.get_joint_limits(n)[0] for n in names])
+        hi = np.array([self.wrapper.get_joint_limits(n)[1] for n in names])
+        index = {n: k for k, n in enumerate(names)}
+        self._bundle_in_map = np.array([index[n] for n in robot.joint_names], dtype=int)
+        lo[self._bundle_in_map], hi[self._bundle_in_map] = self.lo, self.hi
+        self._map_lo, self._map_hi = lo, hi
+        n = len(names)
+        self._limit_rows = np.zeros((2 * n, dmap.nv))
+        self._limit_rows[np.arange(n), dmap.pin_v] = 1.0
+        self._limit_rows[n + np.arange(n), dmap.pin_v] = -1.0
+        self._bundle_v = dmap.pin_v[self._bundle_in_map]
+        self._collision_rows: tuple | None = None  # (rows, bundle-column rows, h, q at linearisation)
+        self._smoothing: list[tuple[object, float]] = []
 
     def _shoulder_anchors(self, robot: RobotBundle, model: mujoco.MjModel) -> dict[str, tuple[str, np.ndarray]]:
         """Links at the shoulder frames fixed to the chest (the shoulder body's parent), whose
@@ -159,7 +197,28 @@ class PlacoRetargeter(IKRetargeter):
         A[:, self.q_index] = G
         c.A, c.b = A, h + G @ q
 
+    def _home_root(self) -> np.ndarray | None:
+        wbt = self.whole_body_tasks
+        if wbt is None:
+            return None
+        wbt.reset()
+        r = wbt.root_qadr
+        return wbt.model.qpos0[r:r + 7].copy()
+
+    def _solved_root(self) -> np.ndarray | None:
+        wbt = self.whole_body_tasks
+        return None if wbt is None else wbt.data.qpos[wbt.root_qadr:wbt.root_qadr + 7].copy()
+
     def _set_state(self, q: np.ndarray) -> None:
+        wbt = self.whole_body_tasks
+        if wbt is not None:
+            d = wbt.data
+            d.qpos[:] = wbt.model.qpos0
+            if self._root is not None:
+                d.qpos[wbt.root_qadr:wbt.root_qadr + 7] = self._root
+            d.qpos[wbt.qadr] = q
+            wbt.map.sync(d)
+            return
         state_q = self.wrapper.state.q
         state_q[:7] = [0, 0, 0, 0, 0, 0, 1]
         state_q[self.q_index] = q
@@ -213,6 +272,8 @@ class PlacoRetargeter(IKRetargeter):
 
     def _solve(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None, dt: float | None,
                iterations: int) -> np.ndarray:
+        if self.whole_body_tasks is not None:
+            return self._solve_whole_body(targets, q_prev, q_pred, dt, iterations)
         cfg = self.config
         wts = cfg.weights
         self.regularization.configure("damping", "soft", max(cfg.damping_for(dt is None), 1e-12))
@@ -255,3 +316,138 @@ class PlacoRetargeter(IKRetargeter):
         finally:
             s.enable_velocity_limits(True)
         return self._current_q().copy()
+
+    # -- the whole body's frame ------------------------------------------------
+    def _solve_whole_body(self, targets: FrameTargets, q_prev: np.ndarray, q_pred: np.ndarray | None,
+                          dt: float | None, iterations: int) -> np.ndarray:
+        """One frame of a floating base: mink's ``_solve`` on placo's kinematics and QP."""
+        from .whole_body import Infeasible
+
+        cfg = self.config
+        wbt = self.whole_body_tasks
+        if not np.array_equal(self._current_q(), q_prev):
+            self._set_state(q_prev)
+        frame_tasks = wbt.set_targets(targets, first=self._first)
+        wts = cfg.weights
+        self._smoothing = []
+        if dt is not None and self.velocity_task is not None:
+            self.velocity_task.set_joints(self._joint_map(q_prev))
+            self._smoothing.append((self.velocity_task, wts["velocity"] ** 2))
+        if dt is not None and q_pred is not None and self.acceleration_task is not None:
+            self.acceleration_task.set_joints(self._joint_map(q_pred))
+            self._smoothing.append((self.acceleration_task, wts["acceleration"] ** 2))
+        damping = cfg.damping_of(dt is None, True)
+        budget = None
+        if dt is not None:
+            step = self.vmax * dt
+            if self._unlimited:  # retarget's first pass: only the legs keep their velocity limit
+                step = np.where(self.leg_mask, step, _FREE)
+            budget = (q_prev.copy(), step)
+        try:
+            self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
+        except Infeasible:
+            if not wbt.planted.held:
+                raise
+            self._set_state(q_prev)
+            try:  # hold the planted soles where they are (no correction towards the floor this frame)
+                wbt.planted.hold_as_is(wbt.data)
+                self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
+            except Infeasible:
+                # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
+                self._set_state(q_prev)
+                self._iterate_whole_body(targets, frame_tasks + wbt.soften(), iterations, damping, budget)
+                wbt.replant()
+                self.softened_frames += 1
+        if self._first:
+            wbt.plant_first(targets)
+        else:
+            self._settle_planted(damping, budget)
+        return self._current_q().copy()
+
+    def _upper_tasks(self) -> list[tuple[object, float]]:
+        """The upper body's (task, weight) pairs, as the fixed base's solve weighs them."""
+        cfg = self.config
+        out = [(t, self.position_weights[f] ** 2) for f, t in self.position_tasks.items()]
+        out += [(t, self.position_weights[f] ** 2) for f, (t, _) in self.relative_tasks.items()]
+        if self.torso_task is not None:
+            out.append((self.torso_task, cfg.weights["torso"] ** 2))
+        out += [(t, cfg.weights["hand_orientation"] ** 2) for t in self.hand_tasks.values()]
+        if self.posture_task is not None:
+            out.append((self.posture_task, cfg.weights["posture"] ** 2))
+        return out + self._smoothing
+
+    def _iterate_whole_body(self, targets: FrameTargets, frame_tasks: list, iterations: int, damping: float,
+                            budget) -> None:
+        """A frame's warm-started IK iterations on the floating base."""
+        for it in range(iterations):
+            self._set_targets(targets)
+            if self.collisions is not None and (it == 0 or self._first):
+                self._linearise_collisions()  # once per frame (every iteration of the first, long frame)
+            G, h = self._hard_rows(budget)
+            dq = self.qp.solve(self._upper_tasks() + frame_tasks, damping, G, h)
+            self._apply(dq)
+            if np.max(np.abs(dq)) < self.config.tolerance:
+                break
+
+    def _settle_planted(self, damping: float, budget, tolerance: float = 2e-4) -> None:
+        """Newton steps of least motion that put planted soles back where they are held (mink's
+        ``_settle_planted``: the planted rows are exact only to first order in a long step)."""
+        from .whole_body import SETTLE_STEPS, Infeasible
+
+        planted = self.whole_body_tasks.planted
+        data = self.whole_body_tasks.data
+        for _ in range(SETTLE_STEPS):
+            if not planted.held or max(float(np.abs(planted.error(data, s)).max()) for s in planted.held) < tolerance:
+                return
+            G, h = self._hard_rows(budget)
+            try:
+                dq = self.qp.solve([], max(damping, 1e-6), G, h)
+            except Infeasible:  # held at a limit: keep the frame's solve
+                return
+            self._apply(dq)
+
+    def _linearise_collisions(self) -> None:
+        """Self-collision rows at the current joints (bundle columns; the distances do not depend
+        on the root), kept for the frame's later iterations with their linearisation point."""
+        q = self._current_q()
+        G, h = self.collisions.rows(q)
+        if G is None:
+            self._collision_rows = None
+            return
+        rows = np.zeros((len(h), self.whole_body_tasks.map.nv))
+        rows[:, self._bundle_v] = G
+        self._collision_rows = (rows, G, h, q.copy())
+
+    def _hard_rows(self, budget) -> tuple[np.ndarray, np.ndarray]:
+        """``G dq <= h`` of the step from the current configuration: joint limits and the frame's
+        velocity box, the ground rows, the self-collision rows."""
+        wbt = self.whole_body_tasks
+        q = wbt.data.qpos[wbt.map.qadr]
+        # mink's ConfigurationLimit: a step covers at most 95 % of the way to a joint limit
+        up = np.maximum(LIMIT_GAIN * (self._map_hi - q), 0.0)
+        down = np.maximum(LIMIT_GAIN * (q - self._map_lo), 0.0)
+        if budget is not None:
+            start, step = budget
+            k = self._bundle_in_map
+            qb = q[k]
+            up[k] = np.minimum(up[k], np.maximum(start + step - qb, 0.0))
+            down[k] = np.minimum(down[k], np.maximum(qb - (start - step), 0.0))
+        G = [self._limit_rows]
+        h = [up, down]
+        Gg, hg = wbt.ground_rows()
+        if Gg is not None:
+            G.append(Gg)
+            h.append(hg)
+        if self._collision_rows is not None:
+            rows, Gc, hc, q0 = self._collision_rows
+            G.append(rows)
+            h.append(hc - Gc @ (q[self._bundle_in_map] - q0))
+        return np.vstack(G), np.concatenate(h)
+
+    def _apply(self, dq: np.ndarray) -> None:
+        """Integrate a tangent step as MuJoCo integrates its free joint, within the joint ranges."""
+        wbt = self.whole_body_tasks
+        d = wbt.data
+        mujoco.mj_integratePos(wbt.model, d.qpos, wbt.map.to_mujoco(dq, d), 1.0)
+        d.qpos[wbt.qadr] = np.clip(d.qpos[wbt.qadr], self.lo, self.hi)
+        wbt.map.sync(d)

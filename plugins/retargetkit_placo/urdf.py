@@ -12,7 +12,10 @@ have already been resolved by MuJoCo:
   (each joint rotates the body about its own anchor, in order);
 * a body without joints is attached by a fixed joint;
 * the world is the root link ``world_root`` (placo's floating base is masked,
-  so it stays at the MuJoCo world origin);
+  so it stays at the MuJoCo world origin), except for a floating base: a body
+  with a free joint (a child of the world) is the root link instead, and
+  placo's free flyer is its pose (MuJoCo's free-joint ``qpos``); only that
+  body's subtree is exported (the world's other bodies are scenery);
 * every bundle frame becomes a fixed child link (``<frame>``, or
   ``rk_frame_<frame>`` if a body or joint already has that name) at its offset.
 
@@ -20,7 +23,8 @@ Joint limits and velocities are the bundle's. Visual geometry is not
 exported; with ``collision_bodies`` the collidable primitive geoms of those
 bodies are (sphere, box, cylinder; a capsule as a cylinder and two spheres,
 since URDF has no capsule; other geom types are skipped).
-Free and ball joints are not supported (raise ValueError).
+Ball joints, free joints below the world and more than one free body are not supported (raise
+ValueError).
 """
 
 from __future__ import annotations
@@ -99,6 +103,21 @@ def _collisions(model: mujoco.MjModel, body: int) -> str:
     return "\n".join(out)
 
 
+def free_body(model: mujoco.MjModel) -> int | None:
+    """The body whose (only) joint is a free joint, a child of the world; None without one."""
+    free = [b for b in range(1, model.nbody) if model.body_jntnum[b]
+            and int(model.jnt_type[model.body_jntadr[b]]) == int(mujoco.mjtJoint.mjJNT_FREE)]
+    if not free:
+        return None
+    if len(free) > 1:
+        raise ValueError(f"{len(free)} bodies with a free joint: only one floating base can be exported to URDF")
+    b = free[0]
+    if model.body_parentid[b] != 0 or model.body_jntnum[b] != 1:
+        raise ValueError(f"body {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)!r}: a free joint must be the "
+                         "only joint of a child of the world to be exported to URDF")
+    return b
+
+
 def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None,
                    collision_bodies: set[str] | None = None,
                    extra_links: dict[str, tuple[str, np.ndarray]] | None = None) -> tuple[str, dict[str, str]]:
@@ -147,13 +166,20 @@ def bundle_to_urdf(bundle: RobotBundle, model: mujoco.MjModel | None = None,
             s += f"    <limit lower=\"{lo:.12g}\" upper=\"{hi:.12g}\" effort=\"1000\" velocity=\"{v:.12g}\"/>\n"
         joints.append(s + "  </joint>")
 
-    link(ROOT_LINK)
+    root = free_body(model)
+    if root is None:
+        link(ROOT_LINK)
     for b in range(1, model.nbody):
         parent = body_names[model.body_parentid[b]]
         bname = body_names[b]
         pos0 = model.body_pos[b].copy()
         rot0 = quat_to_matrix(model.body_quat[b])
         first, count = model.body_jntadr[b], model.body_jntnum[b]
+        if root is not None and model.body_rootid[b] != root:
+            continue  # not part of the floating robot
+        if b == root:
+            link(bname, b)  # the root link: placo's free flyer is its world pose
+            continue
         if count == 0:
             link(bname, b)
             joint(f"{bname}__fixed", "fixed", parent, bname, pos0, rot0)

@@ -6,7 +6,8 @@
 * :class:`FloorRows`: no collision geom below the floor: the lowest point of every geom near
   the floor may not go below it, ``z_low + J_z dq >= floor``.
 
-Both are linearised at the current configuration; a few IK iterations per frame converge them
+Both are linearised at the current configuration (``data`` after ``mj_kinematics`` and
+``mj_comPos``, as mink's ``Configuration.update`` leaves it); a few IK iterations per frame converge them
 (Newton steps on a smooth map). Both back ends use them: mink as a Limit, placo through its
 own rows.
 """
@@ -122,34 +123,34 @@ class FloorRows:
         self.geoms = np.array([g for g in range(model.ngeom) if int(model.geom_type[g]) in FLOOR_GEOM_TYPES
                                and model.geom_bodyid[g] != 0
                                and (model.geom_contype[g] or model.geom_conaffinity[g])], dtype=int)
+        self.types = model.geom_type[self.geoms].astype(int)
         self._jacp = np.zeros((3, model.nv))
 
     def lowest_points(self, data: mujoco.MjData) -> np.ndarray:
-        """``(G, 3)`` world lowest point of each geom."""
-        m = self.model
-        out = np.empty((len(self.geoms), 3))
-        for k, g in enumerate(self.geoms):
-            c = data.geom_xpos[g]
-            R = data.geom_xmat[g].reshape(3, 3)
-            size = m.geom_size[g]
-            t = int(m.geom_type[g])
-            if t == _SPHERE:
-                down = np.array([0.0, 0.0, -size[0]])
-            elif t == _CAPSULE:
-                end = R[:, 2] * size[1] * (-1.0 if R[2, 2] > 0 else 1.0)
-                down = end + np.array([0.0, 0.0, -size[0]])
-            elif t == _CYLINDER:
-                end = R[:, 2] * size[1] * (-1.0 if R[2, 2] > 0 else 1.0)
-                radial = np.array([0.0, 0.0, -1.0]) - R[2, 2] * R[:, 2]  # down, without its axial part
-                n = np.linalg.norm(radial)
-                down = end + (size[0] * radial / n if n > 1e-9 else 0.0)
-            elif t == _BOX:
-                down = R @ (-np.sign(R[2, :]) * size)
-            else:  # ellipsoid: the support point in -z
-                w = R.T @ np.array([0.0, 0.0, -1.0]) * size
-                down = R @ (size * w / max(np.linalg.norm(w), 1e-12))
-            out[k] = c + down
-        return out
+        """``(G, 3)`` world lowest point of each geom (closed forms per geom type, vectorised)."""
+        g = self.geoms
+        c = data.geom_xpos[g]
+        R = data.geom_xmat[g].reshape(-1, 3, 3)
+        size = self.model.geom_size[g]
+        t = self.types
+        down = np.zeros_like(c)
+        axis = R[:, :, 2]                                               # the geom's z axis (capsule, cylinder)
+        end = axis * (size[:, 1] * -np.sign(np.where(R[:, 2, 2] == 0, 1.0, R[:, 2, 2])))[:, None]
+        sphere, capsule, cylinder, box, ellipsoid = (t == _SPHERE, t == _CAPSULE, t == _CYLINDER, t == _BOX,
+                                                     t == _ELLIPSOID)
+        down[sphere | capsule, 2] = -size[sphere | capsule, 0]
+        down[capsule] += end[capsule]
+        if cylinder.any():
+            radial = np.array([0.0, 0.0, -1.0]) + R[cylinder, 2, 2][:, None] * axis[cylinder]  # -z off the axis
+            n = np.linalg.norm(radial, axis=1, keepdims=True)
+            down[cylinder] = end[cylinder] + np.where(n > 1e-9, size[cylinder, :1] * radial / np.maximum(n, 1e-9), 0.0)
+        if box.any():
+            down[box] = np.einsum("gij,gj->gi", R[box], -np.sign(R[box, 2, :]) * size[box])
+        if ellipsoid.any():
+            w = -R[ellipsoid, 2, :] * size[ellipsoid]                   # R^T (0, 0, -1), scaled by the semi-axes
+            v = size[ellipsoid] * w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
+            down[ellipsoid] = np.einsum("gij,gj->gi", R[ellipsoid], v)
+        return c + down
 
     def rows(self, data: mujoco.MjData, skip_bodies: frozenset[int] = frozenset()) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The rows of the geoms near the floor, but those on ``skip_bodies`` (planted soles, which
