@@ -31,6 +31,7 @@ from retargetkit.retargeting.ik.base import FrameTargets, IKRetargeter, TargetTa
 from retargetkit.robots.collision_pairs import CollisionGuard, collision_body_pairs
 from retargetkit.retargeting.ik.collisions import collision_limit
 from retargetkit.retargeting.ik.config import IKConfig
+from retargetkit.retargeting.ik.ground_rows import LIMIT_GAIN, SETTLE_STEPS
 from retargetkit.retargeting.ik.model import joint_addresses, model_with_frame_sites
 from .limits import FrameVelocityLimit
 
@@ -65,7 +66,7 @@ class MinkRetargeter(IKRetargeter):
         self.velocity_task = mink.PostureTask(self.model, cost=wv) if wv > 0 else None
         self.acceleration_task = mink.PostureTask(self.model, cost=wa) if wa > 0 else None
         self._q_full = self.model.qpos0.copy()
-        self.config_limit = mink.ConfigurationLimit(self.model, gain=0.95, min_distance_from_limits=cfg.limit_margin)
+        self.config_limit = mink.ConfigurationLimit(self.model, gain=LIMIT_GAIN, min_distance_from_limits=cfg.limit_margin)
         self.velocity_limit = FrameVelocityLimit(self.model, dict(zip(robot.joint_names, self.vmax)))
         self.limits = [self.config_limit, self.velocity_limit]
         self.collision_limit = None
@@ -174,7 +175,7 @@ class MinkRetargeter(IKRetargeter):
             if np.max(np.abs(dq)) < self.config.tolerance:
                 break
 
-    def _settle(self, limits: list, damping: float, steps: int = 4, tolerance: float = 2e-4) -> None:
+    def _settle(self, limits: list, damping: float, steps: int = SETTLE_STEPS, tolerance: float = 2e-4) -> None:
         """Newton steps of least joint motion that put planted soles back where they are held and
         every geom above the floor: the frame's iterations step far (the tasks pull), and the rows
         are exact only to first order, so a long step leaves a residual of millimetres."""

@@ -42,12 +42,12 @@ from retargetkit.robots.collision_pairs import CollisionGuard
 from retargetkit.retargeting.ik.collisions import CollisionRows
 from retargetkit.retargeting.ik.base import FrameTargets, IKRetargeter
 from retargetkit.retargeting.ik.config import IKConfig
+from retargetkit.retargeting.ik.ground_rows import LIMIT_GAIN
 from retargetkit.retargeting.ik.model import shoulder_base_body
 
 from .urdf import bundle_to_urdf
 
 _FREE = 1e6  # a box bound that never binds
-LIMIT_GAIN = 0.95  # a floating base's joint-limit rows: the share of the way to a limit one step may cover (mink's)
 
 
 def _anchor_link(shoulder_frame: str) -> str:
@@ -392,7 +392,9 @@ class PlacoRetargeter(IKRetargeter):
     def _settle_planted(self, damping: float, budget, tolerance: float = 2e-4) -> None:
         """Newton steps of least motion that put planted soles back where they are held (mink's
         ``_settle_planted``: the planted rows are exact only to first order in a long step)."""
-        from .whole_body import SETTLE_STEPS, Infeasible
+        from retargetkit.retargeting.ik.ground_rows import SETTLE_STEPS
+
+        from .whole_body import Infeasible
 
         planted = self.whole_body_tasks.planted
         data = self.whole_body_tasks.data

@@ -172,7 +172,6 @@ class RowQP:
 
 
 #: Newton steps per frame that put planted soles back where they are held (mink's ``_settle_planted``)
-SETTLE_STEPS = 4
 
 
 class WholeBodyTasks:

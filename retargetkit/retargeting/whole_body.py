@@ -174,7 +174,13 @@ class WholeBodyTargetBuilder:
         heel, toe = points[:, 0], points[:, -1]
         centre = 0.5 * (heel + toe)
         d = toe - heel
-        yaw = np.unwrap(np.arctan2(d[:, 1], d[:, 0])) if points.shape[1] > 1 else pelvis_yaw.copy()
+        flat = np.linalg.norm(d[:, :2], axis=1)
+        length = np.linalg.norm(d, axis=1)
+        # a near-vertical foot (toe-off, a kick) has no heading of its own: it takes the pelvis's
+        own = (flat > 0.5 * length) & (length > 1e-6) if points.shape[1] > 1 else np.zeros(len(d), bool)
+        yaw = np.where(own, np.arctan2(d[:, 1], d[:, 0]), pelvis_yaw)
+        # unwrapped next to the pelvis heading, so the fallback does not jump by a turn
+        yaw = pelvis_yaw + np.angle(np.exp(1j * (yaw - pelvis_yaw)))
         return np.column_stack([centre[:, 0], centre[:, 1], np.maximum(height, 0.0)]), yaw
 
     @staticmethod

@@ -22,6 +22,10 @@ _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = (int(mujoco.mjtGeom.mjGEOM_SPHE
                                                   int(mujoco.mjtGeom.mjGEOM_ELLIPSOID),
                                                   int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_BOX))
 FLOOR_GEOM_TYPES = (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX)
+#: least-motion steps after a frame's iterations that put planted soles and the floor back (both back ends)
+SETTLE_STEPS = 4
+#: the share of the way to a joint limit one QP step may cover (both back ends' joint-limit rows)
+LIMIT_GAIN = 0.95
 
 
 class PlantedSoles:
