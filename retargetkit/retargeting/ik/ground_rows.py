@@ -130,13 +130,15 @@ class FloorRows:
         self.types = model.geom_type[self.geoms].astype(int)
         self._jacp = np.zeros((3, model.nv))
 
-    def lowest_points(self, data: mujoco.MjData) -> np.ndarray:
-        """``(G, 3)`` world lowest point of each geom (closed forms per geom type, vectorised)."""
-        g = self.geoms
+    def lowest_points(self, data: mujoco.MjData, which: np.ndarray | None = None) -> np.ndarray:
+        """``(G, 3)`` world lowest point of each geom (or of the geoms ``which`` indexes), closed forms
+        per geom type, vectorised."""
+        which = np.arange(len(self.geoms)) if which is None else which
+        g = self.geoms[which]
         c = data.geom_xpos[g]
         R = data.geom_xmat[g].reshape(-1, 3, 3)
         size = self.model.geom_size[g]
-        t = self.types
+        t = self.types[which]
         down = np.zeros_like(c)
         axis = R[:, :, 2]                                               # the geom's z axis (capsule, cylinder)
         end = axis * (size[:, 1] * -np.sign(np.where(R[:, 2, 2] == 0, 1.0, R[:, 2, 2])))[:, None]
@@ -156,22 +158,29 @@ class FloorRows:
             down[ellipsoid] = np.einsum("gij,gj->gi", R[ellipsoid], v)
         return c + down
 
-    def rows(self, data: mujoco.MjData, skip_bodies: frozenset[int] = frozenset()) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """The rows of the geoms near the floor, but those on ``skip_bodies`` (planted soles, which
-        their own constraint holds flat on the floor)."""
-        low = self.lowest_points(data)
-        near = low[:, 2] < self.floor + self.distance
-        if skip_bodies:
-            near &= ~np.isin(self.model.geom_bodyid[self.geoms], list(skip_bodies))
-        near = np.flatnonzero(near)
-        if len(near) == 0:
+    def _near(self, data: mujoco.MjData) -> np.ndarray:
+        """Indexes of the geoms whose bounding sphere comes within ``distance`` of the floor."""
+        g = self.geoms
+        return np.flatnonzero(data.geom_xpos[g, 2] - self.model.geom_rbound[g] < self.floor + self.distance)
+
+    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The rows of the geoms whose lowest point is within ``distance`` of the floor."""
+        which = self._near(data)
+        low = self.lowest_points(data, which)
+        keep = low[:, 2] < self.floor + self.distance
+        which, low = which[keep], low[keep]
+        if len(which) == 0:
             return None, None
-        G = np.empty((len(near), self.model.nv))
-        for r, k in enumerate(near):
-            mujoco.mj_jac(self.model, data, self._jacp, None, low[k], int(self.model.geom_bodyid[self.geoms[k]]))
+        G = np.empty((len(which), self.model.nv))
+        for r, k in enumerate(which):
+            mujoco.mj_jac(self.model, data, self._jacp, None, low[r], int(self.model.geom_bodyid[self.geoms[k]]))
             G[r] = -self._jacp[2]
-        return G, low[near, 2] - self.floor + self.tolerance
+        return G, low[:, 2] - self.floor + self.tolerance
 
     def min_height(self, data: mujoco.MjData) -> float:
-        """The lowest geom point's height above the floor (m)."""
-        return float(self.lowest_points(data)[:, 2].min() - self.floor) if len(self.geoms) else float("inf")
+        """The lowest geom point's height above the floor (m); at least ``distance`` when no geom
+        comes that near."""
+        which = self._near(data)
+        if len(which) == 0:
+            return self.distance if len(self.geoms) else float("inf")
+        return float(self.lowest_points(data, which)[:, 2].min() - self.floor)
