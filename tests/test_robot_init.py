@@ -88,10 +88,11 @@ def test_g1_upper_bundle_passes_the_contract_suite():
 
 
 def test_g1_whole_body_passes_the_contract_suite():
-    report = check_robot_bundle("g1", retargeters=("mink",), seconds=4.0, strict=False)
+    report = check_robot_bundle("g1", seconds=4.0, strict=False)  # both IK back ends, on the floating base
     assert report.ok, "\n".join(report.lines())
     assert report.numbers["fk_error_mm"] < 1.0
-    assert report.numbers["mink.limb_error_cm.left_hand"] < 10.0
+    for ik in ("mink", "placo"):
+        assert report.numbers[f"{ik}.limb_error_cm.left_hand"] < 10.0
 
 
 def sole_corners(bundle) -> dict[str, np.ndarray]:
@@ -170,7 +171,7 @@ def test_g1_from_the_urdf(tmp_path, upper_body):
     urdf = shared_path("reference", "unitree_g1", "g1_custom_collision_29dof.urdf")
     draft = draft_bundle(urdf, "g1_urdf", upper_body=upper_body)
     write_bundle(draft, tmp_path / "b")
-    report = check_robot_bundle(tmp_path / "b", retargeters=("mink",), seconds=3.0, strict=False)
+    report = check_robot_bundle(tmp_path / "b", seconds=3.0, strict=False)  # mink and placo
     assert report.ok, "\n".join(report.lines())
     y = yaml.safe_load((tmp_path / "b" / "retargetkit_robot_g1_urdf" / "robot.yaml").read_text())
     assert y["velocity_limits"]["left_elbow_joint"] > 0  # from the URDF's <limit velocity>
@@ -206,9 +207,10 @@ def test_synthetic_humanoids_pass_the_contract_suite(robot, tmp_path):
     assert len(driven) == robot.waist + robot.neck_above_arms + robot.head + 2 * robot.arm_dof + legs
     assert draft.whole_body == robot.legs and (draft.robot_yaml.get("base") == "floating") == robot.legs
     write_bundle(draft, tmp_path / "bundle")
-    report = check_robot_bundle(tmp_path / "bundle", retargeters=("mink",), seconds=3.0, strict=False)
+    report = check_robot_bundle(tmp_path / "bundle", seconds=3.0, strict=False)  # mink and placo
     assert report.ok, "\n".join(report.lines())
-    assert report.numbers["mink.limb_error_cm.left_hand"] < 0.25 * 100 * robot.scale
+    for ik in ("mink", "placo"):
+        assert report.numbers[f"{ik}.limb_error_cm.left_hand"] < 0.25 * 100 * robot.scale
 
 
 def test_cli_init_then_check(tmp_path, capsys):
