@@ -1,0 +1,192 @@
+"""The whole body next to a peer: retargetkit's mink and placo and holosoma-retargeting on the same
+clips, scored by holosoma's own evaluator and by retargetkit's metrics, timed per frame.
+
+Usage::
+
+    python benchmarks/whole_body.py                          # 20 Bandai clips, first 90 frames each
+    python benchmarks/whole_body.py --clips 4 --frames 60    # a quick look
+    python benchmarks/whole_body.py --no-peer                # retargetkit only (no peer venv needed)
+    python benchmarks/whole_body.py --json out.json
+
+The peer runs in its own venv (``benchmarks/holosoma_peer.py``: created when missing, ``mujoco<4``
+pinned, since with MuJoCo 4 its hinges never move). Each clip is read from ``../shared`` (skipped
+with a message when absent), cut to its first ``--frames`` frames, written as the peer's input
+(world joint positions), retargeted by the peer and by each retargetkit retargeter onto the whole
+G1 (``robots/g1``), and every output is written in the peer's result format so that **its**
+evaluator scores all of them: penetration (frames with a geom more than 1 cm below the floor) and
+foot sliding (contact frames, by its rule from the human toes, whose robot toe moves more than
+1 cm in one frame). retargetkit's own metrics (``evaluation/whole_body.py``: toe sliding above
+1 cm/s, floating, penetration) are computed on every output too, the peer's included.
+The peer's own demo sequences (OMOMO, SMPL-H joint positions) are run by ``holosoma_peer.py``;
+retargetkit reads joint positions only once its positions source exists (issue 22).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+from benchmarks import holosoma_peer as peer  # noqa: E402
+
+#: locomotion and gestures, bandai2 and bandai1: every content with the legs or the arms moving
+CLIPS = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
+    "walk_active_001", "walk_normal_001", "walk_feminine_001", "run_active_001", "run_normal_001",
+    "walk-turn-left_active_001", "walk-turn-left_normal_001", "walk-turn-right_active_001",
+    "walk-turn-right_normal_001", "wave-both-hands_normal_001", "wave-left-hand_feminine_001",
+    "wave-right-hand_active_001", "raise-up-both-hands_feminine_001", "raise-up-left-hand_normal_001",
+    "raise-up-right-hand_active_001")) + tuple(f"bandai1/dataset-1_{c}.bvh" for c in (
+        "dash_happy_001", "walk-back_normal_001", "walk-left_normal_001", "walk-right_active_001", "bye_normal_001",
+        "slash_normal_001", "respond_normal_001"))
+RETARGETERS = ("mink", "placo")
+
+
+def task_name(clip: str) -> str:
+    return Path(clip).stem.replace("dataset-1_", "b1_").replace("dataset-2_", "b2_")
+
+
+def retarget(robot, name: str, motion):
+    """``(trajectory, ms per frame, whole-body metrics)`` of one retargetkit retargeter on ``motion``."""
+    from retargetkit import registry
+    from retargetkit.context import BuildContext
+    from retargetkit.evaluation.metrics import evaluate
+
+    ctx = BuildContext(robot=robot, human=motion.skeleton, fps=motion.fps, key=name)
+    rt = registry.build("retargeter", name, {"type": name}, ctx)
+    rt.retarget(motion.slice(0, min(5, motion.n_frames)))  # warm-up
+    t0 = time.thread_time()
+    traj = rt.retarget(motion)
+    ms = 1000.0 * (time.thread_time() - t0) / motion.n_frames
+    m = evaluate(robot, traj, rt.targets(motion))
+    return traj, ms, rt, m
+
+
+def ours_on_peer(robot, traj, rt, motion) -> dict:
+    """retargetkit's whole-body metrics of a trajectory against ``rt``'s targets of ``motion``."""
+    from retargetkit.evaluation.whole_body import whole_body_metrics
+
+    w = whole_body_metrics(robot, traj, rt.targets(motion).whole_body)
+    return {k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")}
+
+
+def peer_trajectory(robot, npz: Path, times: np.ndarray):
+    """The peer's result as a retargetkit trajectory on ``robot`` (its 29 hinges by name)."""
+    from retargetkit.trajectory import JointTrajectory
+
+    d = np.load(npz)
+    qpos = d["qpos"][: len(times)]
+    q = np.tile(robot.home, (len(qpos), 1))
+    for i, n in enumerate(peer.PEER_G1_JOINTS):
+        q[:, robot.joint_index(n)] = qpos[:, 7 + i]
+    q = np.clip(q, robot.joint_ranges[:, 0], robot.joint_ranges[:, 1])  # its model's ranges are wider
+    return JointTrajectory(robot.joint_names, times[: len(qpos)], q, root_pos=qpos[:, :3], root_quat=qpos[:, 3:7])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clips", type=int, default=20, help=f"how many clips of CLIPS ({len(CLIPS)})")
+    ap.add_argument("--frames", type=int, default=90, help="each clip's first N frames (30 fps)")
+    ap.add_argument("--retargeters", default=",".join(RETARGETERS))
+    ap.add_argument("--no-peer", action="store_true", help="retargetkit only")
+    ap.add_argument("--holosoma-venv", default=None)
+    ap.add_argument("--out", default="/tmp/rk/whole_body_bench", help="work folder")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    if not peer.HUMAN.is_dir():
+        print(f"skipped: ../shared not found ({peer.HUMAN} is absent; the clips live next to the repository)")
+        return 0
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import profile_motion
+    from retargetkit.robots.bundle import get_robot
+
+    robot = get_robot("g1")
+    out = Path(args.out)
+    data_dir = out / "in"
+    clips = [c for c in CLIPS if (peer.HUMAN / c).is_file()][: args.clips]
+    peer.prepare_clips(clips, data_dir, frames=args.frames)
+    names = [r.strip() for r in args.retargeters.split(",") if r.strip()]
+    rows: dict[str, dict] = {n: {} for n in names + ([] if args.no_peer else ["holosoma"])}
+    motions = {}
+    for clip in clips:
+        task = task_name(clip)
+        m = profile_motion(read_bvh(peer.HUMAN / clip))
+        m = m.resample(peer.PEER_FPS) if abs(m.fps - peer.PEER_FPS) > 1e-3 else m
+        motions[task] = m = m.slice(0, min(args.frames, m.n_frames))
+        for n in names:
+            traj, ms, rt, metrics = retarget(robot, n, m)
+            peer.write_peer_format(out / n, task, m.fps, traj.root_pos, traj.root_quat, robot.joint_names, traj.q)
+            w = metrics["whole_body"]
+            rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "ours": {
+                k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")},
+                "joint_limit_violations": metrics["joint_limit_violations"]}
+            print(f"{n:9s} {task:40s} {ms:6.2f} ms/frame  sliding {100 * w['foot_sliding_share']:.1f}%  "
+                  f"below floor {100 * w['penetration_share']:.1f}%", file=sys.stderr)
+    evals = {}
+    if not args.no_peer:
+        venv = peer.ensure_venv(args.holosoma_venv)
+        evals = {n: peer.evaluate(out / n, data_dir, venv=venv) for n in names}
+        timings = peer.run_peer([task_name(c) for c in clips], out / "holosoma", data_dir=data_dir, venv=venv)
+        evals["holosoma"] = peer.evaluate(out / "holosoma", data_dir, venv=venv)
+        from retargetkit_mink.retargeter import MinkRetargeter
+
+        for task, t in timings.items():
+            if not t.get("ok"):
+                continue
+            m = motions[task]
+            traj = peer_trajectory(robot, out / "holosoma" / f"{task}.npz", m.times)
+            rt = MinkRetargeter(robot, m.skeleton)  # only for the human's contacts and targets
+            rows["holosoma"][task] = {"ms_per_frame": t.get("cpu_ms_per_frame") or t.get("ms_per_frame"),
+                                      "frames": t["frames"], "ours": ours_on_peer(robot, traj, rt, m)}
+    for n, ev in evals.items():
+        for task, e in ev.get("tasks", {}).items():
+            if task in rows[n]:
+                rows[n][task]["holosoma_eval"] = e
+    summary = {}
+    for n, per in rows.items():
+        done = [r for r in per.values() if r.get("holosoma_eval")] if evals else list(per.values())
+        if not per:
+            continue
+        frames = sum(r["frames"] for r in per.values())
+        s = {"clips": len(per), "frames": frames,
+             "ms_per_frame": float(sum(r["ms_per_frame"] * r["frames"] for r in per.values()) / frames),
+             "ours": {k: float(np.mean([r["ours"][k] for r in per.values()])) for k in next(iter(per.values()))["ours"]}}
+        if done and evals:
+            e = [r["holosoma_eval"] for r in done]
+            s["holosoma_eval"] = {
+                "penetration_fraction": float(np.mean([x["penetration_fraction"] for x in e])),
+                "penetration_max_depth_m": float(max(x["penetration_max_depth_m"] for x in e)),
+                "sliding_fraction": float(np.mean([x["sliding_fraction"] for x in e])),
+                "sliding_frames": int(sum(x["sliding_frames"] for x in e)),
+                "contact_frames": int(sum(x["contact_frames"] for x in e))}
+        summary[n] = s
+    print(f"\nwhole body on the G1, {len(clips)} clips x first {args.frames} frames, 1 thread (CPU ms per frame)")
+    print(f"{'':10s} {'':>9s}  {'holosoma evaluator':^36s}  {'retargetkit metrics':^36s}")
+    print(f"{'':10s} {'ms/frame':>9s}  {'penetration':>11s} {'max cm':>7s} {'sliding':>8s} {'(frames)':>8s}  "
+          f"{'sliding':>8s} {'floating':>8s} {'below':>8s} {'max cm':>8s}")
+    for n, s in summary.items():
+        e, o = s.get("holosoma_eval"), s["ours"]
+        ev = (f"{e['penetration_fraction']:11.3f} {100 * e['penetration_max_depth_m']:7.1f} {e['sliding_fraction']:8.3f} "
+              f"{e['sliding_frames']:>3d}/{e['contact_frames']:<4d}") if e else f"{'-':>11s} {'-':>7s} {'-':>8s} {'-':>8s}"
+        print(f"{n:10s} {s['ms_per_frame']:9.2f}  {ev}  {o['foot_sliding_share']:8.3f} {o['floating_share']:8.3f} "
+              f"{o['penetration_share']:8.3f} {100 * o['penetration_max_m']:8.1f}")
+    result = {"clips": clips, "frames": args.frames, "summary": summary, "rows": rows}
+    path = Path(args.json) if args.json else out / "whole_body.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1, default=str))
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
