@@ -16,8 +16,14 @@ excluded) and ``self_collision_pairs``; with physics (``mode: physics`` or
 (actual joint positions at each command time minus that command; the
 servos follow commands held at ``command_rate``), ``tracking_lag_s`` and
 ``tracking_rms_at_lag_rad`` (the best-fit servo delay and the error left at
-it), ``command_rate_hz``, ``sim_timestep`` and ``realtime_factor``; with a
-video ``render_s_per_frame``.
+it), ``command_rate_hz``, ``sim_timestep``, ``realtime_factor`` and ``base``
+(``fixed``, or for a floating base ``driven``: its free joint is carried along
+the trajectory's root, so that the figures are the joint servos', see
+``physics``); with a video ``render_s_per_frame``.
+
+A floating base's root pose is applied per frame; the floor is drawn, the
+camera follows the root and the human walks its own path beside the robot
+(docs/mujoco-sink.md says what is drawn where).
 
 Rendering is headless (``MUJOCO_GL=egl`` unless set; OSMesa when only its
 library is installed). The mujoco module is imported only when the sink is

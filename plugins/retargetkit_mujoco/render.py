@@ -81,20 +81,6 @@ def make_renderer(model, width: int, height: int, max_geom: int = 10000):
     raise RetargetkitError(f"MuJoCo offscreen rendering is unavailable ({'; '.join(errors)}); {INSTALL_HINT}")
 
 
-def free_camera(model, data, lookat: np.ndarray, extent: float):
-    """A free camera in front of the robot (robot faces +x), looking at ``lookat``."""
-    import mujoco
-
-    cam = mujoco.MjvCamera()
-    mujoco.mjv_defaultFreeCamera(model, cam)
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = lookat
-    cam.distance = max(1.0, 2.2 * extent)
-    cam.azimuth = 160.0
-    cam.elevation = -12.0
-    return cam
-
-
 # -- labels ---------------------------------------------------------------------------------------
 
 _font_cache: dict[int, object] = {}
@@ -230,5 +216,5 @@ def evenly_spaced(t0: float, t1: float, n: int) -> np.ndarray:
     return np.linspace(t0, t1, n) if n > 1 else np.array([0.5 * (t0 + t1)])
 
 
-__all__ = ["make_renderer", "free_camera", "label", "VideoWriter", "contact_sheet", "sheet_grid", "write_png",
+__all__ = ["make_renderer", "label", "VideoWriter", "contact_sheet", "sheet_grid", "write_png",
            "sample_times", "evenly_spaced", "temp_path"]

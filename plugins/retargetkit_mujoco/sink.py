@@ -16,9 +16,10 @@ from retargetkit.sink import RetargetResult, RobotSink
 from retargetkit.trajectory import JointCommand, JointTrajectory
 
 from . import render as rd
+from .camera import Follow, ViewCamera, free_camera
 from .config import MujocoSinkConfig
 from .physics import LiveSim, track
-from .scene import RobotModel, build_overlay, interpolate, self_collisions
+from .scene import GroundTrack, RobotModel, build_overlay, interpolate, root_poses, self_collisions
 
 
 def _note(message: str) -> None:
@@ -34,6 +35,9 @@ class MujocoSink(RobotSink):
 
     Files go to ``<dir>/<retargeter>/<name>`` for a configured ``<dir>/<name>``;
     each is written under a temporary name and renamed when complete.
+
+    A floating base's root pose is applied per frame; the camera follows it (:mod:`.camera`), the
+    human walks beside it (:func:`.scene.build_overlay`) and its path is drawn on the floor.
     """
 
     def __init__(self, config: MujocoSinkConfig, robot: RobotBundle | None = None):
@@ -53,8 +57,7 @@ class MujocoSink(RobotSink):
     # -- lifecycle ------------------------------------------------------------------------------
     def open(self, robot: RobotBundle, retargeters: list[str]) -> None:
         self.robot = robot
-        self.rm = RobotModel(robot.model_path)
-        self.rm.set_base_body(getattr(robot, "base_body", None))
+        self.rm = RobotModel.for_robot(robot)
 
     def _model(self, robot: RobotBundle | None = None) -> RobotModel:
         if self.rm is None:
@@ -97,11 +100,13 @@ class MujocoSink(RobotSink):
         rm = self._model(result.robot)
         traj = result.trajectory
         qpos_adr = rm.addresses(traj.joint_names)
+        if traj.has_root and not rm.floating:
+            raise RetargetkitError(f"{result.name}: the trajectory has a root pose but the robot's base is fixed")
         metrics: dict = {"mode": cfg.mode}
         data = mujoco.MjData(rm.model)
 
         t = time.perf_counter()
-        coll = self_collisions(rm, data, qpos_adr, traj.q)
+        coll = self_collisions(rm, data, qpos_adr, traj.q, root_poses(traj, traj.times))
         metrics["self_collision_frames"] = coll.frames
         metrics["self_collision_pairs"] = dict(sorted(coll.pairs.items(), key=lambda kv: -kv[1]))
         metrics["trajectory_frames"] = coll.total_frames
@@ -110,7 +115,7 @@ class MujocoSink(RobotSink):
         shown = traj
         if cfg.physics:
             try:
-                phys, cmd_times, actual = track(rm, traj, cfg.command_rate)
+                phys, cmd_times, actual, roots = track(rm, traj, cfg.command_rate)
             except RetargetkitError as e:
                 if cfg.mode == "physics":
                     raise
@@ -120,7 +125,9 @@ class MujocoSink(RobotSink):
             else:
                 metrics.update(phys)
                 if cfg.mode == "physics":  # the video shows what the simulated robot did
-                    shown = JointTrajectory(traj.joint_names, cmd_times, actual)
+                    root = {} if roots is None or not traj.has_root else {"root_pos": roots[:, :3],
+                                                                          "root_quat": roots[:, 3:]}
+                    shown = JointTrajectory(traj.joint_names, cmd_times, actual, **root)
         video, sheet = cfg.video_path(result.name), cfg.sheet_path(result.name)
         if video is not None or sheet is not None:
             self._render(result, shown, qpos_adr, data, video, sheet, metrics)
@@ -142,43 +149,55 @@ class MujocoSink(RobotSink):
                                                             max_geom=10000 + extra_geoms)
         return self._renderer
 
-    def _camera(self, data, extra_points: np.ndarray | None = None):
-        """The model's ``front`` camera, else a free one framing the robot (and ``extra_points``)."""
+    def _camera(self, data, traj: JointTrajectory, extra_points: np.ndarray | None = None) -> ViewCamera:
+        """The model's ``front`` camera, else a free one framing the robot (and ``extra_points``) at the
+        first frame (``data``), facing the robot; for a floating base it follows the root."""
         rm = self.rm
-        if rm.front_camera is not None:
-            return rm.front_camera
         m = rm.model
+        follow = Follow(traj.times, traj.root_pos) if traj.has_root else None
+        if rm.front_camera is not None:
+            return ViewCamera(m, rm.front_camera, follow)
         bodies = np.flatnonzero(rm.robot_body)
         pts = data.xpos[bodies] if len(bodies) else np.zeros((1, 3))
         if extra_points is not None and len(extra_points):
             pts = np.concatenate([pts, extra_points])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
-        return rd.free_camera(m, data, 0.5 * (lo + hi), float(max(np.max(hi - lo), 0.5)))
+        heading = rm.heading(data.qpos[rm.root_qpos:rm.root_qpos + 7]) if rm.floating else 0.0
+        cam = free_camera(m, 0.5 * (lo + hi), float(max(np.max(hi - lo), 0.5)), heading)
+        return ViewCamera(m, cam, follow)
 
     def _render(self, result: RetargetResult, traj: JointTrajectory, qpos_adr, data, video: Path | None,
                 sheet: Path | None, metrics: dict) -> None:
         cfg = self.config
-        m = self.rm.model
-        overlay = build_overlay(result) if cfg.show_human else None
-        renderer = self._get_renderer(overlay.n_geoms if overlay else 0)
+        rm = self.rm
+        m = rm.model
+        roots0 = root_poses(traj, traj.times[:1])
+        heading = rm.heading(roots0[0]) if roots0 is not None else 0.0
+        overlay = build_overlay(result, heading=heading) if cfg.show_human else None
+        ground = GroundTrack(traj.times, traj.root_pos) if traj.has_root else None
+        if traj.has_root:  # a finite floor reaches past the root's path
+            rm.cover_floor(traj.root_pos[:, :2])
+        renderer = self._get_renderer((overlay.n_geoms if overlay else 0) + (ground.n_geoms if ground else 0))
         t0, t1 = float(traj.times[0]), float(traj.times[-1])
 
-        def frame(t: float, q: np.ndarray, camera) -> np.ndarray:
-            data.qpos[:] = m.qpos0
-            data.qpos[qpos_adr] = q
+        def frame(t: float, q: np.ndarray, root: np.ndarray | None, camera: ViewCamera) -> np.ndarray:
+            rm.pose(data, qpos_adr, q, root)
+            cam = camera.at(t)
             mujoco.mj_kinematics(m, data)
             mujoco.mj_comPos(m, data)
             mujoco.mj_camlight(m, data)
-            renderer.update_scene(data, camera=camera)
+            renderer.update_scene(data, camera=cam)
+            if ground is not None:
+                ground.add_to(renderer.scene, t)
             if overlay is not None:
                 overlay.add_to(renderer.scene, t)
             return renderer.render()
 
-        # camera from the first pose (a free camera is placed once so the video does not shake)
-        data.qpos[:] = m.qpos0
-        data.qpos[qpos_adr] = traj.q[0]
+        # the camera from the first pose (placed once, so the video does not shake; it follows a floating base)
+        rm.pose(data, qpos_adr, traj.q[0], None if roots0 is None else roots0[0])
         mujoco.mj_kinematics(m, data)
-        camera = self._camera(data, overlay.skeleton[0] if overlay is not None and overlay.skeleton is not None else None)
+        camera = self._camera(data, traj, overlay.skeleton[0] if overlay is not None and overlay.skeleton is not None
+                              else None)
         kind = "physics" if cfg.mode == "physics" else "kinematic"
         writer = None
         done: list[Path] = []  # this result's finished files, removed again if a later one fails
@@ -187,11 +206,12 @@ class MujocoSink(RobotSink):
                 fps = cfg.video_fps(result.trajectory.fps)
                 times = rd.sample_times(t0, t1, fps)
                 qs = interpolate(traj, times)
+                roots = root_poses(traj, times)
                 writer = rd.VideoWriter(video, fps)
                 self._pending.append(writer.tmp)
                 start = time.perf_counter()
-                for t, q in zip(times, qs):
-                    img = frame(t, q, camera)
+                for i, (t, q) in enumerate(zip(times, qs)):
+                    img = frame(t, q, None if roots is None else roots[i], camera)
                     writer.append(rd.label(img, [f"{result.name}  t = {t - t0:5.2f} s", kind]))
                 elapsed = time.perf_counter() - start
                 writer.finish()
@@ -205,7 +225,9 @@ class MujocoSink(RobotSink):
             if sheet is not None:
                 times = rd.evenly_spaced(t0, t1, cfg.frames)
                 qs = interpolate(traj, times)
-                frames = [frame(t, q, camera) for t, q in zip(times, qs)]
+                roots = root_poses(traj, times)
+                frames = [frame(t, q, None if roots is None else roots[i], camera)
+                          for i, (t, q) in enumerate(zip(times, qs))]
                 img = rd.contact_sheet(frames, [f"t = {t - t0:.2f} s" for t in times], title=f"{result.name} ({kind})")
                 rd.write_png(sheet, img)
                 done.append(sheet)
@@ -218,6 +240,8 @@ class MujocoSink(RobotSink):
             for p in done:
                 p.unlink(missing_ok=True)
             raise
+        finally:
+            camera.restore()
         self._written.extend(done)
 
     def _viewer_ok(self) -> bool:
@@ -228,7 +252,7 @@ class MujocoSink(RobotSink):
             self._viewer_noted = True
         return False
 
-    def _open_viewer(self, name: str, data):
+    def _open_viewer(self, name: str, data, model=None):
         if name in self._viewers:
             return self._viewers[name]
         if not self._viewer_ok():
@@ -236,7 +260,7 @@ class MujocoSink(RobotSink):
         try:
             import mujoco.viewer
 
-            v = mujoco.viewer.launch_passive(self.rm.model, data)
+            v = mujoco.viewer.launch_passive(self.rm.model if model is None else model, data)
         except Exception as e:
             _note(f"cannot open the viewer ({rd._first_line(e)}); carrying on without it")
             self._viewer_noted = True
@@ -254,15 +278,15 @@ class MujocoSink(RobotSink):
             return
         start = time.perf_counter()
         t0 = float(traj.times[0])
-        for t, q in zip(traj.times, traj.q):
+        roots = root_poses(traj, traj.times)
+        for i, (t, q) in enumerate(zip(traj.times, traj.q)):
             if not v.is_running():
                 break
             delay = (t - t0) - (time.perf_counter() - start)
             if delay > 0:
                 time.sleep(delay)
             with v.lock():
-                data.qpos[:] = m.qpos0
-                data.qpos[qpos_adr] = q
+                self.rm.pose(data, qpos_adr, q, None if roots is None else roots[i])
                 mujoco.mj_forward(m, data)
             v.sync()
 
@@ -272,7 +296,7 @@ class MujocoSink(RobotSink):
         sim = self._live.get(name)
         if sim is None:
             sim = self._live[name] = LiveSim(rm)
-        viewer = self._open_viewer(name, sim.data) if self.config.viewer else None
+        viewer = self._open_viewer(name, sim.data, sim.model) if self.config.viewer else None
         if viewer is not None:
             with viewer.lock():
                 sim.command(command.time, command.joint_names, command.q)
