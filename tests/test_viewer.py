@@ -313,8 +313,9 @@ def test_static_page_renders_in_chromium(static_page):
 class LiveCompare:
     """`retargetkit compare --no-open --port-check` as a subprocess, its stdout read line by line."""
 
-    def __init__(self, *extra: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "retargetkit.cli", "compare", str(QUICKSTART), *short(),
+    def __init__(self, *extra: str, pipeline: Path = QUICKSTART, options: list[str] | None = None):
+        options = short() if options is None else options
+        self.proc = subprocess.Popen([sys.executable, "-m", "retargetkit.cli", "compare", str(pipeline), *options,
                                       "--no-open", "--port-check", "--duration", "120", "--quiet", *extra],
                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      preexec_fn=default_sigint)
@@ -598,3 +599,214 @@ def test_report_reads_live_joints_and_keeps_its_old_import_path(run_dir, tmp_pat
         from retargetkit_meshcat.report import load_run as old
 
     assert old is load_run is report.load_run
+
+
+# -- the whole body: a floating-base robot walks ---------------------------------------------------
+WALK_CLIP = ("data", "human", "bandai2", "dataset-2_walk_active_001.bvh")
+WALK_SECONDS = 3
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory) -> Path:
+    """3 s of a Bandai walk on the whole G1 (floating base) by two mink retargeters: the files sink's run
+    folder (``run/``) and the static compare page (``walk.html``) of the same pipeline."""
+    from conftest import shared_path
+
+    clip = shared_path(*WALK_CLIP)
+    d = tmp_path_factory.mktemp("walk")
+    pipe = d / "walk.yaml"
+    pipe.write_text(f"source: {{type: bvh, path: {clip}, stop: {WALK_SECONDS}}}\nrobot: g1\n"
+                    "retargeters: [{type: mink}, {type: mink, name: mink_b}]\n"
+                    f"sinks: [{{type: files, dir: {d / 'run'}}}]\n")
+    r = cli("run", str(pipe), "--quiet", timeout=300)
+    assert r.returncode == 0, r.stderr
+    r = cli("compare", str(pipe), "--static", str(d / "walk.html"), "--traces", timeout=300)
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def _tracks(cmds: list[dict]) -> dict[str, dict[str, np.ndarray]]:
+    """The animation's tracks: node path -> property ('position', 'quaternion') -> ``(F, k)`` values."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for clip in cmds[-1]["animations"]:
+        for t in clip["clip"]["tracks"]:
+            keys = sorted(t["keys"], key=lambda k: k["time"])
+            out.setdefault(clip["path"], {})[t["name"].lstrip(".")] = np.array([k["value"] for k in keys])
+    return out
+
+
+def _set_translation(cmds: list[dict], path: str) -> np.ndarray:
+    """The translation of the last set_transform of ``path`` (meshcat sends column-major 4x4 matrices)."""
+    m = [c["matrix"] for c in cmds if c["type"] == "set_transform" and c["path"] == path][-1]
+    return np.array(m, dtype=float).reshape(4, 4).T[:3, 3]
+
+
+def _points(cmds: list[dict], path: str) -> np.ndarray:
+    """``(N, 3)`` vertex positions of a set_object geometry (a line set, the floor grid)."""
+    obj = next(c for c in cmds if c["type"] == "set_object" and c["path"] == path)["object"]
+    arr = obj["geometries"][0]["data"]["attributes"]["position"]["array"]
+    return np.frombuffer(getattr(arr, "data", arr), dtype=np.float32).reshape(-1, 3)
+
+
+def test_compare_walks_a_floating_base_robot_along_its_root_path(walk):
+    from retargetkit.formats.runfolder import read_joints_csv
+
+    cmds = _commands(walk / "walk.html")
+    tracks = _tracks(cmds)
+    traj = read_joints_csv(walk / "run" / "mink" / "joints.csv")
+    assert traj.has_root and traj.n_frames == 30 * WALK_SECONDS
+    base = "/meshcat/retargetkit"
+    pelvis = {n: tracks[f"{base}/robot_{n}/bodies/pelvis"] for n in ("mink", "mink_b")}
+    # every frame of the 30 fps clip is a keyframe, and the pelvis body is the root pose of that frame
+    assert {len(v) for tr in tracks.values() for v in tr.values()} == {traj.n_frames}
+    np.testing.assert_allclose(pelvis["mink"]["position"], traj.root_pos, atol=2e-3)
+    quat = pelvis["mink"]["quaternion"][:, [3, 0, 1, 2]]  # three.js x y z w -> w x y z
+    assert np.abs(np.sum(quat * traj.root_quat, axis=1)).min() > 0.999
+    travel = traj.root_pos[-1, :2] - traj.root_pos[0, :2]
+    assert np.linalg.norm(travel) > 1.5, travel  # it walks: 3 s of an active walk
+    forward = np.append(travel / np.linalg.norm(travel), 0.0)
+    # side by side: each robot in its slot, across the direction of travel, the same offset all along
+    slot = {n: _set_translation(cmds, f"{base}/robot_{n}") for n in ("mink", "mink_b")}
+    slot["human"] = _set_translation(cmds, f"{base}/human")
+    apart = slot["mink_b"] - slot["mink"]
+    assert np.linalg.norm(apart) >= 1.0 and abs(apart @ forward) < 0.05 * np.linalg.norm(apart) and apart[2] == 0
+    np.testing.assert_allclose(pelvis["mink_b"]["position"], pelvis["mink"]["position"], atol=1e-2)
+    # the label follows the robot
+    label = tracks[f"{base}/robot_mink/label"]["position"]
+    np.testing.assert_allclose(label[:, :2], traj.root_pos[:, :2], atol=1e-6)
+    # the human walks alongside at the robot's scale: it travels as far, never ahead or behind by
+    # much, and stands on the floor at the robot's size
+    bones = np.stack([v["position"] for p, v in tracks.items() if p.startswith(f"{base}/human/bones/")], axis=1)
+    centre = bones.mean(axis=1)
+    ahead = (centre - traj.root_pos) @ forward
+    assert np.abs(ahead - ahead[0]).max() < 0.3 and abs(ahead[0]) < 0.3, ahead
+    assert 0.85 < np.linalg.norm(centre[-1, :2] - centre[0, :2]) / np.linalg.norm(travel) < 1.15
+    beside = slot["human"] - slot["mink"]
+    assert np.linalg.norm(beside) >= 1.0 and abs(beside @ forward) < 0.05 * np.linalg.norm(beside)
+    assert -0.02 < bones[0, :, 2].min() < 0.08  # its toes on the floor
+    assert 0.9 < bones[..., 2].max() < 1.45     # the G1's size (1.30 m), not the 1.7 m actor's
+    # a floor grid at z = 0 under the whole walk, and the root paths traced on it
+    grid = _points(cmds, f"{base}/floor/grid")
+    assert np.all(grid[:, 2] == 0)
+    for n in ("mink", "mink_b"):
+        on_floor = traj.root_pos[:, :2] + slot[n][:2]
+        assert (grid[:, :2].min(axis=0) < on_floor.min(axis=0)).all()
+        assert (grid[:, :2].max(axis=0) > on_floor.max(axis=0)).all()
+        root_trace = _points(cmds, f"{base}/robot_{n}/traces/root")
+        assert np.linalg.norm(root_trace[-1, :2] - root_trace[0, :2]) > 1.5
+    assert f"{base}/robot_mink/traces/target_root" in {c["path"] for c in cmds if c["type"] == "set_object"}
+    info = json.loads(re.search(r"var retargetkit = (\{.*?\});", (walk / "walk.html").read_text()).group(1))
+    assert info["walking"] is True and info["root_travel_m"]["mink"] == pytest.approx(np.linalg.norm(travel), abs=0.01)
+
+
+#: a robot's pelvis in the page's world, in robot axes (three.js is y-up: meshcat's scene turns z up)
+PELVIS_JS = ("(() => {{ const o = viewer.scene_tree.children.meshcat.children.retargetkit.children"
+             ".robot_{name}.children.bodies.children.pelvis.object;"
+             " const v = o.getWorldPosition(o.position.clone()); return [v.x, -v.z, v.y]; }})()")
+
+
+@needs_chromium
+def test_the_walking_robots_move_in_chromium(walk):
+    from retargetkit.formats.runfolder import read_joints_csv
+
+    traj = read_joints_csv(walk / "run" / "mink" / "joints.csv")
+    with Chromium((walk / "walk.html").as_uri()) as b:
+        assert b.wait_for("typeof retargetkit !== 'undefined' && retargetkit.ready === true")
+        fig = b.wait_for(FIGURES_JS)
+        assert sorted(fig["names"]) == ["floor", "human", "robot_mink", "robot_mink_b"]
+        assert fig["meshes"]["robot_mink"] == fig["meshes"]["robot_mink_b"] > 20
+        at, img = {}, {}
+        for t in (0.0, 2.5):
+            b.js(f"viewer.animator.pause(); viewer.animator.seek({t}); true")
+            time.sleep(0.4)
+            at[t] = {n: np.array(b.js(PELVIS_JS.format(name=n))) for n in ("mink", "mink_b")}
+            img[t] = b.screenshot(f"walk_t{t}")
+        f = int(round(2.5 * 30))
+        want = traj.root_pos[f] - traj.root_pos[0]
+        for n in ("mink", "mink_b"):  # in the page's world: along the root path
+            np.testing.assert_allclose(at[2.5][n] - at[0.0][n], want, atol=5e-3)
+        apart = [at[t]["mink_b"] - at[t]["mink"] for t in at]
+        np.testing.assert_allclose(apart[0], apart[1], atol=0.02)
+        assert np.linalg.norm(apart[0]) >= 1.0
+    for t, im in img.items():
+        assert im.mean(axis=2).std() > 15, f"blank-looking canvas at t = {t}"
+        assert hue_masks(im)["cyan"].sum() > 100, f"no human at t = {t}"
+    changed = (np.abs(img[2.5].astype(int) - img[0.0].astype(int)).max(axis=2) > 30).mean()
+    assert changed > 0.005, f"only {changed:.2%} of the pixels changed while walking"
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="needs Linux /proc")
+@needs_chromium
+def test_the_live_viewer_walks_too(walk):
+    """The served scene is the static page's: the G1's pelvis in the page follows the root path."""
+    from retargetkit.formats.runfolder import read_joints_csv
+
+    traj = read_joints_csv(walk / "run" / "mink" / "joints.csv")
+    live = LiveCompare(pipeline=walk / "walk.yaml", options=["--set", "retargeters=[{type: mink}]"])
+    try:
+        with Chromium(live.url) as b:
+            b.wait_for(f"(() => {{ const f = {FIGURES_JS}; return f && f.names.length >= 3 && "
+                       "f.meshes.robot_mink > 20 ? f : null; })()", timeout=60)
+            b.wait_for("viewer.animator.actions.length > 20")
+            at = {}
+            for t in (0.0, 2.5):
+                b.js(f"viewer.animator.pause(); viewer.animator.seek({t}); true")
+                time.sleep(0.5)
+                at[t] = np.array(b.js(PELVIS_JS.format(name="mink")))
+            np.testing.assert_allclose(at[2.5] - at[0.0], traj.root_pos[75] - traj.root_pos[0], atol=5e-3)
+    finally:
+        rc = live.stop(signal.SIGINT)
+    assert rc == 0, live.proc.stderr.read()
+    assert gone(live.server_pid)
+
+
+def test_report_shows_the_whole_body_metrics(walk, tmp_path):
+    out = tmp_path / "report"
+    r = cli("report", str(walk / "run"), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    text = (out / "index.html").read_text()
+    page = _Page()
+    page.feed(text)
+    assert page.tables == ["summary", "whole-body", "metrics-mink", "whole-body-mink", "metrics-mink_b",
+                           "whole-body-mink_b"]
+    assert "robot <b>g1</b>" in text
+    m = json.loads((walk / "run" / "mink" / "metrics.json").read_text())["whole_body"]
+    for col in ("foot sliding", "floating", "penetration", "max depth", "root error mean", "root travel / target",
+                "left foot error", "right foot error"):
+        assert col in text, col
+    md = (out / "report.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| mink |") and "%" in line)
+    assert f"{100 * m['foot_sliding_share']:.1f} %" in row and f"{100 * m['floating_share']:.1f} %" in row
+    assert f"{m['root_travel_m']:.2f} / {m['root_target_travel_m']:.2f}" in row
+    assert f"{100 * m['root_error_m']['mean']:.1f} / " in row
+    assert f"{m['foot_error_cm']['left_foot']['mean']:.1f} / " in row
+    for side in ("left", "right"):
+        assert f"contact frames {m['feet'][side]['contact_frames']}" in md
+    assert "## Whole body" in md and "### Whole body" in md
+    assert "plot-root" in page.images and (out / "root_path.png").is_file()
+    assert md.count("(root_path.png)") == 1
+
+
+def test_report_root_plot_takes_a_root_target_and_fixed_runs_have_none(walk, tmp_path):
+    from retargetkit.evaluation.report import find_robot, load_run
+    from retargetkit.evaluation.report.plots import plot_root, root_target
+    from retargetkit.formats.runfolder import read_joints_csv, read_positions_csv, write_joints_csv, write_positions_csv
+    from retargetkit.robots.bundle import get_robot
+    from retargetkit.trajectory import JointTrajectory
+
+    run = tmp_path / "run"
+    shutil.copytree(walk / "run" / "mink", run / "mink")
+    tg = read_positions_csv(run / "mink" / "targets.csv")
+    root = read_joints_csv(run / "mink" / "joints.csv").root_pos
+    write_positions_csv(run / "mink" / "targets.csv", tg.times, tg.names + ["pelvis"],
+                        np.concatenate([tg.values, root[:, None]], axis=1))
+    entries = load_run(run)
+    g1 = get_robot("g1")
+    assert find_robot(entries[0].joint_names, floating=True).name == "g1"
+    assert find_robot(list(get_robot("g1_upper").joint_names)).name == "g1_upper"  # not the whole G1 that has them too
+    assert root_target(entries, g1)[0] == "pelvis"
+    assert plot_root(entries, g1, tmp_path / "root.png")
+    fixed = read_joints_csv(run / "mink" / "joints.csv")  # the same joints without the root columns
+    write_joints_csv(run / "mink" / "joints.csv", JointTrajectory(fixed.joint_names, fixed.times, fixed.q))
+    (entry,) = load_run(run)
+    assert entry.root_pos is None and not plot_root([entry], g1, tmp_path / "none.png")

@@ -39,10 +39,29 @@ def compute(pipeline: str, overrides=(), quiet: bool = False):
             trajectories[name] = rt.retarget(motion)
             if not quiet:
                 _say(f"  {name}: {motion.n_frames} frames in {time.perf_counter() - t0:.1f} s")
+        robot_targets = {}
+        if built.robot.floating_base:  # world targets: the root travels, the upper body's go with it
+            robot_targets = {name: _whole_body_targets(built.robot, motion, rt)
+                             for name, rt in built.retargeters.items()}
+            targets = next(iter(robot_targets.values()), targets)
     finally:
         built.source.close()
     return CompareData(built.robot, motion, targets, trajectories, world,
-                       info={"pipeline": str(pipeline), "robot": built.robot.name})
+                       info={"pipeline": str(pipeline), "robot": built.robot.name}, robot_targets=robot_targets)
+
+
+def _whole_body_targets(robot, motion, retargeter):
+    """A floating base's world targets of ``retargeter`` (``whole_body`` holds the root, the scale and
+    the ground): its own where it has them, else the default whole-body builder's."""
+    from retargetkit.retargeting.targets import TargetBuilder
+    from retargetkit.retargeting.whole_body import WholeBodyTargetBuilder
+
+    tg = retargeter.targets(motion)
+    if tg is not None and getattr(tg, "whole_body", None) is not None:
+        return tg
+    skeleton = motion.skeleton
+    upper = TargetBuilder(robot, skeleton, heading="per_frame")
+    return WholeBodyTargetBuilder(robot, skeleton, upper).build(motion).upper
 
 
 def _scene(args, data):
@@ -147,8 +166,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.static:
         path = write_static(scene, Path(args.static), args.repeat)
         size = path.stat().st_size / 1e6
+        walk = ""
+        if summary["walking"]:
+            walk = "; the robots walk (root travel " + ", ".join(
+                f"{n} {m:.2f} m" for n, m in summary["root_travel_m"].items()) + ")"
         print(f"wrote {path} ({size:.1f} MB): human + {', '.join(scene.names)}, {summary['frames']} frames "
-              f"at {scene.fps:g} fps; open it in a browser (works offline)")
+              f"at {scene.fps:g} fps{walk}; open it in a browser (works offline)")
         return 0
     return serve(scene, args)
 

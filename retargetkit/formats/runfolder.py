@@ -158,11 +158,16 @@ def read_positions_csv(path: str | Path) -> Positions:
 
 
 def target_positions(result: "RetargetResult") -> tuple[np.ndarray, list[str], np.ndarray | None]:
-    """What ``targets.csv`` holds for ``result``: its scaled-human target frames (None without targets)."""
+    """What ``targets.csv`` holds for ``result``: its scaled-human target frames, and a floating base's
+    root target as ``pelvis`` (None without targets)."""
     targets = result.targets
     if targets is None or not hasattr(targets, "positions"):
         return result.trajectory.times, [], None
-    return result.trajectory.times, list(targets.frames), np.asarray(targets.positions)
+    frames, positions = list(targets.frames), np.asarray(targets.positions)
+    whole = getattr(targets, "whole_body", None)
+    if whole is not None:  # a floating base: the root's target too, as the pelvis
+        frames, positions = frames + ["pelvis"], np.concatenate([positions, whole.root_position[:, None]], axis=1)
+    return result.trajectory.times, frames, positions
 
 
 def ee_positions(result: "RetargetResult") -> tuple[np.ndarray, list[str], np.ndarray | None]:

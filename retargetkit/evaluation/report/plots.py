@@ -157,7 +157,8 @@ def plot_root(entries: list[RunEntry], robot, path: Path) -> bool:
                 label="human root (scaled target)", zorder=5)
         title = "root path, top view: robot vs the scaled-human root target (m)"
     else:
-        head = next((e for e in entries if e.targets is not None and e.targets.get(_role_frame("head", robot)) is not None
+        frame = _role_frame("head", robot)
+        head = next((e for e in entries if e.targets is not None and e.targets.get(frame) is not None
                      and e.ee is not None and e.ee.get("head") is not None), None)
         if head is not None:
             tgt = head.targets.get(_role_frame("head", robot))
