@@ -4,6 +4,7 @@ sampling, self-collisions, the human overlay and the base's ground track."""
 from __future__ import annotations
 
 import copy
+import logging
 from dataclasses import dataclass
 
 import mujoco
@@ -13,6 +14,14 @@ from retargetkit.errors import RetargetkitError
 from retargetkit.kinematics import rotations as rot
 from retargetkit.retargeting.targets import HANDS, SEGMENTS
 from retargetkit.trajectory import JointTrajectory
+
+log = logging.getLogger(__name__)
+#: why a human cannot be drawn beside the robot (a skeleton without the roles, a degenerate clip)
+_NOT_DRAWABLE = (RetargetkitError, ValueError, KeyError, LookupError, IndexError)
+
+
+def _not_drawn(what: str, e: BaseException) -> None:
+    log.warning("mujoco sink: %s not drawn: %s", what, e)
 
 # Opaque on purpose: transparent geoms about double the software (llvmpipe) render time.
 #: scaled human targets drawn over the robot (RGBA); they show where the robot is not
@@ -387,14 +396,16 @@ def build_overlay(result, lateral_offset: float | None = None, heading: float = 
     robot = result.robot
     targets = result.targets
     builder = None
+    if human is None:
+        return None
     if targets is None or not hasattr(targets, "positions"):
         try:
             builder = TargetBuilder(robot, human.skeleton)
             targets = builder.build(human)
-        except Exception:
+        except _NOT_DRAWABLE as e:
+            _not_drawn("the targets", e)
             targets = None
     skeleton = None
-    bones: list[tuple[int, int]] = []
     try:
         builder = builder or TargetBuilder(robot, human.skeleton)
         world = builder.human_world(human)
@@ -404,7 +415,8 @@ def build_overlay(result, lateral_offset: float | None = None, heading: float = 
             builder.rest["waist"])
         offset = lateral(0.0, lateral_offset if lateral_offset is not None else 0.8 * robot.height)
         skeleton = _skeleton_and_bones(human.skeleton, waist + offset + s * world)
-    except Exception:
+    except _NOT_DRAWABLE as e:
+        _not_drawn("the human", e)
         skeleton = None
     if targets is None and skeleton is None:
         return None
@@ -422,7 +434,8 @@ def _floating_overlay(result, lateral_offset: float | None, heading: float) -> H
     side = lateral(heading, lateral_offset if lateral_offset is not None else 0.8 * robot.height)
     try:
         builder = TargetBuilder(robot, human.skeleton)
-    except Exception:
+    except _NOT_DRAWABLE as e:
+        _not_drawn("the human", e)
         return None
     wb = getattr(result.targets, "whole_body", None)
     if wb is None:
@@ -430,12 +443,11 @@ def _floating_overlay(result, lateral_offset: float | None, heading: float) -> H
             from retargetkit.retargeting.whole_body import WholeBodyTargetBuilder
 
             wb = WholeBodyTargetBuilder(robot, human.skeleton, builder).build(human)
-        except Exception:
+        except _NOT_DRAWABLE as e:
+            log.info("mujoco sink: no whole-body targets (%s): the human is carried by the root", e)
             wb = None
     sk = human.skeleton
-    try:
-        if wb is None:
-            raise LookupError("no whole-body targets")
+    if wb is not None:
         # the human's own path, placed as the whole-body targets place the root (whole_body._assemble)
         pos = human.positions() @ builder.axes.T * builder.to_m
         hips = 0.5 * (pos[:, sk.role_index("left_upper_leg")] + pos[:, sk.role_index("right_upper_leg")])
@@ -444,8 +456,6 @@ def _floating_overlay(result, lateral_offset: float | None, heading: float) -> H
         skeleton = _skeleton_and_bones(sk, start + side + float(wb.scale) * (pos - origin))
         up = wb.upper
         return HumanOverlay(human.fps, np.asarray(up.positions), target_bones(tuple(up.frames)), **skeleton)
-    except Exception:
-        pass
     try:  # carried by the trajectory's root: the pelvis-relative human, turned by the base's heading
         world = builder.human_world(human)
         s = float(np.mean(list(builder.scales.values()) or [1.0]))
@@ -459,7 +469,8 @@ def _floating_overlay(result, lateral_offset: float | None, heading: float) -> H
         R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -sn, sn, c, 1.0
         placed = roots[:, None, :3] + side + s * np.einsum("tij,tkj->tki", R, world)
         return HumanOverlay(human.fps, None, (), **_skeleton_and_bones(sk, placed))
-    except Exception:
+    except _NOT_DRAWABLE as e:
+        _not_drawn("the human", e)
         return None
 
 
