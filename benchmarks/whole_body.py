@@ -17,8 +17,9 @@ evaluator scores all of them: penetration (frames with a geom more than 1 cm bel
 foot sliding (contact frames, by its rule from the human toes, whose robot toe moves more than
 1 cm in one frame). retargetkit's own metrics (``evaluation/whole_body.py``: toe sliding above
 1 cm/s, floating, penetration) are computed on every output too, the peer's included.
-The peer's own demo sequences (OMOMO, SMPL-H joint positions) are run by ``holosoma_peer.py``;
-retargetkit reads joint positions only once its positions source exists (issue 22).
+The peer's own demo sequences (OMOMO, SMPL-H world joint positions, ``demo_data/OMOMO_new``) go
+to retargetkit as a motion of those positions (:meth:`retargetkit.kinematics.motion.Motion.from_positions`:
+the body joints, no fingers; no bone rotations, so no hand orientation task).
 """
 
 from __future__ import annotations
@@ -50,6 +51,40 @@ CLIPS = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
         "dash_happy_001", "walk-back_normal_001", "walk-left_normal_001", "walk-right_active_001", "bye_normal_001",
         "slash_normal_001", "respond_normal_001"))
 RETARGETERS = ("mink", "placo")
+#: the body joints of the peer's SMPL-H demo layout (index in its 52, name, parent, role); fingers left out
+SMPLH_BODY = (
+    (0, "Pelvis", None, "pelvis"), (1, "L_Hip", "Pelvis", "left_upper_leg"), (2, "L_Knee", "L_Hip", "left_lower_leg"),
+    (3, "L_Ankle", "L_Knee", "left_foot"), (4, "L_Toe", "L_Ankle", "left_toes"),
+    (5, "R_Hip", "Pelvis", "right_upper_leg"), (6, "R_Knee", "R_Hip", "right_lower_leg"),
+    (7, "R_Ankle", "R_Knee", "right_foot"), (8, "R_Toe", "R_Ankle", "right_toes"),
+    (9, "Torso", "Pelvis", "spine"), (10, "Spine", "Torso", None), (11, "Chest", "Spine", "chest"),
+    (12, "Neck", "Chest", "neck"), (13, "Head", "Neck", "head"),
+    (14, "L_Thorax", "Chest", "left_shoulder"), (15, "L_Shoulder", "L_Thorax", "left_upper_arm"),
+    (16, "L_Elbow", "L_Shoulder", "left_forearm"), (17, "L_Wrist", "L_Elbow", "left_hand"),
+    (33, "R_Thorax", "Chest", "right_shoulder"), (34, "R_Shoulder", "R_Thorax", "right_upper_arm"),
+    (35, "R_Elbow", "R_Shoulder", "right_forearm"), (36, "R_Wrist", "R_Elbow", "right_hand"))
+
+
+def demo_motion(path: Path):
+    """One of the peer's OMOMO demo sequences (``<task>.pt``: a float tensor, columns 162:318 the 52
+    SMPL-H joints in metres, z up, 30 fps) as a retargetkit motion of its body joints."""
+    import torch
+
+    from retargetkit.kinematics.motion import Motion
+    from retargetkit.kinematics.skeleton import Skeleton
+
+    data = torch.load(path, map_location="cpu", weights_only=True).detach().numpy().astype(np.float64)
+    joints = data[:, 162:318].reshape(len(data), 52, 3)[:, [i for i, *_ in SMPLH_BODY]]
+    names = tuple(n for _, n, _, _ in SMPLH_BODY)
+    parents = tuple(-1 if p is None else names.index(p) for _, _, p, _ in SMPLH_BODY)
+    roles = {r: n for _, n, _, r in SMPLH_BODY if r}
+    lateral = joints[0, names.index("L_Hip")] - joints[0, names.index("R_Hip")]
+    forward = np.cross(lateral, [0.0, 0.0, 1.0])  # facing: left x up
+    axis = ("X", "Y")[int(abs(forward[1]) > abs(forward[0]))]
+    sign = "" if forward["XY".index(axis)] > 0 else "-"
+    sk = Skeleton(names, parents, np.zeros((len(names), 3)), units="m", roles=roles, up="Z", forward=sign + axis,
+                  profile="smplh_positions")
+    return Motion.from_positions(sk, joints, 30.0)
 
 
 def task_name(clip: str) -> str:
@@ -99,6 +134,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=90, help="each clip's first N frames (30 fps)")
     ap.add_argument("--retargeters", default=",".join(RETARGETERS))
     ap.add_argument("--no-peer", action="store_true", help="retargetkit only")
+    ap.add_argument("--demo", action=argparse.BooleanOptionalAction, default=True,
+                    help="also the peer's OMOMO demo sequences (default on)")
     ap.add_argument("--holosoma-venv", default=None)
     ap.add_argument("--out", default="/tmp/rk/whole_body_bench", help="work folder")
     ap.add_argument("--json", default=None)
@@ -148,44 +185,85 @@ def main(argv=None) -> int:
             rt = MinkRetargeter(robot, m.skeleton)  # only for the human's contacts and targets
             rows["holosoma"][task] = {"ms_per_frame": t.get("cpu_ms_per_frame") or t.get("ms_per_frame"),
                                       "frames": t["frames"], "ours": ours_on_peer(robot, traj, rt, m)}
+    if args.demo and not args.no_peer:
+        demo_dir = peer.demo_data_dir(venv)
+        tasks = [t for t in peer.DEMO_TASKS if (demo_dir / f"{t}.pt").is_file()]
+        for task in tasks:
+            m = motions[task] = demo_motion(demo_dir / f"{task}.pt")
+            for n in names:
+                traj, ms, rt, metrics = retarget(robot, n, m)
+                peer.write_peer_format(out / f"{n}_demo", task, m.fps, traj.root_pos, traj.root_quat,
+                                       robot.joint_names, traj.q)
+                w = metrics["whole_body"]
+                rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "demo": True, "ours": {
+                    k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")},
+                    "joint_limit_violations": metrics["joint_limit_violations"]}
+                print(f"{n:9s} {task:40s} {ms:6.2f} ms/frame  sliding {100 * w['foot_sliding_share']:.1f}%", file=sys.stderr)
+        for n in names:
+            for task, e in peer.evaluate(out / f"{n}_demo", demo_dir, venv=venv).get("tasks", {}).items():
+                rows[n][task]["holosoma_eval"] = e
+        timings = peer.run_peer(tasks, out / "holosoma_demo", data_dir=demo_dir, venv=venv)
+        ev = peer.evaluate(out / "holosoma_demo", demo_dir, venv=venv)
+        from retargetkit_mink.retargeter import MinkRetargeter
+
+        for task, t in timings.items():
+            if t.get("ok"):
+                m = motions[task]
+                traj = peer_trajectory(robot, out / "holosoma_demo" / f"{task}.npz", m.times)
+                rows["holosoma"][task] = {"ms_per_frame": t.get("cpu_ms_per_frame") or t.get("ms_per_frame"),
+                                          "frames": t["frames"], "demo": True,
+                                          "ours": ours_on_peer(robot, traj, MinkRetargeter(robot, m.skeleton), m),
+                                          "holosoma_eval": ev.get("tasks", {}).get(task)}
     for n, ev in evals.items():
         for task, e in ev.get("tasks", {}).items():
             if task in rows[n]:
                 rows[n][task]["holosoma_eval"] = e
     summary = {}
-    for n, per in rows.items():
-        done = [r for r in per.values() if r.get("holosoma_eval")] if evals else list(per.values())
-        if not per:
-            continue
-        frames = sum(r["frames"] for r in per.values())
-        s = {"clips": len(per), "frames": frames,
-             "ms_per_frame": float(sum(r["ms_per_frame"] * r["frames"] for r in per.values()) / frames),
-             "ours": {k: float(np.mean([r["ours"][k] for r in per.values()])) for k in next(iter(per.values()))["ours"]}}
-        if done and evals:
-            e = [r["holosoma_eval"] for r in done]
-            s["holosoma_eval"] = {
-                "penetration_fraction": float(np.mean([x["penetration_fraction"] for x in e])),
-                "penetration_max_depth_m": float(max(x["penetration_max_depth_m"] for x in e)),
-                "sliding_fraction": float(np.mean([x["sliding_fraction"] for x in e])),
-                "sliding_frames": int(sum(x["sliding_frames"] for x in e)),
-                "contact_frames": int(sum(x["contact_frames"] for x in e))}
-        summary[n] = s
-    print(f"\nwhole body on the G1, {len(clips)} clips x first {args.frames} frames, 1 thread (CPU ms per frame)")
-    print(f"{'':10s} {'':>9s}  {'holosoma evaluator':^36s}  {'retargetkit metrics':^36s}")
-    print(f"{'':10s} {'ms/frame':>9s}  {'penetration':>11s} {'max cm':>7s} {'sliding':>8s} {'(frames)':>8s}  "
-          f"{'sliding':>8s} {'floating':>8s} {'below':>8s} {'max cm':>8s}")
-    for n, s in summary.items():
-        e, o = s.get("holosoma_eval"), s["ours"]
-        ev = (f"{e['penetration_fraction']:11.3f} {100 * e['penetration_max_depth_m']:7.1f} {e['sliding_fraction']:8.3f} "
-              f"{e['sliding_frames']:>3d}/{e['contact_frames']:<4d}") if e else f"{'-':>11s} {'-':>7s} {'-':>8s} {'-':>8s}"
-        print(f"{n:10s} {s['ms_per_frame']:9.2f}  {ev}  {o['foot_sliding_share']:8.3f} {o['floating_share']:8.3f} "
-              f"{o['penetration_share']:8.3f} {100 * o['penetration_max_m']:8.1f}")
+    for key, per_all in [(f"{n}", rows[n]) for n in rows]:
+        for label, demo in (("clips", False), ("demo", True)):
+            per = {t: r for t, r in per_all.items() if bool(r.get("demo")) == demo}
+            if per:
+                summary[f"{key} ({label})"] = _summary(per, bool(evals))
+    print(f"\nwhole body on the G1, {len(clips)} clips x first {args.frames} frames and the peer's demo sequences, "
+          "1 thread (CPU ms per frame)")
+    _print(summary)
     result = {"clips": clips, "frames": args.frames, "summary": summary, "rows": rows}
     path = Path(args.json) if args.json else out / "whole_body.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=1, default=str))
     print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _summary(per: dict, scored: bool) -> dict:
+    """Means over clips (the holosoma evaluator's figures and ours); CPU ms per frame weighted by frames."""
+    done = [r for r in per.values() if r.get("holosoma_eval")]
+    frames = sum(r["frames"] for r in per.values())
+    s = {"clips": len(per), "frames": frames,
+         "ms_per_frame": float(sum(r["ms_per_frame"] * r["frames"] for r in per.values()) / frames),
+         "ours": {k: float(np.mean([r["ours"][k] for r in per.values()])) for k in next(iter(per.values()))["ours"]},
+         "joint_limit_violations": int(sum(r.get("joint_limit_violations", 0) for r in per.values()))}
+    if done and scored:
+        e = [r["holosoma_eval"] for r in done]
+        s["holosoma_eval"] = {
+            "penetration_fraction": float(np.mean([x["penetration_fraction"] for x in e])),
+            "penetration_max_depth_m": float(max(x["penetration_max_depth_m"] for x in e)),
+            "sliding_fraction": float(np.mean([x["sliding_fraction"] for x in e])),
+            "sliding_frames": int(sum(x["sliding_frames"] for x in e)),
+            "contact_frames": int(sum(x["contact_frames"] for x in e))}
+    return s
+
+
+def _print(summary: dict) -> None:
+    print(f"{'':18s} {'':>9s}  {'holosoma evaluator':^36s}  {'retargetkit metrics':^36s}")
+    print(f"{'':18s} {'ms/frame':>9s}  {'penetration':>11s} {'max cm':>7s} {'sliding':>8s} {'(frames)':>8s}  "
+          f"{'sliding':>8s} {'floating':>8s} {'below':>8s} {'max cm':>8s}")
+    for n, s in summary.items():
+        e, o = s.get("holosoma_eval"), s["ours"]
+        ev = (f"{e['penetration_fraction']:11.3f} {100 * e['penetration_max_depth_m']:7.1f} {e['sliding_fraction']:8.3f} "
+              f"{e['sliding_frames']:>3d}/{e['contact_frames']:<4d}") if e else f"{'-':>11s} {'-':>7s} {'-':>8s} {'-':>8s}"
+        print(f"{n:18s} {s['ms_per_frame']:9.2f}  {ev}  {o['foot_sliding_share']:8.3f} {o['floating_share']:8.3f} "
+              f"{o['penetration_share']:8.3f} {100 * o['penetration_max_m']:8.1f}")
 
 
 if __name__ == "__main__":

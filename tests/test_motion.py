@@ -211,3 +211,15 @@ def test_equality():
     assert a != changed and a != "motion"
     with pytest.raises(TypeError):
         hash(a)
+
+
+def test_a_motion_from_joint_positions_puts_every_joint_there():
+    rng = np.random.default_rng(3)
+    sk = Skeleton(("hips", "knee", "ankle", "spine"), (-1, 0, 1, 0), np.zeros((4, 3)), units="m")
+    pos = rng.normal(size=(7, 4, 3))
+    m = Motion.from_positions(sk, pos, 30.0)
+    assert np.allclose(m.positions(), pos, atol=1e-12)
+    # rest offsets from the first frame: bone lengths, and so the chain lengths scaling reads, are the data's
+    assert np.isclose(m.skeleton.chain_length(0, 2), np.linalg.norm(pos[0, 1] - pos[0, 0]) + np.linalg.norm(pos[0, 2] - pos[0, 1]))
+    with pytest.raises(ValueError, match="positions must be"):
+        Motion.from_positions(sk, pos[:, :3], 30.0)

@@ -68,6 +68,28 @@ class Motion:
 
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
+    @classmethod
+    def from_positions(cls, skeleton: Skeleton, positions: np.ndarray, fps: float) -> "Motion":
+        """A motion that puts every joint at given world positions ``(T, J, 3)`` (skeleton units):
+        identity rotations and per-frame local translations (``joint_translations``), with the
+        skeleton's rest offsets taken from the first frame when they are all zero.
+
+        For joint-position data (video pose estimators, holosoma's SMPL-H demo sequences): what
+        position targets need is exact; bone rotations (hand orientation) are not known.
+        """
+        pos = np.asarray(positions, dtype=np.float64)
+        J = skeleton.n_joints
+        if pos.ndim != 3 or pos.shape[1:] != (J, 3):
+            raise ValueError(f"positions must be (T, {J}, 3), got {pos.shape}")
+        parents = np.asarray(skeleton.parents)
+        local = pos.copy()
+        child = parents >= 0
+        local[:, child] = pos[:, child] - pos[:, parents[child]]
+        if not np.any(skeleton.offsets):
+            skeleton = replace(skeleton, offsets=local[0].copy())
+        T = len(pos)
+        return cls(skeleton, rot.identity((T, J)), pos[:, 0].copy(), fps, joint_translations=local)
+
     # -- basic properties --------------------------------------------------
     @property
     def n_frames(self) -> int:
