@@ -315,8 +315,9 @@ class IKRetargeter(Retargeter):
         first = self._first or (self._unlimited and not self.whole_body)
         q_pred = None if first or self._q_prev2 is None else np.clip(2.0 * q_prev - self._q_prev2, self.lo, self.hi)
         try:
-            q = self._solve(targets, q_prev, q_pred, None if first else dt,
-                            self.config.first_frame_iterations if self._first else self.config.iterations)
+            iterations = (self.config.first_frame_iterations if self._first else
+                          self.config.whole_body.iterations if self.whole_body else self.config.iterations)
+            q = self._solve(targets, q_prev, q_pred, None if first else dt, iterations)
             ok = q is not None and bool(np.all(np.isfinite(q)))
         except Exception:  # a failed QP or a numerical error: hold the last good pose
             q, ok = None, False

@@ -46,6 +46,7 @@ A retargeter entry of a pipeline file, all keys optional::
         knee: 1.0             # knee position tasks
         planted_flat: 2.0     # a planted sole's pull towards lying flat (its toe edge is held, the heel may rise)
         damping: 0.2          # the damping of a floating base's frames (a travelling root needs long steps)
+        iterations: 2         # IK iterations per frame on a floating base (then the settling steps: docs/whole-body.md)
         plant_feet: true      # hold a sole where it landed while the human foot is in contact
         floor: true           # no collision geom below the floor (a constraint)
         land_height: 0.04     # m: a human foot lands below this height above the clip's ground ...
@@ -107,6 +108,7 @@ class WholeBodyConfig(Config):
     knee: float = field(default=1.0, metadata=bounds(0.0))
     planted_flat: float = field(default=2.0, metadata=bounds(0.0))
     damping: float = field(default=0.2, metadata=bounds(0.0))
+    iterations: int = field(default=2, metadata=bounds(1, 1000))
     plant_feet: bool = True
     floor: bool = True
     land_height: float = field(default=0.04, metadata=bounds(0.0, 1.0))
