@@ -137,6 +137,9 @@ def main(argv=None) -> int:
     ap.add_argument("--demo", action=argparse.BooleanOptionalAction, default=True,
                     help="also the peer's OMOMO demo sequences (default on)")
     ap.add_argument("--holosoma-venv", default=None)
+    ap.add_argument("--reuse-peer", default=None, metavar="JSON",
+                    help="take the peer's outputs already in --out and their timings from this earlier result "
+                         "(the peer runs at about 1 frame/s; its part does not change with retargetkit's)")
     ap.add_argument("--out", default="/tmp/rk/whole_body_bench", help="work folder")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -173,7 +176,7 @@ def main(argv=None) -> int:
     if not args.no_peer:
         venv = peer.ensure_venv(args.holosoma_venv)
         evals = {n: peer.evaluate(out / n, data_dir, venv=venv) for n in names}
-        timings = peer.run_peer([task_name(c) for c in clips], out / "holosoma", data_dir=data_dir, venv=venv)
+        timings = _peer_timings(args.reuse_peer, [task_name(c) for c in clips], out / "holosoma", data_dir, venv)
         evals["holosoma"] = peer.evaluate(out / "holosoma", data_dir, venv=venv)
         from retargetkit_mink.retargeter import MinkRetargeter
 
@@ -202,7 +205,7 @@ def main(argv=None) -> int:
         for n in names:
             for task, e in peer.evaluate(out / f"{n}_demo", demo_dir, venv=venv).get("tasks", {}).items():
                 rows[n][task]["holosoma_eval"] = e
-        timings = peer.run_peer(tasks, out / "holosoma_demo", data_dir=demo_dir, venv=venv)
+        timings = _peer_timings(args.reuse_peer, tasks, out / "holosoma_demo", demo_dir, venv)
         ev = peer.evaluate(out / "holosoma_demo", demo_dir, venv=venv)
         from retargetkit_mink.retargeter import MinkRetargeter
 
@@ -233,6 +236,18 @@ def main(argv=None) -> int:
     path.write_text(json.dumps(result, indent=1, default=str))
     print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _peer_timings(reuse: str | None, tasks: list[str], res_dir: Path, data_dir: Path, venv) -> dict:
+    """The peer's per-task timings: its outputs already in ``res_dir`` with their timings from an
+    earlier result JSON (``reuse``), the other tasks run now."""
+    old = json.loads(Path(reuse).read_text())["rows"].get("holosoma", {}) if reuse else {}
+    out = {t: {"ok": True, "frames": old[t]["frames"], "cpu_ms_per_frame": old[t]["ms_per_frame"]}
+           for t in tasks if t in old and (res_dir / f"{t}.npz").is_file()}
+    todo = [t for t in tasks if t not in out]
+    if todo:
+        out.update(peer.run_peer(todo, res_dir, data_dir=data_dir, venv=venv))
+    return out
 
 
 def _summary(per: dict, scored: bool) -> dict:
