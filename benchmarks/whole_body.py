@@ -133,6 +133,9 @@ def main(argv=None) -> int:
     ap.add_argument("--clips", type=int, default=20, help=f"how many clips of CLIPS ({len(CLIPS)})")
     ap.add_argument("--frames", type=int, default=90, help="each clip's first N frames (30 fps)")
     ap.add_argument("--retargeters", default=",".join(RETARGETERS))
+    ap.add_argument("--robot", default="g1", help="the whole-body bundle (an installed name or a bundle folder), "
+                    "e.g. one drafted by robot init from the peer's own G1 model, so that both are scored on the "
+                    "same geometry")
     ap.add_argument("--no-peer", action="store_true", help="retargetkit only")
     ap.add_argument("--demo", action=argparse.BooleanOptionalAction, default=True,
                     help="also the peer's OMOMO demo sequences (default on)")
@@ -150,7 +153,7 @@ def main(argv=None) -> int:
     from retargetkit.humans.profiles import profile_motion
     from retargetkit.robots.bundle import get_robot
 
-    robot = get_robot("g1")
+    robot = get_robot(args.robot)
     out = Path(args.out)
     data_dir = out / "in"
     clips = [c for c in CLIPS if (peer.HUMAN / c).is_file()][: args.clips]
@@ -227,7 +230,7 @@ def main(argv=None) -> int:
             per = {t: r for t, r in per_all.items() if bool(r.get("demo")) == demo}
             if per:
                 summary[f"{key} ({label})"] = _summary(per, bool(evals))
-    print(f"\nwhole body on the G1, {len(clips)} clips x first {args.frames} frames and the peer's demo sequences, "
+    print(f"\nwhole body on {robot.name}, {len(clips)} clips x first {args.frames} frames and the peer's demo sequences, "
           "1 thread (CPU ms per frame)")
     _print(summary)
     result = {"clips": clips, "frames": args.frames, "summary": summary, "rows": rows}

@@ -59,3 +59,20 @@ def test_floor_rows_only_for_geoms_near_the_floor():
     G, h = FloorRows(m).rows(d)
     assert G.shape[1] == m.nv and len(h) == G.shape[0] >= 1
     assert np.all(G[:, 2] < 0)  # raising the body raises every lowest point: -dz <= h
+
+
+def test_a_mesh_geoms_lowest_point_is_its_lowest_hull_vertex():
+    xml = """<mujoco><asset><mesh name="wedge" vertex="0 0 0  0.2 0 0  0 0.1 0  0 0 0.05  0.2 0.1 0.02  0.1 0.05 0.01"/>
+    </asset><worldbody><body><freejoint/><geom type="mesh" mesh="wedge"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(2)
+    rows = FloorRows(m)
+    assert len(rows.geoms) == 1 and len(rows.hulls[0]) == 5  # the interior vertex is not on the hull
+    for _ in range(5):
+        q = rng.normal(size=4)
+        d.qpos[:3], d.qpos[3:7] = [0.0, 0.0, 0.5], q / np.linalg.norm(q)
+        mujoco.mj_kinematics(m, d)
+        verts = m.mesh_vert @ d.geom_xmat[0].reshape(3, 3).T + d.geom_xpos[0]
+        assert np.isclose(rows.lowest_points(d)[0, 2], verts[:, 2].min())
+        assert rows.lowest_points(d)[0, 2] <= _lowest_by_rays(m, d, 0, rng, 600) + 1e-6

@@ -22,6 +22,7 @@ _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = (int(mujoco.mjtGeom.mjGEOM_SPHE
                                                   int(mujoco.mjtGeom.mjGEOM_ELLIPSOID),
                                                   int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_BOX))
 FLOOR_GEOM_TYPES = (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX)
+_MESH = int(mujoco.mjtGeom.mjGEOM_MESH)
 #: least-motion steps after a frame's iterations that put planted soles and the floor back (both back ends)
 SETTLE_STEPS = 4
 #: the share of the way to a joint limit one QP step may cover (both back ends' joint-limit rows)
@@ -113,21 +114,38 @@ class PlantedSoles:
         return np.vstack(G), np.concatenate(h)
 
 
+def mesh_hull(model: mujoco.MjModel, mesh: int) -> np.ndarray:
+    """``(V, 3)`` the vertices of a mesh's convex hull, in its geom's frame (MuJoCo stores mesh
+    vertices in the frame the geom's pose refers to)."""
+    verts = np.asarray(model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]],
+                       dtype=np.float64)
+    if len(verts) <= 4:
+        return verts
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return verts[ConvexHull(verts).vertices]
+    except QhullError:  # a flat mesh: every vertex
+        return verts
+
+
 class FloorRows:
     """Rows keeping every collision geom's lowest point at or above the floor (z = ``floor``).
 
-    Only geoms whose lowest point is within ``distance`` of the floor get a row. Meshes are
-    left out (their lowest point is not a closed form): a model whose lowest bodies carry only
-    meshes needs primitive collision geoms (``robot init`` builds capsules).
+    Only geoms whose lowest point is within ``distance`` of the floor get a row. Primitives have a
+    closed form; a mesh's lowest point is the lowest of its convex hull's vertices.
     """
 
     def __init__(self, model: mujoco.MjModel, floor: float = 0.0, distance: float = 0.25, tolerance: float = 1e-3):
         self.model = model
         self.floor, self.distance, self.tolerance = float(floor), float(distance), float(tolerance)
-        self.geoms = np.array([g for g in range(model.ngeom) if int(model.geom_type[g]) in FLOOR_GEOM_TYPES
+        self.geoms = np.array([g for g in range(model.ngeom) if int(model.geom_type[g]) in FLOOR_GEOM_TYPES + (_MESH,)
                                and model.geom_bodyid[g] != 0
                                and (model.geom_contype[g] or model.geom_conaffinity[g])], dtype=int)
         self.types = model.geom_type[self.geoms].astype(int)
+        #: geom index -> its mesh's hull vertices in the geom frame
+        self.hulls = {k: mesh_hull(model, int(model.geom_dataid[g])) for k, g in enumerate(self.geoms)
+                      if self.types[k] == _MESH}
         self._jacp = np.zeros((3, model.nv))
 
     def lowest_points(self, data: mujoco.MjData, which: np.ndarray | None = None) -> np.ndarray:
@@ -156,6 +174,9 @@ class FloorRows:
             w = -R[ellipsoid, 2, :] * size[ellipsoid]                   # R^T (0, 0, -1), scaled by the semi-axes
             v = size[ellipsoid] * w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
             down[ellipsoid] = np.einsum("gij,gj->gi", R[ellipsoid], v)
+        for r in np.flatnonzero(t == _MESH):
+            v = self.hulls[int(which[r])] @ R[r].T                     # hull vertices, world axes
+            down[r] = v[int(np.argmin(v[:, 2]))]
         return c + down
 
     def _near(self, data: mujoco.MjData) -> np.ndarray:

@@ -434,6 +434,7 @@ def _write(draft: DraftedBundle, out: Path) -> Path:
     if draft.mesh_files:
         (pkg / "meshes").mkdir(exist_ok=True)
         spec.meshdir = "meshes"
+        spec.modelfiledir = str(pkg)  # the copied meshes resolve next to the written model
         for m in spec.meshes:
             src = draft.mesh_files[m.name]
             shutil.copy2(src, pkg / "meshes" / src.name)
