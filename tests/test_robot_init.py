@@ -476,3 +476,25 @@ def test_legs_without_an_ankle_draft_the_upper_body_and_say_why(tmp_path):
     assert draft.notes[0].startswith("legs found but not drafted (a leg chain has no hinge below the knee, no ankle)")
     write_bundle(draft, tmp_path / "b")
     assert check_robot_bundle(tmp_path / "b", retargeters=(), strict=False).ok
+
+
+def test_meshes_in_another_folder_are_copied_and_found(tmp_path):
+    """A model whose meshes sit in its own ``meshdir`` (holosoma's G1 keeps them in ``assets/``): the
+    package gets copies under ``meshes/`` and its model loads from them."""
+    import mujoco
+
+    from synthetic_robots import Humanoid
+
+    xml = Humanoid(missing_mesh=True).xml().replace('file="missing_pelvis.stl"', 'file="pelvis.obj"')
+    xml = xml.replace("<asset>", '<compiler meshdir="assets"/><asset>', 1)
+    (tmp_path / "src" / "assets").mkdir(parents=True)
+    (tmp_path / "src" / "assets" / "pelvis.obj").write_text(
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+    (tmp_path / "src" / "m.xml").write_text(xml)
+    draft = draft_bundle(tmp_path / "src" / "m.xml", "meshy")
+    assert not any("missing" in n for n in draft.notes)
+    write_bundle(draft, tmp_path / "out")
+    pkg = tmp_path / "out" / "retargetkit_robot_meshy"
+    assert (pkg / "meshes" / "pelvis.obj").is_file()
+    model = mujoco.MjModel.from_xml_path(str(pkg / "meshy.xml"))
+    assert model.nmesh == 1
