@@ -157,3 +157,17 @@ def fresh_plugins(monkeypatch):
     reset_plugins()
     yield monkeypatch
     reset_plugins()
+
+
+def stream_trajectory(rt, motion, window: int = 4):
+    """A floating-base IK retargeter's live steps over ``motion`` (each from the last ``window`` frames,
+    only the past), as a trajectory with the root poses it reached."""
+    from retargetkit.trajectory import JointTrajectory
+
+    rt.reset()
+    q, root = [], []
+    for t in range(motion.n_frames):
+        q.append(rt.step(motion.slice(max(0, t - window + 1), t + 1)))
+        root.append(rt._root.copy())
+    root = np.array(root)
+    return JointTrajectory(rt.robot.joint_names, motion.times, np.array(q), root_pos=root[:, :3], root_quat=root[:, 3:])

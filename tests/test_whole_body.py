@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import REPO, load_robot, shared_path
+from conftest import REPO, load_robot, shared_path, stream_trajectory
 
 from retargetkit.evaluation.metrics import evaluate
 from retargetkit.formats.bvh import read_bvh
 from retargetkit.humans.profiles import profile_motion
-from retargetkit.trajectory import JointTrajectory
 
 pytest.importorskip("mink")
 from retargetkit_mink.retargeter import MinkRetargeter  # noqa: E402
@@ -106,13 +105,7 @@ def test_standing_gestures_keep_the_feet_still(g1):
 def test_the_live_step_is_causal_and_stays_on_the_floor(g1):
     motion = _clip("dataset-2_walk_active_001.bvh").slice(0, 120)
     rt = MinkRetargeter(g1, motion.skeleton)
-    rt.reset()
-    q, root = [], []
-    for t in range(motion.n_frames):
-        q.append(rt.step(motion.slice(max(0, t - 3), t + 1)))  # only the past
-        root.append(rt._root.copy())
-    root = np.array(root)
-    traj = JointTrajectory(g1.joint_names, motion.times, np.array(q), root_pos=root[:, :3], root_quat=root[:, 3:])
+    traj = stream_trajectory(rt, motion)
     wb = evaluate(g1, traj, rt.targets(motion))["whole_body"]
     assert wb["root_travel_m"] == pytest.approx(wb["root_target_travel_m"], rel=0.15)
     assert wb["penetration_share"] == 0.0

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import load_robot, shared_clip
+from conftest import load_robot, shared_clip, stream_trajectory
 
 pytest.importorskip("placo")
 
@@ -135,7 +135,7 @@ def walk():
         out[cls.backend] = rt.retarget(motion)
         if cls is PlacoRetargeter:
             targets = rt.whole.build(motion)
-            failures, softened = rt.failures, rt.softened_frames
+            failures, softened = rt.failures, rt.ground_fallbacks["softened"]
             metrics = evaluate(robot, out["placo"], rt.targets(motion))
     return robot, motion, out, targets, failures, softened, metrics
 
@@ -205,19 +205,12 @@ def test_placo_live_step_walks_on_the_floor():
     """The causal step on a floating base: the root follows, nothing goes below the floor."""
     from retargetkit.evaluation.metrics import evaluate
     from retargetkit.retargeting.ik.config import IKConfig
-    from retargetkit.trajectory import JointTrajectory
     from retargetkit_placo.retargeter import PlacoRetargeter
 
     robot = load_robot("g1")
     motion = shared_clip(WALK, 2.0)
     rt = PlacoRetargeter(robot, motion.skeleton, IKConfig())
-    rt.reset()
-    q, root = [], []
-    for t in range(motion.n_frames):
-        q.append(rt.step(motion.slice(max(0, t - 3), t + 1)))  # only the past
-        root.append(rt._root.copy())
-    root = np.array(root)
-    traj = JointTrajectory(robot.joint_names, motion.times, np.array(q), root_pos=root[:, :3], root_quat=root[:, 3:])
+    traj = stream_trajectory(rt, motion)
     m = evaluate(robot, traj, rt.targets(motion))
     wb = m["whole_body"]
     assert wb["root_travel_m"] == pytest.approx(wb["root_target_travel_m"], rel=0.15)

@@ -82,7 +82,6 @@ class MinkRetargeter(IKRetargeter):
         self.smoothing_tasks = [t for t in (self.velocity_task, self.acceleration_task) if t is not None]
         self.whole_body_tasks = None
         self.root_adr = None
-        self.softened_frames = 0  #: frames whose planted soles were held as stiff tasks (see _solve)
         if self.whole_body:
             from .whole_body import WholeBodyTasks
 
@@ -118,9 +117,9 @@ class MinkRetargeter(IKRetargeter):
         cfg = self.config
         tasks = self.tasks
         data = self.data
+        if not np.array_equal(data.qpos[self.qadr], q_prev):  # (a whole body plants soles from this state)
+            self._set_state(q_prev)
         if self.whole_body_tasks is not None:
-            if not np.array_equal(data.qpos[self.qadr], q_prev):
-                self._set_state(q_prev)
             tasks = list(tasks) + self.whole_body_tasks.set_targets(targets, data, first=self._first)
         self.target_tasks.set_targets(targets)
         if dt is not None and self.smoothing_tasks:
@@ -131,8 +130,6 @@ class MinkRetargeter(IKRetargeter):
             if self.acceleration_task is not None and q_pred is not None:
                 self.acceleration_task.set_target(self._full(q_pred))
                 tasks.append(self.acceleration_task)
-        if not np.array_equal(data.qpos[self.qadr], q_prev):
-            self._set_state(q_prev)
         free = ~self.leg_mask if self.whole_body and self._unlimited else None  # (retarget's first pass)
         self.velocity_limit.start_frame(data.qpos, dt, free)
         limits = self.limits
@@ -148,13 +145,14 @@ class MinkRetargeter(IKRetargeter):
             try:  # hold the planted soles where they are (no correction towards the floor this frame)
                 wbt.planted.hold_as_is(data)
                 self._iterate(tasks, limits, iterations, damping)
+                self.ground_fallbacks["held_as_is"] += 1
             except mink.NoSolutionFound:
                 # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
                 self._set_state(q_prev)
                 self.velocity_limit.start_frame(data.qpos, dt, free)
                 self._iterate(list(tasks) + wbt.soften(), limits, iterations, damping)
                 wbt.replant(data)
-                self.softened_frames += 1
+                self.ground_fallbacks["softened"] += 1
         if wbt is not None and self._first:
             wbt.plant_first(targets, data)
         elif wbt is not None:
@@ -163,32 +161,33 @@ class MinkRetargeter(IKRetargeter):
 
     def _iterate(self, tasks: list, limits: list, iterations: int, damping: float) -> None:
         """A frame's warm-started IK iterations."""
-        data = self.data
         for it in range(iterations):
             if self.collision_limit is not None and (it == 0 or self._first):
                 # collision rows: linearised once per frame (every iteration of the first, long frame)
                 self.collision_limit.start_frame()
             dq = mink.solve_ik(self.configuration, tasks, 1.0, self.config.solver, damping=damping, limits=limits)
-            mujoco.mj_integratePos(self.model, data.qpos, dq, 1.0)
-            data.qpos[self.qadr] = np.clip(data.qpos[self.qadr], self.lo, self.hi)
-            self.configuration.update()
+            self._step(dq)
             if np.max(np.abs(dq)) < self.config.tolerance:
                 break
 
-    def _settle(self, limits: list, damping: float, steps: int = SETTLE_STEPS, tolerance: float = 2e-4) -> None:
+    def _step(self, dq: np.ndarray) -> None:
+        """Integrate one QP step into the configuration, within the joint ranges."""
+        mujoco.mj_integratePos(self.model, self.data.qpos, dq, 1.0)
+        self.data.qpos[self.qadr] = np.clip(self.data.qpos[self.qadr], self.lo, self.hi)
+        self.configuration.update()
+
+    def _settle(self, limits: list, damping: float) -> None:
         """Newton steps of least joint motion that put planted soles back where they are held and
         every geom above the floor: the frame's iterations step far (the tasks pull), and the rows
         are exact only to first order, so a long step leaves a residual of millimetres."""
-        planted, floor = self.whole_body_tasks.planted, self.whole_body_tasks.limit.floor
-        for _ in range(steps):
-            held_ok = not planted.held or max(float(np.abs(planted.error(self.data, s)).max()) for s in planted.held) < tolerance
-            if held_ok and (floor is None or floor.min_height(self.data) > -floor.tolerance):
+        ground = self.whole_body_tasks.ground
+        for _ in range(SETTLE_STEPS):
+            if ground.settled(self.data):
                 return
             try:
                 dq = mink.solve_ik(self.configuration, [], 1.0, self.config.solver, damping=max(damping, 1e-6),
                                    limits=limits)
-            except mink.NoSolutionFound:  # held at a limit: keep the frame's solve
+            except mink.NoSolutionFound:  # held at a limit: the frame keeps its solve, counted
+                self.ground_fallbacks["unsettled"] += 1
                 return
-            mujoco.mj_integratePos(self.model, self.data.qpos, dq, 1.0)
-            self.data.qpos[self.qadr] = np.clip(self.data.qpos[self.qadr], self.lo, self.hi)
-            self.configuration.update()
+            self._step(dq)

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from retargetkit.retargeting.ik.base import FrameTargets
-from retargetkit.retargeting.ik.ground_rows import FloorRows, PlantedSoles
+from retargetkit.retargeting.ik.ground_rows import FloorRows, GroundRows, PlantedSoles
 from retargetkit.retargeting.ik.model import site_name
 from retargetkit.retargeting.ik.tasks import SitePositionsTask
 from retargetkit.retargeting.whole_body import yaw_matrices
@@ -17,18 +17,13 @@ from retargetkit.retargeting.whole_body import yaw_matrices
 class GroundLimit(mink.Limit):
     """Planted soles (an equality band) and the floor (an inequality) as one mink limit."""
 
-    def __init__(self, planted: PlantedSoles, floor: FloorRows | None):
-        self.planted, self.floor = planted, floor
+    def __init__(self, ground: GroundRows):
+        self.ground = ground
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
         del dt
-        rows = [self.planted.rows(configuration.data)]
-        if self.floor is not None:
-            rows.append(self.floor.rows(configuration.data))
-        rows = [(G, h) for G, h in rows if G is not None]
-        if not rows:
-            return mink.Constraint()
-        return mink.Constraint(G=np.vstack([G for G, _ in rows]), h=np.concatenate([h for _, h in rows]))
+        G, h = self.ground.rows(configuration.data)
+        return mink.Constraint() if G is None else mink.Constraint(G=G, h=h)
 
 
 class WholeBodyTasks:
@@ -52,7 +47,8 @@ class WholeBodyTasks:
                       if knees and wb.knee > 0 else None)
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
         self.planted = PlantedSoles(model, self.foot_sites, toes)
-        self.limit = GroundLimit(self.planted, FloorRows(model) if wb.floor else None)
+        self.ground = GroundRows(self.planted, FloorRows(model) if wb.floor else None)
+        self.limit = GroundLimit(self.ground)
         self.site_ids = {s: model.site(n).id for s, n in self.foot_sites.items()}
         self.reset()
 

@@ -137,7 +137,6 @@ class PlacoRetargeter(IKRetargeter):
             self.collision_constraint = s.add_joint_space_half_spaces_constraint(*self._no_rows)
             self.collision_constraint.configure("self_collisions", "hard", 1.0)
         self.whole_body_tasks = None
-        self.softened_frames = 0  #: frames whose planted soles were held as stiff tasks (see _solve_whole_body)
         if self.whole_body:
             self._init_whole_body()
         self.reset()
@@ -352,16 +351,17 @@ class PlacoRetargeter(IKRetargeter):
             try:  # hold the planted soles where they are (no correction towards the floor this frame)
                 wbt.planted.hold_as_is(wbt.data)
                 self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
+                self.ground_fallbacks["held_as_is"] += 1
             except Infeasible:
                 # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
                 self._set_state(q_prev)
                 self._iterate_whole_body(targets, frame_tasks + wbt.soften(), iterations, damping, budget)
                 wbt.replant()
-                self.softened_frames += 1
+                self.ground_fallbacks["softened"] += 1
         if self._first:
             wbt.plant_first(targets)
         else:
-            self._settle_planted(damping, budget)
+            self._settle(damping, budget)
         return self._current_q().copy()
 
     def _upper_tasks(self) -> list[tuple[object, float]]:
@@ -389,22 +389,22 @@ class PlacoRetargeter(IKRetargeter):
             if np.max(np.abs(dq)) < self.config.tolerance:
                 break
 
-    def _settle_planted(self, damping: float, budget, tolerance: float = 2e-4) -> None:
-        """Newton steps of least motion that put planted soles back where they are held (mink's
-        ``_settle_planted``: the planted rows are exact only to first order in a long step)."""
+    def _settle(self, damping: float, budget) -> None:
+        """Newton steps of least motion that put planted soles back where they are held and every
+        geom above the floor (mink's ``_settle``: the rows are exact only to first order in a long step)."""
         from retargetkit.retargeting.ik.ground_rows import SETTLE_STEPS
 
         from .whole_body import Infeasible
 
-        planted = self.whole_body_tasks.planted
-        data = self.whole_body_tasks.data
+        wbt = self.whole_body_tasks
         for _ in range(SETTLE_STEPS):
-            if not planted.held or max(float(np.abs(planted.error(data, s)).max()) for s in planted.held) < tolerance:
+            if wbt.ground.settled(wbt.data):
                 return
             G, h = self._hard_rows(budget)
             try:
                 dq = self.qp.solve([], max(damping, 1e-6), G, h)
-            except Infeasible:  # held at a limit: keep the frame's solve
+            except Infeasible:  # held at a limit: the frame keeps its solve, counted
+                self.ground_fallbacks["unsettled"] += 1
                 return
             self._apply(dq)
 

@@ -31,7 +31,7 @@ import pinocchio as pin
 import placo
 
 from retargetkit.retargeting.ik.base import FrameTargets
-from retargetkit.retargeting.ik.ground_rows import FloorRows, PlantedSoles
+from retargetkit.retargeting.ik.ground_rows import FloorRows, GroundRows, PlantedSoles
 from retargetkit.retargeting.ik.model import joint_addresses, model_with_frame_sites, site_name
 from retargetkit.retargeting.whole_body import yaw_matrices
 
@@ -171,9 +171,6 @@ class RowQP:
         return np.asarray(self.dq.value).copy()
 
 
-#: Newton steps per frame that put planted soles back where they are held (mink's ``_settle_planted``)
-
-
 class WholeBodyTasks:
     """The whole body's placo tasks, its ground rows and the MuJoCo model they are computed on."""
 
@@ -202,7 +199,7 @@ class WholeBodyTasks:
                                                f"{s}_knee", wb.knee ** 2)
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
         self.planted = PlantedSoles(self.model, self.foot_sites, toes)
-        self.floor = FloorRows(self.model) if wb.floor else None
+        self.ground = GroundRows(self.planted, FloorRows(self.model) if wb.floor else None)
         self.reset()
 
     @staticmethod
@@ -218,15 +215,8 @@ class WholeBodyTasks:
     # -- rows ---------------------------------------------------------------
     def ground_rows(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The planted-sole band and the floor, in pinocchio's tangent space (None, None without either)."""
-        d = self.data
-        rows = [self.planted.rows(d)]
-        if self.floor is not None:
-            rows.append(self.floor.rows(d))
-        rows = [(G, h) for G, h in rows if G is not None]
-        if not rows:
-            return None, None
-        G = np.vstack([G for G, _ in rows])
-        return self.map.rows(G, d), np.concatenate([h for _, h in rows])
+        G, h = self.ground.rows(self.data)
+        return (None, None) if G is None else (self.map.rows(G, self.data), h)
 
     # -- planting -------------------------------------------------------------
     def soften(self, position_cost: float = 1000.0, orientation_cost: float = 100.0) -> list:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from retargetkit.evaluation.ground import floating, foot_sliding, ground_penetration
@@ -30,29 +29,28 @@ def _stats(d: np.ndarray) -> dict[str, float]:
 
 def sole_points(robot: RobotBundle, traj: JointTrajectory) -> dict[str, np.ndarray]:
     """Side -> ``(T, 4, 3)`` world sole corners (the two toe corners first) over a trajectory."""
-    kin = robot.kinematics
-    q = robot.trajectory_q(traj)
-    out = {s: np.empty((traj.n_frames, 4, 3)) for s in robot.feet}
-    for t in range(traj.n_frames):
-        kin.set_q(q[t], traj.root_pos[t], traj.root_quat[t])
-        for s, sole in robot.feet.items():
-            b = kin.body_id(robot.frames[sole.frame].body)
-            R = kin.data.xmat[b].reshape(3, 3)
-            out[s][t] = kin.frame_position(sole.frame) + sole.corners() @ R.T
-    return out
+    return _poses(robot, traj, [])[0]
 
 
-def lowest_geom_heights(robot: RobotBundle, traj: JointTrajectory) -> np.ndarray:
-    """``(T,)`` height of the lowest point of any collision geom above the floor (z = 0)."""
+def _poses(robot: RobotBundle, traj: JointTrajectory, frames: list[str]):
+    """One FK pass over ``traj``: the sole corners (side -> ``(T, 4, 3)``), the lowest collision geom's
+    height above the floor ``(T,)`` and the world positions of ``frames`` ``(T, F, 3)``."""
     kin = robot.kinematics
     rows = FloorRows(kin.model)
     q = robot.trajectory_q(traj)
-    out = np.empty(traj.n_frames)
+    soles = {s: np.empty((traj.n_frames, 4, 3)) for s in robot.feet}
+    lowest = np.empty(traj.n_frames)
+    pos = np.empty((traj.n_frames, len(frames), 3))
+    bodies = {s: kin.body_id(robot.frames[sole.frame].body) for s, sole in robot.feet.items()}
     for t in range(traj.n_frames):
         kin.set_q(q[t], traj.root_pos[t], traj.root_quat[t])
-        mujoco.mj_kinematics(kin.model, kin.data)
-        out[t] = rows.min_height(kin.data)
-    return out
+        for s, sole in robot.feet.items():
+            R = kin.data.xmat[bodies[s]].reshape(3, 3)
+            soles[s][t] = kin.frame_position(sole.frame) + sole.corners() @ R.T
+        lowest[t] = rows.min_height(kin.data)
+        for k, f in enumerate(frames):
+            pos[t, k] = kin.frame_position(f)
+    return soles, lowest, pos
 
 
 def whole_body_metrics(robot: RobotBundle, traj: JointTrajectory, targets) -> dict[str, Any]:
@@ -60,7 +58,8 @@ def whole_body_metrics(robot: RobotBundle, traj: JointTrajectory, targets) -> di
     if not traj.has_root:
         raise ValueError("whole-body metrics need a trajectory with a root pose")
     fps = traj.fps or targets.upper.fps
-    soles = sole_points(robot, traj)
+    frames = ["pelvis"] + [f"{s}_hip" for s in robot.feet] + [robot.feet[s].frame for s in robot.feet]
+    soles, lowest, pos = _poses(robot, traj, frames)
     feet: dict[str, Any] = {}
     for s, pts in soles.items():
         contact = targets.feet[s].contact
@@ -69,10 +68,6 @@ def whole_body_metrics(robot: RobotBundle, traj: JointTrajectory, targets) -> di
     contact_frames = sum(f["contact_frames"] for f in feet.values())
     weighted = lambda k: (sum(f[k] * f["contact_frames"] for f in feet.values()) / contact_frames
                           if contact_frames else 0.0)
-    kin = robot.kinematics
-    q = robot.trajectory_q(traj)
-    frames = ["pelvis"] + [f"{s}_hip" for s in robot.feet] + [robot.feet[s].frame for s in robot.feet]
-    pos = kin.trajectory(q, frames, traj.root_pos, traj.root_quat)
     root_err = np.linalg.norm(pos[:, 0] - targets.root_position, axis=1)
     travel = lambda p: float(np.linalg.norm(p[-1, :2] - p[0, :2]))
     feet_rel = {}
@@ -84,7 +79,7 @@ def whole_body_metrics(robot: RobotBundle, traj: JointTrajectory, targets) -> di
         "feet": feet,
         "foot_sliding_share": weighted("sliding_share"),
         "floating_share": weighted("floating_share"),
-        **ground_penetration(lowest_geom_heights(robot, traj)),
+        **ground_penetration(lowest),
         "root_error_m": _stats(root_err),
         "root_travel_m": travel(traj.root_pos),
         "root_target_travel_m": travel(targets.root_position),

@@ -114,9 +114,11 @@ class ContactTracker:
         return self.in_contact
 
 
-def detect_contacts(motion: Motion, thresholds: ContactThresholds = ContactThresholds()) -> FootContacts:
-    """Both feet's contacts over a whole clip, against the clip's own ground."""
-    points = foot_points(motion)
+def detect_contacts(motion: Motion, thresholds: ContactThresholds = ContactThresholds(),
+                    points: dict[str, np.ndarray] | None = None) -> FootContacts:
+    """Both feet's contacts over a whole clip, against the clip's own ground (``points``: its
+    :func:`foot_points`, when the caller has them)."""
+    points = foot_points(motion) if points is None else points
     hs = {side: heights_and_speeds(p, motion.fps, motion.skeleton.up) for side, p in points.items()}
     ground = ground_height({side: h for side, (h, _) in hs.items()}, thresholds.ground_percentile)
     contact, height, speed = {}, {}, {}

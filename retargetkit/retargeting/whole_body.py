@@ -106,12 +106,12 @@ class WholeBodyTargetBuilder:
         self.home_hips = 0.5 * (self.home["left_hip"] + self.home["right_hip"])
         self.robot_hip_height = float(self.home_hips[2] - min(self.home[f"{s}_foot"][2] for s in SIDES))
 
-    def leg_scale(self, motion: Motion, contacts: FootContacts) -> float:
+    def leg_scale(self, pos: np.ndarray, contacts: FootContacts) -> float:
         """``s``: the robot's hip height standing over the human's (hip to knee to ankle along the bone
-        chains, plus the human ankle's median height above the ground while its foot is in contact)."""
+        chains, plus the human ankle's median height above the ground while its foot is in contact);
+        ``pos``: the human's joint positions (:meth:`_positions`)."""
         hj = self.human
         length = lambda a, b: hj.chain_length(hj.role_index(a), hj.role_index(b)) * hj.scale_to_m
-        pos = motion.positions() * hj.scale_to_m @ self.upper.axes.T
         legs, ankles = [], []
         for side in SIDES:
             legs.append(length(f"{side}_upper_leg", f"{side}_lower_leg") + length(f"{side}_lower_leg", f"{side}_foot"))
@@ -120,14 +120,13 @@ class WholeBodyTargetBuilder:
             ankles.append(float(np.median(z[c] if c.any() else z)))
         return self.robot_hip_height / max(float(np.mean(legs)) + max(float(np.mean(ankles)), 0.0), 1e-6)
 
-    scale = 1.0  #: the last clip's leg scale
-
     def build(self, motion: Motion, contacts: FootContacts | None = None) -> WholeBodyTargets:
         """Targets for every frame of ``motion``; ``contacts``: the human's (default: detected over the clip)."""
-        contacts = contacts or detect_contacts(motion, self.thresholds)
-        self.scale = self.leg_scale(motion, contacts)
+        points = foot_points(motion)
+        contacts = contacts or detect_contacts(motion, self.thresholds, points)
         pos = self._positions(motion)
-        return self._assemble(motion, pos, contacts, self.scale, self._hips(pos)[0, :2], self._hold_offline)
+        return self._assemble(motion, pos, points, contacts, self.leg_scale(pos, contacts), self._hips(pos)[0, :2],
+                              self._hold_offline)
 
     def _positions(self, motion: Motion) -> np.ndarray:
         """``(T, J, 3)`` human joint positions in robot axes and metres."""
@@ -137,9 +136,10 @@ class WholeBodyTargetBuilder:
         hj = self.human
         return 0.5 * (pos[:, hj.role_index("left_upper_leg")] + pos[:, hj.role_index("right_upper_leg")])
 
-    def _assemble(self, motion: Motion, pos: np.ndarray, contacts: FootContacts, s: float, origin_xy: np.ndarray,
-                  hold) -> WholeBodyTargets:
-        """The targets of ``motion``'s frames (``pos``: :meth:`_positions`), placed at scale ``s`` from
+    def _assemble(self, motion: Motion, pos: np.ndarray, points: dict[str, np.ndarray], contacts: FootContacts,
+                  s: float, origin_xy: np.ndarray, hold) -> WholeBodyTargets:
+        """The targets of ``motion``'s frames (``pos``: :meth:`_positions`, ``points``: its
+        :func:`~retargetkit.retargeting.contacts.foot_points`), placed at scale ``s`` from
         the human hips' ``origin_xy`` and the contacts' ground; ``hold(side, position, yaw, contact)``
         holds the soles of the contact frames (offline: at the landing frame's place)."""
         hj = self.human
@@ -156,7 +156,7 @@ class WholeBodyTargetBuilder:
         hip = {side: root + np.einsum("tij,j->ti", R, self.home[f"{side}_hip"] - self.home_pelvis) for side in SIDES}
         human_hip = {side: pos[:, hj.role_index(f"{side}_upper_leg")] for side in SIDES}
         knees = {side: hip[side] + s * (pos[:, hj.role_index(f"{side}_lower_leg")] - human_hip[side]) for side in SIDES}
-        points = {side: p @ self.upper.axes.T for side, p in foot_points(motion).items()}   # metres, robot axes
+        points = {side: p @ self.upper.axes.T for side, p in points.items()}   # metres, robot axes
         feet = {}
         for side in SIDES:
             placed = hip[side][:, None] + s * (points[side] - human_hip[side][:, None])
@@ -247,10 +247,9 @@ class WholeBodyStream:
                                 {s: np.array([speeds[s]]) for s in SIDES})
         pos = b._positions(last)
         if self._scale is None:
-            self._scale = b.leg_scale(last, contacts)
+            self._scale = b.leg_scale(pos, contacts)
             self._origin = b._hips(pos)[0, :2]
-        b.scale = self._scale
-        return b._assemble(last, pos, contacts, self._scale, self._origin, self._hold)
+        return b._assemble(last, pos, points, contacts, self._scale, self._origin, self._hold)
 
     def _hold(self, side: str, position: np.ndarray, yaw: np.ndarray, contact: np.ndarray) -> FootTargets:
         """Hold a contact sole at its landing frame's place (planted also the frame after a contact)."""

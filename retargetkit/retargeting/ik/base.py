@@ -49,6 +49,10 @@ class FrameTargets:
     knees: dict[str, np.ndarray] = field(default_factory=dict)
 
 
+#: the ways a floating-base frame gives way when its planted soles cannot all be held (counted per clip)
+GROUND_FALLBACKS = ("held_as_is", "softened", "unsettled")
+
+
 class IKRetargeter(Retargeter):
     """Base of the differential-IK retargeters (one QP per iteration, a few iterations per frame)."""
 
@@ -115,6 +119,9 @@ class IKRetargeter(Retargeter):
         self._metric: TaskMetric | None = None
         self.failures = 0
         self.nonfinite_frames = 0
+        #: a floating base's frames that could not hold every planted sole as asked: kept where they were
+        #: (``held_as_is``), held as stiff tasks (``softened``), left unsettled at a limit (``unsettled``)
+        self.ground_fallbacks = dict.fromkeys(GROUND_FALLBACKS, 0)
         self._whole_info: dict = {}
         #: set by a back end with self-collision avoidance (see retargetkit.robots.collision_pairs.CollisionGuard)
         self.collision_guard = None
@@ -156,6 +163,7 @@ class IKRetargeter(Retargeter):
         if self.whole is not None:
             self._stream.reset()
         self.failures = 0
+        self.ground_fallbacks = dict.fromkeys(GROUND_FALLBACKS, 0)
         if self.collision_guard is not None:
             self.collision_guard.backtracks = 0
         self._set_state(self._q)
@@ -221,7 +229,7 @@ class IKRetargeter(Retargeter):
                 "scales": dict(self.builder.scales), "hand_orientation": self.hand_orientation,
                 "compute_cpu_s": cpu}
         if self.whole is not None:
-            info["whole_body"] = dict(self._whole_info)
+            info["whole_body"] = dict(self._whole_info, ground_fallbacks=dict(self.ground_fallbacks))
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=compute, info=info,
                                root_pos=None if root is None else root[:, :3],
                                root_quat=None if root is None else root[:, 3:])
@@ -358,15 +366,7 @@ class TargetTasks:
         w, robot = rt.position_weights, rt.robot
         self.position_frames, self.relative_frames = rt.position_frames, rt.relative_frames
         self.position = None
-        #: a floating base's upper-body points are taken relative to its pelvis (they ride on the
-        #: robot's own pelvis, not on its target)
-        self.pelvis_relative = False
-        if self.position_frames and self.pelvis_relative:
-            n = len(self.position_frames)
-            self.position = RelativeSitePositionsTask(
-                model, [site_name(f) for f in self.position_frames], [site_name("pelvis")] * n, [robot.base_body] * n,
-                [w[f] for f in self.position_frames], gain=position_gain)
-        elif self.position_frames:
+        if self.position_frames:
             self.position = SitePositionsTask(model, [site_name(f) for f in self.position_frames],
                                               [w[f] for f in self.position_frames], gain=position_gain)
         self.relative = None
@@ -391,9 +391,8 @@ class TargetTasks:
 
     def set_targets(self, targets: FrameTargets) -> None:
         if self.position is not None:
-            origin = targets.root[0] if self.pelvis_relative else 0.0
             for i, f in enumerate(self.position_frames):
-                self.position.set_target(i, targets.positions[f] - origin)
+                self.position.set_target(i, targets.positions[f])
         if self.relative is not None:
             for i, f in enumerate(self.relative_frames):
                 self.relative.set_target(i, targets.relative[f])

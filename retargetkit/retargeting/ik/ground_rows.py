@@ -205,3 +205,26 @@ class FloorRows:
         if len(which) == 0:
             return self.distance if len(self.geoms) else float("inf")
         return float(self.lowest_points(data, which)[:, 2].min() - self.floor)
+
+
+class GroundRows:
+    """The planted soles and the floor as one row set ``G dq <= h``, and the test that both hold:
+    what each back end adds to its QP and what its settling steps run until."""
+
+    def __init__(self, planted: PlantedSoles, floor: FloorRows | None, tolerance: float = 2e-4):
+        self.planted, self.floor, self.tolerance = planted, floor, tolerance
+
+    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        rows = [self.planted.rows(data)] + ([self.floor.rows(data)] if self.floor is not None else [])
+        rows = [(G, h) for G, h in rows if G is not None]
+        if not rows:
+            return None, None
+        return np.vstack([G for G, _ in rows]), np.concatenate([h for _, h in rows])
+
+    def settled(self, data: mujoco.MjData) -> bool:
+        """Every planted sole within ``tolerance`` of where it is held, and no geom below the floor
+        by more than the floor's tolerance."""
+        held = self.planted.held
+        if held and max(float(np.abs(self.planted.error(data, s)).max()) for s in held) >= self.tolerance:
+            return False
+        return self.floor is None or self.floor.min_height(data) > -self.floor.tolerance
