@@ -254,6 +254,18 @@ def demo_data_dir(venv: str | os.PathLike | None = None) -> Path:
     return package_dir(venv) / "demo_data" / "OMOMO_new"
 
 
+def demo_scales(tasks: Iterable[str], venv: str | os.PathLike | None = None) -> dict[str, float]:
+    """The peer's own human-to-robot scale of each demo task, ``1.32 / height`` with the subject's
+    height from its ``demo_data/height_dict.pkl`` (a pickle: read by the peer's Python, in its own
+    venv, as its loader does; nothing of it is loaded here)."""
+    tasks = list(tasks)
+    code = ("import json, pickle, sys; d = pickle.load(open('demo_data/height_dict.pkl', 'rb')); "
+            "print(json.dumps({t: 1.32 / float(d[t.split('_')[0]]) for t in sys.argv[1:]}))")
+    r = subprocess.run([str(_python(venv_path(venv))), "-c", code, *tasks], cwd=package_dir(venv),
+                       capture_output=True, text=True, check=True, env=_env(1))
+    return {t: float(v) for t, v in json.loads(r.stdout).items()}
+
+
 def _env(threads: int) -> dict:
     env = dict(os.environ)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",

@@ -91,14 +91,16 @@ def task_name(clip: str) -> str:
     return Path(clip).stem.replace("dataset-1_", "b1_").replace("dataset-2_", "b2_")
 
 
-def retarget(robot, name: str, motion):
-    """``(trajectory, ms per frame, whole-body metrics)`` of one retargetkit retargeter on ``motion``."""
+def retarget(robot, name: str, motion, scale: float | None = None):
+    """``(trajectory, ms per frame, retargeter, metrics)`` of one retargetkit retargeter on ``motion``
+    (``scale``: the whole body's human-to-robot scale; None: its own, from the leg lengths)."""
     from retargetkit import registry
     from retargetkit.context import BuildContext
     from retargetkit.evaluation.metrics import evaluate
 
     ctx = BuildContext(robot=robot, human=motion.skeleton, fps=motion.fps, key=name)
-    rt = registry.build("retargeter", name, {"type": name}, ctx)
+    config = {"type": name} if scale is None else {"type": name, "whole_body": {"scale": float(scale)}}
+    rt = registry.build("retargeter", name, config, ctx)
     rt.retarget(motion.slice(0, min(5, motion.n_frames)))  # warm-up
     t0 = time.thread_time()
     traj = rt.retarget(motion)
@@ -139,6 +141,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-peer", action="store_true", help="retargetkit only")
     ap.add_argument("--demo", action=argparse.BooleanOptionalAction, default=True,
                     help="also the peer's OMOMO demo sequences (default on)")
+    ap.add_argument("--demo-scale", choices=("peer", "ours"), default="peer",
+                    help="the human-to-robot scale on the peer's demos: its own (1.32 / the subject's height, as "
+                         "its evaluator scales the human toes it compares with) or ours (from the leg lengths); "
+                         "on the Bandai clips the peer's input is written at ours")
     ap.add_argument("--holosoma-venv", default=None)
     ap.add_argument("--reuse-peer", default=None, metavar="JSON",
                     help="take the peer's outputs already in --out and their timings from this earlier result "
@@ -194,14 +200,16 @@ def main(argv=None) -> int:
     if args.demo and not args.no_peer:
         demo_dir = peer.demo_data_dir(venv)
         tasks = [t for t in peer.DEMO_TASKS if (demo_dir / f"{t}.pt").is_file()]
+        scales = peer.demo_scales(tasks, venv) if args.demo_scale == "peer" else {}
         for task in tasks:
             m = motions[task] = demo_motion(demo_dir / f"{task}.pt")
             for n in names:
-                traj, ms, rt, metrics = retarget(robot, n, m)
+                traj, ms, rt, metrics = retarget(robot, n, m, scales.get(task))
                 peer.write_peer_format(out / f"{n}_demo", task, m.fps, traj.root_pos, traj.root_quat,
                                        robot.joint_names, traj.q)
                 w = metrics["whole_body"]
-                rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "demo": True, "ours": {
+                rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "demo": True,
+                                 "scale": traj.info["whole_body"]["scale"], "ours": {
                     k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")},
                     "joint_limit_violations": metrics["joint_limit_violations"]}
                 print(f"{n:9s} {task:40s} {ms:6.2f} ms/frame  sliding {100 * w['foot_sliding_share']:.1f}%", file=sys.stderr)

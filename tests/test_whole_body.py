@@ -80,6 +80,32 @@ def test_a_planted_sole_does_not_move(g1):
             assert np.abs(toe[a + 2:b + 1, 2]).max() < 0.02, (side, a, b)
 
 
+def test_a_planted_sole_rolls_about_its_toe_edge_slowly(g1):
+    """On a run, whose heels rise and land fast: while planted, a sole turns by at most the
+    configured rate (6 rad/s) per frame, so a point above its toe edge does not swing."""
+    motion = _clip("dataset-2_run_active_001.bvh")
+    rt, traj, _ = _retarget(g1, motion)
+    from retargetkit.evaluation.whole_body import sole_points
+
+    feet = rt.whole.build(motion).feet
+    soles = sole_points(g1, traj)
+    allowed = rt.config.whole_body.planted_turn_rate / motion.fps
+    assert allowed == pytest.approx(6.0 / motion.fps)
+    turns = []
+    for side in ("left", "right"):
+        c = soles[side]
+        toe, heel = c[:, :2].mean(axis=1), c[:, 2:].mean(axis=1)
+        d = toe - heel
+        pitch = np.arctan2(d[:, 2], np.linalg.norm(d[:, :2], axis=1))
+        planted = feet[side].planted
+        held = planted[1:] & planted[:-1]  # frame pairs within one stance (not the landing frame)
+        turns.append(np.abs(np.diff(pitch))[held])
+    turns = np.concatenate(turns)
+    assert len(turns) > 20
+    # the box is per world axis (a diagonal turn may reach sqrt(2) x) and linearised per step
+    assert turns.max() <= 1.5 * allowed, turns.max()
+
+
 def test_the_first_frame_stands(g1):
     motion = _clip("dataset-2_walk_active_001.bvh")
     _, traj, _ = _retarget(g1, motion)

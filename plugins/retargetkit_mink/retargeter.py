@@ -121,6 +121,7 @@ class MinkRetargeter(IKRetargeter):
             self._set_state(q_prev)
         if self.whole_body_tasks is not None:
             tasks = list(tasks) + self.whole_body_tasks.set_targets(targets, data, first=self._first)
+            self.whole_body_tasks.planted.start_frame(data, dt)
         self.target_tasks.set_targets(targets)
         if dt is not None and self.smoothing_tasks:
             tasks = list(tasks)

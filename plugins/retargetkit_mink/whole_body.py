@@ -46,7 +46,7 @@ class WholeBodyTasks:
         self.knees = (SitePositionsTask(model, [site_name(f"{s}_knee") for s in knees], [wb.knee] * len(knees))
                       if knees and wb.knee > 0 else None)
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
-        self.planted = PlantedSoles(model, self.foot_sites, toes)
+        self.planted = PlantedSoles(model, self.foot_sites, toes, turn_rate=wb.planted_turn_rate)
         self.ground = GroundRows(self.planted, FloorRows(model) if wb.floor else None)
         self.limit = GroundLimit(self.ground)
         self.site_ids = {s: model.site(n).id for s, n in self.foot_sites.items()}

@@ -327,6 +327,7 @@ class PlacoRetargeter(IKRetargeter):
         if not np.array_equal(self._current_q(), q_prev):
             self._set_state(q_prev)
         frame_tasks = wbt.set_targets(targets, first=self._first)
+        wbt.planted.start_frame(wbt.data, dt)
         wts = cfg.weights
         self._smoothing = []
         if dt is not None and self.velocity_task is not None:
@@ -384,7 +385,7 @@ class PlacoRetargeter(IKRetargeter):
             if self.collisions is not None and (it == 0 or self._first):
                 self._linearise_collisions()  # once per frame (every iteration of the first, long frame)
             G, h = self._hard_rows(budget)
-            dq = self.qp.solve(self._upper_tasks() + frame_tasks, damping, G, h)
+            dq = self.qp.solve(self._upper_tasks() + frame_tasks, damping, G, h, self.whole_body_tasks.planted_rows())
             self._apply(dq)
             if np.max(np.abs(dq)) < self.config.tolerance:
                 break
@@ -402,7 +403,7 @@ class PlacoRetargeter(IKRetargeter):
                 return
             G, h = self._hard_rows(budget)
             try:
-                dq = self.qp.solve([], max(damping, 1e-6), G, h)
+                dq = self.qp.solve([], max(damping, 1e-6), G, h, wbt.planted_rows())
             except Infeasible:  # held at a limit: the frame keeps its solve, counted
                 self.ground_fallbacks["unsettled"] += 1
                 return
@@ -422,7 +423,8 @@ class PlacoRetargeter(IKRetargeter):
 
     def _hard_rows(self, budget) -> tuple[np.ndarray, np.ndarray]:
         """``G dq <= h`` of the step from the current configuration: joint limits and the frame's
-        velocity box, the ground rows, the self-collision rows."""
+        velocity box, the ground rows (the planted soles' band apart, as equalities), the
+        self-collision rows."""
         wbt = self.whole_body_tasks
         q = wbt.data.qpos[wbt.map.qadr]
         # mink's ConfigurationLimit: a step covers at most 95 % of the way to a joint limit

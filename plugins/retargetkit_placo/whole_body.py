@@ -136,10 +136,11 @@ class RowQP:
         self.dq = self.problem.add_variable(nv)
 
     def solve(self, tasks: list[tuple[object, float]], damping: float, G: np.ndarray | None,
-              h: np.ndarray | None) -> np.ndarray:
-        """``argmin sum w |A dq - b|^2 + damping |dq|^2`` subject to ``G dq <= h``; ``tasks``: (placo
-        task, weight) pairs, their ``update()`` called here, or (:class:`FrameTask`, 1.0): its
-        cost-scaled rows."""
+              h: np.ndarray | None, equalities: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+              ) -> np.ndarray:
+        """``argmin sum w |A dq - b|^2 + damping |dq|^2`` subject to ``G dq <= h`` and
+        ``equalities`` ``(A_eq, b_eq)``: ``A_eq dq = b_eq``; ``tasks``: (placo task, weight) pairs,
+        their ``update()`` called here, or (:class:`FrameTask`, 1.0): its cost-scaled rows."""
         A, b = [np.sqrt(damping) * np.eye(self.nv)], [np.zeros(self.nv)]
         for task, w in tasks:
             if isinstance(task, FrameTask):
@@ -164,6 +165,12 @@ class RowQP:
             g.A = G
             g.b = np.zeros(len(G))
             p.add_constraint(g <= h)
+        A_eq, b_eq = equalities
+        if A_eq is not None and len(A_eq):
+            q = placo.Expression()
+            q.A = A_eq
+            q.b = -np.asarray(b_eq, dtype=np.float64)
+            p.add_constraint(q == 0)
         try:
             p.solve()
         except RuntimeError as err:  # placo.QPError: infeasible hard rows
@@ -198,7 +205,7 @@ class WholeBodyTasks:
                     self.knees[s] = self._task(solver.add_position_task(frame_links[f"{s}_knee"], np.zeros(3)),
                                                f"{s}_knee", wb.knee ** 2)
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
-        self.planted = PlantedSoles(self.model, self.foot_sites, toes)
+        self.planted = PlantedSoles(self.model, self.foot_sites, toes, turn_rate=wb.planted_turn_rate)
         self.ground = GroundRows(self.planted, FloorRows(self.model) if wb.floor else None)
         self.reset()
 
@@ -214,9 +221,17 @@ class WholeBodyTasks:
 
     # -- rows ---------------------------------------------------------------
     def ground_rows(self) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """The planted-sole band and the floor, in pinocchio's tangent space (None, None without either)."""
-        G, h = self.ground.rows(self.data)
+        """The planted soles' turn rows and the floor, ``G dq <= h`` in pinocchio's tangent space
+        (None, None without either); the band is :meth:`planted_rows`."""
+        G, h = self.ground.rows(self.data, band=False)
         return (None, None) if G is None else (self.map.rows(G, self.data), h)
+
+    def planted_rows(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The planted soles as equalities ``A dq = b`` in pinocchio's tangent space: eiquadprog
+        takes an equality as one active row, where a thin band of two inequalities next to joints
+        at their limits can read as infeasible."""
+        A, b = self.planted.band(self.data)
+        return (None, None) if A is None else (self.map.rows(A, self.data), b)
 
     # -- planting -------------------------------------------------------------
     def soften(self, position_cost: float = 1000.0, orientation_cost: float = 100.0) -> list:

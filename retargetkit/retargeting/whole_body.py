@@ -7,7 +7,7 @@ from a pose)::
 
     root     = home_pelvis_xy + s * (h_pelvis - h_pelvis(0))_xy,   z: s * (h_pelvis_z - ground)
     knee     = root + s * (h_knee - h_pelvis)
-    sole     = (xy: s * (h_sole - h_pelvis(0)) + home_pelvis_xy, z: s * height of the lowest foot point)
+    sole     = (xy: its toe edge on s * (h_toe - h_pelvis(0)) + home_pelvis_xy, z: s * height of the lowest foot point)
 
 One factor for all of them keeps the targets consistent with each other: a scaled human whose
 feet are planted has planted scaled feet under a scaled pelvis. While the human foot is in
@@ -90,15 +90,18 @@ class WholeBodyTargetBuilder:
         human: the human skeleton with its leg roles.
         upper: the upper body's target builder (its heading must be ``per_frame``).
         thresholds: when a human foot lands and lifts off.
+        scale: the human-to-robot scale of the root and the legs (None: :meth:`leg_scale`, from the
+            leg lengths).
     """
 
     def __init__(self, robot: RobotBundle, human, upper: TargetBuilder,
-                 thresholds: ContactThresholds = ContactThresholds()):
+                 thresholds: ContactThresholds = ContactThresholds(), scale: float | None = None):
         missing = [r for r in LEG_ROLES if not human.has_role(r)]
         if missing:
             raise ProfileError(f"human skeleton (profile {human.profile or 'none'}) lacks leg roles for the whole "
                                f"body: {', '.join(missing)}")
         self.robot, self.human, self.upper, self.thresholds = robot, human, upper, thresholds
+        self.scale = scale
         kin = robot.kinematics
         kin.set_q(robot.home)
         self.home = {f: kin.frame_position(f) for f in robot.frames}
@@ -107,9 +110,9 @@ class WholeBodyTargetBuilder:
         self.robot_hip_height = float(self.home_hips[2] - min(self.home[f"{s}_foot"][2] for s in SIDES))
 
     def leg_scale(self, pos: np.ndarray, contacts: FootContacts) -> float:
-        """``s``: the robot's hip height standing over the human's (hip to knee to ankle along the bone
-        chains, plus the human ankle's median height above the ground while its foot is in contact);
-        ``pos``: the human's joint positions (:meth:`_positions`)."""
+        """``s``: the configured ``scale``, else the robot's hip height standing over the human's (hip
+        to knee to ankle along the bone chains, plus the human ankle's median height above the ground
+        while its foot is in contact); ``pos``: the human's joint positions (:meth:`_positions`)."""
         hj = self.human
         length = lambda a, b: hj.chain_length(hj.role_index(a), hj.role_index(b)) * hj.scale_to_m
         legs, ankles = [], []
@@ -118,6 +121,8 @@ class WholeBodyTargetBuilder:
             z = pos[:, hj.role_index(f"{side}_foot"), 2] - contacts.ground
             c = np.asarray(contacts.contact[side], dtype=bool)
             ankles.append(float(np.median(z[c] if c.any() else z)))
+        if self.scale is not None:
+            return float(self.scale)
         return self.robot_hip_height / max(float(np.mean(legs)) + max(float(np.mean(ankles)), 0.0), 1e-6)
 
     def build(self, motion: Motion, contacts: FootContacts | None = None) -> WholeBodyTargets:
@@ -160,7 +165,8 @@ class WholeBodyTargetBuilder:
         feet = {}
         for side in SIDES:
             placed = hip[side][:, None] + s * (points[side] - human_hip[side][:, None])
-            position, foot_yaw = self._sole(placed, s * contacts.height[side], yaw)
+            position, foot_yaw = self._sole(placed, s * contacts.height[side], yaw,
+                                            self.robot.feet[side].length / 2.0)
             feet[side] = hold(side, position, foot_yaw, np.asarray(contacts.contact[side], dtype=bool))
         upper = self._upper_in_world(self.upper.build(motion), root)
         out = WholeBodyTargets(root, yaw, knees, feet, upper, s, contacts, {"scale": s, "ground_m": float(contacts.ground)})
@@ -168,11 +174,14 @@ class WholeBodyTargetBuilder:
         return out
 
     @staticmethod
-    def _sole(points: np.ndarray, height: np.ndarray, pelvis_yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """A sole's target position ``(T, 3)`` (between the foot joint and the toe, at the scaled height
-        of the foot's lowest point) and yaw ``(T,)`` from the placed foot points ``(T, K, 3)``."""
+    def _sole(points: np.ndarray, height: np.ndarray, pelvis_yaw: np.ndarray,
+              front: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """A sole's target position ``(T, 3)`` and yaw ``(T,)`` from the placed foot points ``(T, K, 3)``:
+        the sole's toe edge (``front`` m ahead of its frame) on the human's foremost foot point (the
+        toe's tip, else the toes), at the scaled height of the foot's lowest point. Placed by its toe
+        edge, as it is planted: a foot that pivots on its forefoot (a turn, a landing) moves the
+        robot's toes as little as the human's, whatever the two feet's lengths."""
         heel, toe = points[:, 0], points[:, -1]
-        centre = 0.5 * (heel + toe)
         d = toe - heel
         flat = np.linalg.norm(d[:, :2], axis=1)
         length = np.linalg.norm(d, axis=1)
@@ -181,7 +190,8 @@ class WholeBodyTargetBuilder:
         yaw = np.where(own, np.arctan2(d[:, 1], d[:, 0]), pelvis_yaw)
         # unwrapped next to the pelvis heading, so the fallback does not jump by a turn
         yaw = pelvis_yaw + np.angle(np.exp(1j * (yaw - pelvis_yaw)))
-        return np.column_stack([centre[:, 0], centre[:, 1], np.maximum(height, 0.0)]), yaw
+        centre = toe[:, :2] - front * np.column_stack([np.cos(yaw), np.sin(yaw)])
+        return np.column_stack([centre, np.maximum(height, 0.0)]), yaw
 
     @staticmethod
     def _hold_offline(side: str, position: np.ndarray, yaw: np.ndarray, contact: np.ndarray) -> FootTargets:

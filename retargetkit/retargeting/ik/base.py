@@ -76,7 +76,8 @@ class IKRetargeter(Retargeter):
 
             from retargetkit.retargeting.whole_body import WholeBodyStream
 
-            self.whole = WholeBodyTargetBuilder(robot, human, self.builder, cfg.whole_body.thresholds())
+            self.whole = WholeBodyTargetBuilder(robot, human, self.builder, cfg.whole_body.thresholds(),
+                                                cfg.whole_body.scale)
             self._stream = WholeBodyStream(self.whole)  # the live step's (causal) targets
         self._heading = self.builder.heading_tracker()  # the stream's (step); retarget uses a fresh one
         weights = cfg.position_weights()

@@ -44,7 +44,9 @@ A retargeter entry of a pipeline file, all keys optional::
         foot: 100.0           # a swinging sole's position task; a planted sole is held (a constraint)
         foot_orientation: 5.0 # a swinging sole's orientation (flat, at the human foot's yaw)
         knee: 1.0             # knee position tasks
+        scale: null           # the human-to-robot scale of the root and the legs; null: from the leg lengths
         planted_flat: 2.0     # a planted sole's pull towards lying flat (its toe edge is held, the heel may rise)
+        planted_turn_rate: 6.0  # rad/s: the most a planted sole turns (rolls about its toe edge); 0: no limit
         damping: 0.2          # the damping of a floating base's frames (a travelling root needs long steps)
         iterations: 2         # IK iterations per frame on a floating base (then the settling steps: docs/whole-body.md)
         plant_feet: true      # hold a sole where it landed while the human foot is in contact
@@ -106,7 +108,9 @@ class WholeBodyConfig(Config):
     foot: float = field(default=100.0, metadata=bounds(0.0))
     foot_orientation: float = field(default=5.0, metadata=bounds(0.0))
     knee: float = field(default=1.0, metadata=bounds(0.0))
+    scale: float | None = field(default=None, metadata=bounds(0.01, 100.0))
     planted_flat: float = field(default=2.0, metadata=bounds(0.0))
+    planted_turn_rate: float = field(default=6.0, metadata=bounds(0.0, 1000.0))
     damping: float = field(default=0.2, metadata=bounds(0.0))
     iterations: int = field(default=2, metadata=bounds(1, 1000))
     plant_feet: bool = True

@@ -2,7 +2,9 @@
 
 * :class:`PlantedSoles`: a sole in contact is held by its toe edge where it landed, on the
   floor: the toe corners' position error ``e`` must vanish after the step, ``J dq = -e``,
-  given as two inequalities with a small tolerance (QP solvers take them as an equality band).
+  given as two inequalities with a small tolerance (QP solvers take them as an equality band);
+  and it turns (rolls about that edge) by at most ``turn_rate * dt`` per frame, a box on its
+  rotation since the frame's start.
 * :class:`FloorRows`: no collision geom below the floor: the lowest point of every geom near
   the floor may not go below it, ``z_low + J_z dq >= floor``.
 
@@ -40,13 +42,24 @@ class PlantedSoles:
     error is zero from the start and stays so; its height may still be above the floor at
     landing, and that part of the error is corrected by at most ``max_drop`` metres per step,
     so a late landing settles over a few steps instead of asking for an infeasible jump.
+
+    A planted sole also turns slowly: by at most ``turn_rate`` rad/s (each world axis of its
+    rotation since :meth:`start_frame`). A foot rolling about its toe edge moves every point
+    above that edge (the ankle, a toe marker above the sole) horizontally; unlimited, a heel
+    that has to rise or drop far in one frame (a long stride, a late landing) swings those
+    points by centimetres while the human's foot stands still.
     """
 
     def __init__(self, model: mujoco.MjModel, sites: dict[str, str], toes: dict[str, np.ndarray],
-                 tolerance: float = 1e-5, max_drop: float = 0.01):
-        """``sites``: side -> the sole's site; ``toes``: side -> ``(2, 3)`` toe corners in the site's axes."""
+                 tolerance: float = 1e-5, max_drop: float = 0.01, turn_rate: float | None = None):
+        """``sites``: side -> the sole's site; ``toes``: side -> ``(2, 3)`` toe corners in the site's axes;
+        ``turn_rate``: rad/s (None or 0: no limit)."""
         self.model = model
         self.max_drop, self.tolerance = max_drop, tolerance
+        self.turn_rate = turn_rate or None
+        self._turn: float | None = None              # this frame's rotation allowance (rad)
+        self._start: dict[str, np.ndarray] = {}      # side -> the sole's rotation at the frame's start
+        self._jacr = np.zeros((3, model.nv))
         self.site_ids = {side: model.site(name).id for side, name in sites.items()}
         self.bodies = {side: int(model.site_bodyid[i]) for side, i in self.site_ids.items()}
         self.toes = {side: np.asarray(t, dtype=np.float64) for side, t in toes.items()}
@@ -74,6 +87,24 @@ class PlantedSoles:
     def release(self, side: str) -> None:
         self.held.pop(side, None)
 
+    def start_frame(self, data: mujoco.MjData, dt: float | None) -> None:
+        """A new frame of period ``dt`` starts at ``data``: the held soles may turn by at most
+        ``turn_rate * dt`` from their rotations now (no limit when ``dt`` is None: a first frame)."""
+        self._turn = None if dt is None or self.turn_rate is None else self.turn_rate * float(dt)
+        self._start = {s: data.site_xmat[self.site_ids[s]].reshape(3, 3).copy() for s in self.held}
+
+    def turned(self, data: mujoco.MjData, side: str) -> np.ndarray:
+        """``(3,)`` world rotation vector of a sole since the frame's start (zeros without a start)."""
+        start = self._start.get(side)
+        if start is None:
+            return np.zeros(3)
+        R = data.site_xmat[self.site_ids[side]].reshape(3, 3) @ start.T
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(-1))
+        vel = np.zeros(3)
+        mujoco.mju_quat2Vel(vel, quat, 1.0)
+        return vel
+
     def held_bodies(self) -> frozenset[int]:
         """The bodies of the planted soles."""
         return frozenset(self.bodies[s] for s in self.held)
@@ -95,10 +126,12 @@ class PlantedSoles:
         mid = 0.5 * (pts[0] + pts[1]) - 0.5 * (held[0] + held[1])
         return np.concatenate([mid, self._directions(side) @ ((pts[1] - pts[0]) - (held[1] - held[0]))])
 
-    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def band(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The held soles as equalities ``A dq = b`` (4 rows each: :meth:`error` after the step is
+        zero; its height part moves by at most ``max_drop``); None, None when none is held."""
         if not self.held:
             return None, None
-        G, h = [], []
+        A, b = [], []
         for side in self.held:
             body = self.bodies[side]
             pts = self.points(data, side)
@@ -106,11 +139,37 @@ class PlantedSoles:
             for k in range(2):
                 mujoco.mj_jac(self.model, data, self._jacp, None, pts[k], body)
                 J.append(self._jacp.copy())
-            rows = np.vstack([0.5 * (J[0] + J[1]), self._directions(side) @ (J[1] - J[0])])
+            A.append(np.vstack([0.5 * (J[0] + J[1]), self._directions(side) @ (J[1] - J[0])]))
             e = self.error(data, side)
             e[2] = np.clip(e[2], -self.max_drop, self.max_drop)
-            G += [rows, -rows]
-            h += [-e + self.tolerance, e + self.tolerance]
+            b.append(-e)
+        return np.vstack(A), np.concatenate(b)
+
+    def turn_rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The held soles' turn allowance as inequalities ``G dq <= h`` (4 rows each: the rotation
+        since :meth:`start_frame` about the world x and y axes, within ``turn_rate * dt``; the band
+        holds the yaw). A turn already past the allowance (a linearisation residual) may only shrink."""
+        sides = [s for s in self.held if s in self._start] if self._turn is not None else []
+        if not sides:
+            return None, None
+        G, h = [], []
+        for side in sides:
+            mujoco.mj_jacSite(self.model, data, None, self._jacr, self.site_ids[side])
+            w = self.turned(data, side)[:2]
+            G += [self._jacr[:2].copy(), -self._jacr[:2]]
+            h += [np.maximum(self._turn - w, 0.0), np.maximum(self._turn + w, 0.0)]
+        return np.vstack(G), np.concatenate(h)
+
+    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The band (within ``tolerance``, as two inequalities per row) and the turn rows, ``G dq <= h``."""
+        A, b = self.band(data)
+        if A is None:
+            return None, None
+        G, h = [A, -A], [b + self.tolerance, -b + self.tolerance]
+        Gt, ht = self.turn_rows(data)
+        if Gt is not None:
+            G.append(Gt)
+            h.append(ht)
         return np.vstack(G), np.concatenate(h)
 
 
@@ -214,8 +273,11 @@ class GroundRows:
     def __init__(self, planted: PlantedSoles, floor: FloorRows | None, tolerance: float = 2e-4):
         self.planted, self.floor, self.tolerance = planted, floor, tolerance
 
-    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
-        rows = [self.planted.rows(data)] + ([self.floor.rows(data)] if self.floor is not None else [])
+    def rows(self, data: mujoco.MjData, band: bool = True) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """All rows as inequalities ``G dq <= h``; ``band=False`` leaves the planted soles' band out
+        (a back end that takes it as equalities, :meth:`PlantedSoles.band`)."""
+        planted = self.planted.rows(data) if band else self.planted.turn_rows(data)
+        rows = [planted] + ([self.floor.rows(data)] if self.floor is not None else [])
         rows = [(G, h) for G, h in rows if G is not None]
         if not rows:
             return None, None
