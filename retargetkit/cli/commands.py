@@ -24,7 +24,8 @@ def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="DIR/<clip stem>/<retargeter>/, DIR/manifest.jsonl")
     p.add_argument("--workers", type=int, default=1, help="worker processes (or Ray actors), one thread each")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
-                   help="run on Ray: a local one without ADDRESS, else the cluster at ADDRESS (pip install 'retargetkit[ray]')")
+                   help="run on Ray: the cluster at ADDRESS; without one, the cluster RAY_ADDRESS names, else a "
+                        "local Ray of its own (pip install 'retargetkit[ray]')")
     p.add_argument("--export", action="append", choices=sorted(EXPORTS), metavar="NAME",
                    help=f"also write a dataset export under DIR/export/, repeatable: {', '.join(sorted(EXPORTS))} "
                         "(layouts: docs/batch.md)")
