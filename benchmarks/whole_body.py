@@ -91,6 +91,10 @@ def task_name(clip: str) -> str:
     return Path(clip).stem.replace("dataset-1_", "b1_").replace("dataset-2_", "b2_")
 
 
+#: ``whole_body`` settings given to every retargetkit retargeter (``--whole-body KEY=VALUE``)
+WHOLE_BODY: dict = {}
+
+
 def retarget(robot, name: str, motion, scale: float | None = None):
     """``(trajectory, ms per frame, retargeter, metrics)`` of one retargetkit retargeter on ``motion``
     (``scale``: the whole body's human-to-robot scale; None: its own, from the leg lengths)."""
@@ -99,7 +103,8 @@ def retarget(robot, name: str, motion, scale: float | None = None):
     from retargetkit.evaluation.metrics import evaluate
 
     ctx = BuildContext(robot=robot, human=motion.skeleton, fps=motion.fps, key=name)
-    config = {"type": name} if scale is None else {"type": name, "whole_body": {"scale": float(scale)}}
+    whole_body = dict(WHOLE_BODY, **({} if scale is None else {"scale": float(scale)}))
+    config = {"type": name, "whole_body": whole_body} if whole_body else {"type": name}
     rt = registry.build("retargeter", name, config, ctx)
     rt.retarget(motion.slice(0, min(5, motion.n_frames)))  # warm-up
     t0 = time.thread_time()
@@ -109,12 +114,24 @@ def retarget(robot, name: str, motion, scale: float | None = None):
     return traj, ms, rt, m
 
 
+def our_figures(w: dict) -> dict:
+    """The table's figures of retargetkit's whole-body metrics ``w``: the feet on the floor, and how
+    far the soles (from their hips) and the root are from their targets (a foot that is stuck,
+    or lands far from where the human's does, slides by no rule)."""
+    out = {k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")}
+    out["foot_error_cm"] = max(v["mean"] for v in w["foot_error_cm"].values())
+    out["foot_error_max_cm"] = max(v["max"] for v in w["foot_error_cm"].values())
+    out["root_error_cm"] = 100.0 * w["root_error_m"]["mean"]
+    return out
+
+
 def ours_on_peer(robot, traj, rt, motion) -> dict:
-    """retargetkit's whole-body metrics of a trajectory against ``rt``'s targets of ``motion``."""
+    """retargetkit's whole-body figures of a trajectory against ``rt``'s targets of ``motion``."""
     from retargetkit.evaluation.whole_body import whole_body_metrics
 
-    w = whole_body_metrics(robot, traj, rt.targets(motion).whole_body)
-    return {k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")}
+    out = our_figures(whole_body_metrics(robot, traj, rt.targets(motion).whole_body))
+    out["root_error_cm"] = float("nan")  # the peer places its root from an origin of its own: no common target
+    return out
 
 
 def peer_trajectory(robot, npz: Path, times: np.ndarray):
@@ -145,6 +162,8 @@ def main(argv=None) -> int:
                     help="the human-to-robot scale on the peer's demos: its own (1.32 / the subject's height, as "
                          "its evaluator scales the human toes it compares with) or ours (from the leg lengths); "
                          "on the Bandai clips the peer's input is written at ours")
+    ap.add_argument("--whole-body", action="append", default=[], metavar="KEY=VALUE",
+                    help="a whole_body setting for retargetkit's retargeters (repeatable), e.g. foot_orientation=50")
     ap.add_argument("--holosoma-venv", default=None)
     ap.add_argument("--reuse-peer", default=None, metavar="JSON",
                     help="take the peer's outputs already in --out and their timings from this earlier result "
@@ -152,6 +171,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="/tmp/rk/whole_body_bench", help="work folder")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    import yaml
+
+    for item in args.whole_body:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--whole-body {item!r}: expected KEY=VALUE")
+        WHOLE_BODY[key.strip()] = yaml.safe_load(value)
     if not peer.HUMAN.is_dir():
         print(f"skipped: ../shared not found ({peer.HUMAN} is absent; the clips live next to the repository)")
         return 0
@@ -176,9 +202,9 @@ def main(argv=None) -> int:
             traj, ms, rt, metrics = retarget(robot, n, m)
             peer.write_peer_format(out / n, task, m.fps, traj.root_pos, traj.root_quat, robot.joint_names, traj.q)
             w = metrics["whole_body"]
-            rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "ours": {
-                k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")},
-                "joint_limit_violations": metrics["joint_limit_violations"]}
+            rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "ours": our_figures(w),
+                             "joint_limit_violations": metrics["joint_limit_violations"],
+                             "ground_fallbacks": traj.info["whole_body"]["ground_fallbacks"]}
             print(f"{n:9s} {task:40s} {ms:6.2f} ms/frame  sliding {100 * w['foot_sliding_share']:.1f}%  "
                   f"below floor {100 * w['penetration_share']:.1f}%", file=sys.stderr)
     evals = {}
@@ -209,9 +235,9 @@ def main(argv=None) -> int:
                                        robot.joint_names, traj.q)
                 w = metrics["whole_body"]
                 rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "demo": True,
-                                 "scale": traj.info["whole_body"]["scale"], "ours": {
-                    k: w[k] for k in ("foot_sliding_share", "floating_share", "penetration_share", "penetration_max_m")},
-                    "joint_limit_violations": metrics["joint_limit_violations"]}
+                                 "scale": traj.info["whole_body"]["scale"], "ours": our_figures(w),
+                                 "ground_fallbacks": traj.info["whole_body"]["ground_fallbacks"],
+                                 "joint_limit_violations": metrics["joint_limit_violations"]}
                 print(f"{n:9s} {task:40s} {ms:6.2f} ms/frame  sliding {100 * w['foot_sliding_share']:.1f}%", file=sys.stderr)
         for n in names:
             for task, e in peer.evaluate(out / f"{n}_demo", demo_dir, venv=venv).get("tasks", {}).items():
@@ -267,7 +293,9 @@ def _summary(per: dict, scored: bool) -> dict:
     frames = sum(r["frames"] for r in per.values())
     s = {"clips": len(per), "frames": frames,
          "ms_per_frame": float(sum(r["ms_per_frame"] * r["frames"] for r in per.values()) / frames),
-         "ours": {k: float(np.mean([r["ours"][k] for r in per.values()])) for k in next(iter(per.values()))["ours"]},
+         # means over clips; the worst of each clip's worst for the maxima
+         "ours": {k: float((np.max if "max" in k else np.mean)([r["ours"][k] for r in per.values()]))
+                  for k in next(iter(per.values()))["ours"]},
          "joint_limit_violations": int(sum(r.get("joint_limit_violations", 0) for r in per.values()))}
     if done and scored:
         e = [r["holosoma_eval"] for r in done]
@@ -281,15 +309,16 @@ def _summary(per: dict, scored: bool) -> dict:
 
 
 def _print(summary: dict) -> None:
-    print(f"{'':18s} {'':>9s}  {'holosoma evaluator':^36s}  {'retargetkit metrics':^36s}")
+    print(f"{'':18s} {'':>9s}  {'holosoma evaluator':^36s}  {'retargetkit metrics':^36s}  {'cm from targets':^22s}")
     print(f"{'':18s} {'ms/frame':>9s}  {'penetration':>11s} {'max cm':>7s} {'sliding':>8s} {'(frames)':>8s}  "
-          f"{'sliding':>8s} {'floating':>8s} {'below':>8s} {'max cm':>8s}")
+          f"{'sliding':>8s} {'floating':>8s} {'below':>8s} {'max cm':>8s}  {'feet':>6s} {'worst':>6s} {'root':>6s}")
     for n, s in summary.items():
         e, o = s.get("holosoma_eval"), s["ours"]
         ev = (f"{e['penetration_fraction']:11.3f} {100 * e['penetration_max_depth_m']:7.1f} {e['sliding_fraction']:8.3f} "
               f"{e['sliding_frames']:>3d}/{e['contact_frames']:<4d}") if e else f"{'-':>11s} {'-':>7s} {'-':>8s} {'-':>8s}"
         print(f"{n:18s} {s['ms_per_frame']:9.2f}  {ev}  {o['foot_sliding_share']:8.3f} {o['floating_share']:8.3f} "
-              f"{o['penetration_share']:8.3f} {100 * o['penetration_max_m']:8.1f}")
+              f"{o['penetration_share']:8.3f} {100 * o['penetration_max_m']:8.1f}  {o['foot_error_cm']:6.1f} "
+              f"{o['foot_error_max_cm']:6.1f} {o['root_error_cm']:6.1f}")
 
 
 if __name__ == "__main__":

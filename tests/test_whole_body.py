@@ -81,9 +81,10 @@ def test_a_planted_sole_does_not_move(g1):
 
 
 def test_a_planted_sole_rolls_about_its_toe_edge_slowly(g1):
-    """On a run, whose heels rise and land fast: while planted, a sole turns by at most the
-    configured rate (6 rad/s) per frame, so a point above its toe edge does not swing."""
-    motion = _clip("dataset-2_run_active_001.bvh")
+    """On a walk (unlimited, its soles turn by up to 0.48 rad in a frame): while planted, a sole
+    turns by at most the configured rate (6 rad/s) per frame, so a point above its toe edge does
+    not swing. (A foot lagging 25 cm behind its target waives it: not on this walk.)"""
+    motion = _clip("dataset-2_walk_active_001.bvh")
     rt, traj, _ = _retarget(g1, motion)
     from retargetkit.evaluation.whole_body import sole_points
 
@@ -104,6 +105,35 @@ def test_a_planted_sole_rolls_about_its_toe_edge_slowly(g1):
     assert len(turns) > 20
     # the box is per world axis (a diagonal turn may reach sqrt(2) x) and linearised per step
     assert turns.max() <= 1.5 * allowed, turns.max()
+
+
+def test_a_swinging_foot_does_not_race_its_human_before_landing(g1):
+    """In the slow phases of a swing (the human toe target slower than swing_cap_speed), the robot's
+    toe edge moves no farther per frame than that target did; without the cap it catches up there."""
+    motion = _clip("dataset-2_walk-turn-left_active_001.bvh")
+    from retargetkit.evaluation.whole_body import sole_points
+    from retargetkit.retargeting.ik.config import parse_ik_config
+
+    def excess(cap: float) -> float:
+        rt = MinkRetargeter(g1, motion.skeleton, parse_ik_config({"whole_body": {"swing_cap_speed": cap}}))
+        traj = rt.retarget(motion)
+        feet = rt.whole.build(motion).feet
+        soles = sole_points(g1, traj)
+        worst = 0.0
+        for side in ("left", "right"):
+            f = feet[side]
+            front = g1.feet[side].length / 2.0
+            target = f.position[:, :2] + front * np.column_stack([np.cos(f.yaw), np.sin(f.yaw)])
+            step = np.linalg.norm(np.diff(target, axis=0), axis=1)
+            toe = soles[side][:, :2].mean(axis=1)[:, :2]
+            moved = np.linalg.norm(np.diff(toe, axis=0), axis=1)
+            swing = ~f.planted[1:] & ~f.planted[:-1]
+            slow = swing & (step < 0.45 / motion.fps)
+            worst = max(worst, float((moved - step)[slow].max(initial=0.0)))
+        return worst
+
+    assert excess(0.45) < 0.002  # millimetres: the first-order rows' residual
+    assert excess(0.0) > 0.005   # the uncapped sole races its target somewhere on this clip
 
 
 def test_the_first_frame_stands(g1):

@@ -121,7 +121,7 @@ class MinkRetargeter(IKRetargeter):
             self._set_state(q_prev)
         if self.whole_body_tasks is not None:
             tasks = list(tasks) + self.whole_body_tasks.set_targets(targets, data, first=self._first)
-            self.whole_body_tasks.planted.start_frame(data, dt)
+            self.whole_body_tasks.ground.start_frame(data, dt, targets.feet, cfg.whole_body.plant_feet, self._first)
         self.target_tasks.set_targets(targets)
         if dt is not None and self.smoothing_tasks:
             tasks = list(tasks)
@@ -139,26 +139,54 @@ class MinkRetargeter(IKRetargeter):
         try:
             self._iterate(tasks, limits, iterations, damping)
         except mink.NoSolutionFound:
-            if wbt is None or not wbt.planted.held:
+            if wbt is None or not self._fall_back(tasks, limits, iterations, damping, q_prev, dt, free):
                 raise
-            self._set_state(q_prev)
-            self.velocity_limit.start_frame(data.qpos, dt, free)
-            try:  # hold the planted soles where they are (no correction towards the floor this frame)
-                wbt.planted.hold_as_is(data)
-                self._iterate(tasks, limits, iterations, damping)
-                self.ground_fallbacks["held_as_is"] += 1
-            except mink.NoSolutionFound:
-                # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
-                self._set_state(q_prev)
-                self.velocity_limit.start_frame(data.qpos, dt, free)
-                self._iterate(list(tasks) + wbt.soften(), limits, iterations, damping)
-                wbt.replant(data)
-                self.ground_fallbacks["softened"] += 1
         if wbt is not None and self._first:
             wbt.plant_first(targets, data)
         elif wbt is not None:
+            if wbt.swing is not None:
+                wbt.swing.release()  # the settling steps put planted soles back; swinging ones need no cap
             self._settle(limits, damping)
         return data.qpos[self.qadr].copy()
+
+    def _fall_back(self, tasks: list, limits: list, iterations: int, damping: float, q_prev: np.ndarray,
+                   dt: float | None, free) -> bool:
+        """A floating-base frame its hard rows make infeasible, solved with less, each way counted:
+        without the swing caps; then with the planted soles held where they are (no correction
+        towards the floor this frame); then with them as stiff tasks, planted again where they end
+        up (a pivot, a limit). False when nothing can give way (the frame fails)."""
+        data, wbt = self.data, self.whole_body_tasks
+
+        def restart() -> None:
+            self._set_state(q_prev)
+            self.velocity_limit.start_frame(data.qpos, dt, free)
+
+        if wbt.swing is not None and wbt.swing.active:
+            restart()
+            wbt.swing.release()
+            try:
+                self._iterate(tasks, limits, iterations, damping)
+                self.ground_fallbacks["uncapped"] += 1
+                return True
+            except mink.NoSolutionFound:  # the planted soles are in the way too: the next fallback
+                pass
+        if not wbt.planted.held:
+            return False
+        restart()
+        if wbt.swing is not None:
+            wbt.swing.release()
+        try:
+            wbt.planted.hold_as_is(data)
+            self._iterate(tasks, limits, iterations, damping)
+            self.ground_fallbacks["held_as_is"] += 1
+            return True
+        except mink.NoSolutionFound:  # they cannot all be held: the last fallback
+            pass
+        restart()
+        self._iterate(list(tasks) + wbt.soften(), limits, iterations, damping)
+        wbt.replant(data)
+        self.ground_fallbacks["softened"] += 1
+        return True
 
     def _iterate(self, tasks: list, limits: list, iterations: int, damping: float) -> None:
         """A frame's warm-started IK iterations."""

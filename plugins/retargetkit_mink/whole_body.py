@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from retargetkit.retargeting.ik.base import FrameTargets
-from retargetkit.retargeting.ik.ground_rows import FloorRows, GroundRows, PlantedSoles
+from retargetkit.retargeting.ik.ground_rows import FloorRows, GroundRows, PlantedSoles, SwingCaps
 from retargetkit.retargeting.ik.model import site_name
 from retargetkit.retargeting.ik.tasks import SitePositionsTask
 from retargetkit.retargeting.whole_body import yaw_matrices
@@ -47,13 +47,16 @@ class WholeBodyTasks:
                       if knees and wb.knee > 0 else None)
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
         self.planted = PlantedSoles(model, self.foot_sites, toes, turn_rate=wb.planted_turn_rate)
-        self.ground = GroundRows(self.planted, FloorRows(model) if wb.floor else None)
+        self.swing = SwingCaps(self.planted, wb.swing_cap_speed, wb.planted_turn_rate) if wb.swing_cap_speed > 0 else None
+        self.ground = GroundRows(self.planted, FloorRows(model) if wb.floor else None, swing=self.swing)
         self.limit = GroundLimit(self.ground)
         self.site_ids = {s: model.site(n).id for s, n in self.foot_sites.items()}
         self.reset()
 
     def reset(self) -> None:
         self.planted.held.clear()
+        if self.swing is not None:
+            self.swing.reset()
         self._softened: list[str] = []
         self._pose: dict[str, mink.SE3] = {}  # a planted sole's pose on planting (for soften)
 

@@ -327,7 +327,7 @@ class PlacoRetargeter(IKRetargeter):
         if not np.array_equal(self._current_q(), q_prev):
             self._set_state(q_prev)
         frame_tasks = wbt.set_targets(targets, first=self._first)
-        wbt.planted.start_frame(wbt.data, dt)
+        wbt.ground.start_frame(wbt.data, dt, targets.feet, cfg.whole_body.plant_feet, self._first)
         wts = cfg.weights
         self._smoothing = []
         if dt is not None and self.velocity_task is not None:
@@ -346,24 +346,50 @@ class PlacoRetargeter(IKRetargeter):
         try:
             self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
         except Infeasible:
-            if not wbt.planted.held:
+            if not self._fall_back(targets, frame_tasks, iterations, damping, budget, q_prev):
                 raise
-            self._set_state(q_prev)
-            try:  # hold the planted soles where they are (no correction towards the floor this frame)
-                wbt.planted.hold_as_is(wbt.data)
-                self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
-                self.ground_fallbacks["held_as_is"] += 1
-            except Infeasible:
-                # they cannot all be held (a pivot, a limit): stiff tasks instead, planted again after
-                self._set_state(q_prev)
-                self._iterate_whole_body(targets, frame_tasks + wbt.soften(), iterations, damping, budget)
-                wbt.replant()
-                self.ground_fallbacks["softened"] += 1
         if self._first:
             wbt.plant_first(targets)
         else:
+            if wbt.swing is not None:
+                wbt.swing.release()  # the settling steps put planted soles back; swinging ones need no cap
             self._settle(damping, budget)
         return self._current_q().copy()
+
+    def _fall_back(self, targets: FrameTargets, frame_tasks: list, iterations: int, damping: float, budget,
+                   q_prev: np.ndarray) -> bool:
+        """mink's ``_fall_back``: without the swing caps; then the planted soles held where they are;
+        then as stiff tasks, planted again where they end up; each counted. False when nothing can
+        give way."""
+        from .whole_body import Infeasible
+
+        wbt = self.whole_body_tasks
+        if wbt.swing is not None and wbt.swing.active:
+            self._set_state(q_prev)
+            wbt.swing.release()
+            try:
+                self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
+                self.ground_fallbacks["uncapped"] += 1
+                return True
+            except Infeasible:  # the planted soles are in the way too: the next fallback
+                pass
+        if not wbt.planted.held:
+            return False
+        self._set_state(q_prev)
+        if wbt.swing is not None:
+            wbt.swing.release()
+        try:
+            wbt.planted.hold_as_is(wbt.data)
+            self._iterate_whole_body(targets, frame_tasks, iterations, damping, budget)
+            self.ground_fallbacks["held_as_is"] += 1
+            return True
+        except Infeasible:  # they cannot all be held: the last fallback
+            pass
+        self._set_state(q_prev)
+        self._iterate_whole_body(targets, frame_tasks + wbt.soften(), iterations, damping, budget)
+        wbt.replant()
+        self.ground_fallbacks["softened"] += 1
+        return True
 
     def _upper_tasks(self) -> list[tuple[object, float]]:
         """The upper body's (task, weight) pairs, as the fixed base's solve weighs them."""

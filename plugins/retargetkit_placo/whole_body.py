@@ -31,7 +31,7 @@ import pinocchio as pin
 import placo
 
 from retargetkit.retargeting.ik.base import FrameTargets
-from retargetkit.retargeting.ik.ground_rows import FloorRows, GroundRows, PlantedSoles
+from retargetkit.retargeting.ik.ground_rows import FloorRows, GroundRows, PlantedSoles, SwingCaps
 from retargetkit.retargeting.ik.model import joint_addresses, model_with_frame_sites, site_name
 from retargetkit.retargeting.whole_body import yaw_matrices
 
@@ -206,7 +206,8 @@ class WholeBodyTasks:
                                                f"{s}_knee", wb.knee ** 2)
         toes = {s: robot.feet[s].corners()[:2] for s in self.sides}  # the front corners
         self.planted = PlantedSoles(self.model, self.foot_sites, toes, turn_rate=wb.planted_turn_rate)
-        self.ground = GroundRows(self.planted, FloorRows(self.model) if wb.floor else None)
+        self.swing = SwingCaps(self.planted, wb.swing_cap_speed, wb.planted_turn_rate) if wb.swing_cap_speed > 0 else None
+        self.ground = GroundRows(self.planted, FloorRows(self.model) if wb.floor else None, swing=self.swing)
         self.reset()
 
     @staticmethod
@@ -216,6 +217,8 @@ class WholeBodyTasks:
 
     def reset(self) -> None:
         self.planted.held.clear()
+        if self.swing is not None:
+            self.swing.reset()
         self._softened: list[str] = []
         self._pose: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # a planted sole's pose on planting (for soften)
 

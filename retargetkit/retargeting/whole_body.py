@@ -185,11 +185,15 @@ class WholeBodyTargetBuilder:
         d = toe - heel
         flat = np.linalg.norm(d[:, :2], axis=1)
         length = np.linalg.norm(d, axis=1)
-        # a near-vertical foot (toe-off, a kick) has no heading of its own: it takes the pelvis's
-        own = (flat > 0.5 * length) & (length > 1e-6) if points.shape[1] > 1 else np.zeros(len(d), bool)
-        yaw = np.where(own, np.arctan2(d[:, 1], d[:, 0]), pelvis_yaw)
-        # unwrapped next to the pelvis heading, so the fallback does not jump by a turn
-        yaw = pelvis_yaw + np.angle(np.exp(1j * (yaw - pelvis_yaw)))
+        # the foot's own heading, relative to the pelvis's, weighed in smoothly: fully while the foot
+        # lies flat enough (its horizontal length over 0.7 of its length) and points within 60 deg of
+        # the pelvis, not at all when it stands near vertical (toe-off, a kick: no heading of its own)
+        # or points sideways or back (a foot pitched past vertical reads 180 deg off); a switch
+        # would jump the target by the whole offset in one frame
+        relative = np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - pelvis_yaw)))
+        flatness = np.clip((flat / np.maximum(length, 1e-9) - 0.3) / 0.4, 0.0, 1.0) * (length > 1e-6)
+        weight = flatness * np.clip(2.0 * np.cos(relative), 0.0, 1.0) if points.shape[1] > 1 else 0.0
+        yaw = pelvis_yaw + weight * relative
         centre = toe[:, :2] - front * np.column_stack([np.cos(yaw), np.sin(yaw)])
         return np.column_stack([centre, np.maximum(height, 0.0)]), yaw
 

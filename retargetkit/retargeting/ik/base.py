@@ -50,7 +50,7 @@ class FrameTargets:
 
 
 #: the ways a floating-base frame gives way when its planted soles cannot all be held (counted per clip)
-GROUND_FALLBACKS = ("held_as_is", "softened", "unsettled")
+GROUND_FALLBACKS = ("uncapped", "held_as_is", "softened", "unsettled")
 
 
 class IKRetargeter(Retargeter):
@@ -120,8 +120,9 @@ class IKRetargeter(Retargeter):
         self._metric: TaskMetric | None = None
         self.failures = 0
         self.nonfinite_frames = 0
-        #: a floating base's frames that could not hold every planted sole as asked: kept where they were
-        #: (``held_as_is``), held as stiff tasks (``softened``), left unsettled at a limit (``unsettled``)
+        #: a floating base's frames that could not hold every constraint as asked: solved without the swing
+        #: caps (``uncapped``), planted soles kept where they were (``held_as_is``), held as stiff tasks
+        #: (``softened``), left unsettled at a limit (``unsettled``)
         self.ground_fallbacks = dict.fromkeys(GROUND_FALLBACKS, 0)
         self._whole_info: dict = {}
         #: set by a back end with self-collision avoidance (see retargetkit.robots.collision_pairs.CollisionGuard)

@@ -47,6 +47,7 @@ A retargeter entry of a pipeline file, all keys optional::
         scale: null           # the human-to-robot scale of the root and the legs; null: from the leg lengths
         planted_flat: 2.0     # a planted sole's pull towards lying flat (its toe edge is held, the heel may rise)
         planted_turn_rate: 6.0  # rad/s: the most a planted sole turns (rolls about its toe edge); 0: no limit
+        swing_cap_speed: 0.45 # m/s: a swinging sole whose human toe is slower moves no faster than it; 0: off
         damping: 0.2          # the damping of a floating base's frames (a travelling root needs long steps)
         iterations: 2         # IK iterations per frame on a floating base (then the settling steps: docs/whole-body.md)
         plant_feet: true      # hold a sole where it landed while the human foot is in contact
@@ -111,6 +112,7 @@ class WholeBodyConfig(Config):
     scale: float | None = field(default=None, metadata=bounds(0.01, 100.0))
     planted_flat: float = field(default=2.0, metadata=bounds(0.0))
     planted_turn_rate: float = field(default=6.0, metadata=bounds(0.0, 1000.0))
+    swing_cap_speed: float = field(default=0.45, metadata=bounds(0.0, 100.0))
     damping: float = field(default=0.2, metadata=bounds(0.0))
     iterations: int = field(default=2, metadata=bounds(1, 1000))
     plant_feet: bool = True

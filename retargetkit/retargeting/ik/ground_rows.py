@@ -7,6 +7,8 @@
   rotation since the frame's start.
 * :class:`FloorRows`: no collision geom below the floor: the lowest point of every geom near
   the floor may not go below it, ``z_low + J_z dq >= floor``.
+* :class:`SwingCaps`: in the slow phases of a swing, a swinging sole's toe edge moves no faster
+  than its human's toe target, and turns no faster than a planted sole.
 
 Both are linearised at the current configuration (``data`` after ``mj_kinematics`` and
 ``mj_comPos``, as mink's ``Configuration.update`` leaves it); a few IK iterations per frame converge them
@@ -86,6 +88,13 @@ class PlantedSoles:
 
     def release(self, side: str) -> None:
         self.held.pop(side, None)
+
+    def toe_target(self, side: str, position: np.ndarray, yaw: float) -> np.ndarray:
+        """The world toe-edge midpoint of a sole whose frame is at ``position`` with ``yaw`` (flat)."""
+        toe = self.toes[side].mean(axis=0)
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.asarray(position, dtype=np.float64) + np.array([c * toe[0] - s * toe[1], s * toe[0] + c * toe[1],
+                                                                 toe[2]])
 
     def start_frame(self, data: mujoco.MjData, dt: float | None) -> None:
         """A new frame of period ``dt`` starts at ``data``: the held soles may turn by at most
@@ -170,6 +179,105 @@ class PlantedSoles:
         if Gt is not None:
             G.append(Gt)
             h.append(ht)
+        return np.vstack(G), np.concatenate(h)
+
+
+#: the unit directions of the octagon bounding a horizontal displacement (a box would let a diagonal reach 1.41x)
+_OCTAGON = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.arange(8) * np.pi / 4])
+
+
+class SwingCaps:
+    """Rows that keep a swinging sole from racing its human's foot in the slow phases of a swing.
+
+    While the human foot's toe moves slower than ``slow_speed`` (the approach to a landing, a
+    foot hovering), the front of the robot's foot moves horizontally by at most as much as the
+    human's toe target did in that frame: the toe edge's midpoint and the point above it at the
+    height of the foot's body origin (the ankle), so a foot that pitches does not swing its toes
+    either (octagon rows on their displacements since the frame's start); and the sole turns by
+    at most ``turn_rate`` about the horizontal axes. Otherwise a sole that lags its target
+    (velocity limits, a fast first step) catches up just when the human foot slows down to land,
+    and skates in the frames before it touches down. A sole more than ``near`` (5 cm) from its
+    target is not capped: it lags too far to land where the human does unless it catches up.
+    """
+
+    def __init__(self, planted: PlantedSoles, slow_speed: float, turn_rate: float | None, near: float = 0.05):
+        self.planted, self.slow_speed, self.turn_rate = planted, float(slow_speed), turn_rate or None
+        self.near = float(near)
+        m = planted.model
+        #: side -> the sole frame's height below its body's origin (the raised point's height)
+        self.lift = {s: max(-float(m.site_pos[i][2]), 0.0) for s, i in planted.site_ids.items()}
+        self._jacp = np.zeros((3, planted.model.nv))
+        self._jacr = np.zeros((3, planted.model.nv))
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev: dict[str, np.ndarray] = {}        # side -> last frame's toe-edge target (world xy)
+        self._cap: dict[str, float] = {}              # side -> this frame's allowance (m)
+        self._start: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # side -> (toe edge, rotation) at the start
+
+    def plan(self, side: str, toe_target: np.ndarray, swinging: bool, dt: float | None) -> None:
+        """This frame's target toe edge of ``side``: capped when it swings and its target moved
+        slower than ``slow_speed`` since the last frame (not on a first frame, ``dt`` None)."""
+        prev = self._prev.get(side)
+        self._prev[side] = np.asarray(toe_target, dtype=np.float64)[:2].copy()
+        self._cap.pop(side, None)
+        if swinging and dt is not None and prev is not None:
+            moved = float(np.linalg.norm(self._prev[side] - prev))
+            if moved < self.slow_speed * dt:
+                self._cap[side] = moved
+        self._dt = dt
+
+    def _fronts(self, data: mujoco.MjData, side: str) -> np.ndarray:
+        """``(2, 3)`` world points of a sole's front: its toe edge's midpoint, and that point raised
+        along the sole's normal to the height of the foot's body origin."""
+        p = self.planted
+        mid = p.points(data, side).mean(axis=0)
+        up = data.site_xmat[p.site_ids[side]].reshape(3, 3)[:, 2]
+        return np.stack([mid, mid + self.lift[side] * up])
+
+    def start_frame(self, data: mujoco.MjData) -> None:
+        """The capped soles' fronts and rotations now, at the start of a frame's steps. A sole
+        farther than ``near`` from its target is not capped: it has to catch up."""
+        p = self.planted
+        self._start = {}
+        for s in self._cap:
+            fronts = self._fronts(data, s)
+            if s not in p.held and float(np.linalg.norm(fronts[0, :2] - self._prev[s])) < self.near:
+                self._start[s] = (fronts, data.site_xmat[p.site_ids[s]].reshape(3, 3).copy())
+
+    @property
+    def active(self) -> bool:
+        """Whether a sole is capped in this frame's steps."""
+        return bool(self._start)
+
+    def release(self) -> None:
+        """No caps for the rest of this frame (a frame they make infeasible; the settling steps)."""
+        self._start = {}
+
+    def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``G dq <= h``: the capped soles' toe-edge displacement and turn."""
+        if not self._start:
+            return None, None
+        p = self.planted
+        G, h = [], []
+        for side, (start, R0) in self._start.items():
+            if side in p.held:
+                continue
+            for k, point in enumerate(self._fronts(data, side)):
+                mujoco.mj_jac(p.model, data, self._jacp, None, point, p.bodies[side])
+                G.append(_OCTAGON @ self._jacp)
+                h.append(np.maximum(self._cap[side] - _OCTAGON @ (point - start[k]), 0.0))
+            if self.turn_rate is not None and self._dt is not None:
+                mujoco.mj_jacSite(p.model, data, None, self._jacr, p.site_ids[side])
+                R = data.site_xmat[p.site_ids[side]].reshape(3, 3) @ R0.T
+                quat, w = np.zeros(4), np.zeros(3)
+                mujoco.mju_mat2Quat(quat, R.reshape(-1))
+                mujoco.mju_quat2Vel(w, quat, 1.0)
+                turn = self.turn_rate * self._dt
+                G += [self._jacr[:2].copy(), -self._jacr[:2]]
+                h += [np.maximum(turn - w[:2], 0.0), np.maximum(turn + w[:2], 0.0)]
+        if not G:
+            return None, None
         return np.vstack(G), np.concatenate(h)
 
 
@@ -270,18 +378,42 @@ class GroundRows:
     """The planted soles and the floor as one row set ``G dq <= h``, and the test that both hold:
     what each back end adds to its QP and what its settling steps run until."""
 
-    def __init__(self, planted: PlantedSoles, floor: FloorRows | None, tolerance: float = 2e-4):
-        self.planted, self.floor, self.tolerance = planted, floor, tolerance
+    def __init__(self, planted: PlantedSoles, floor: FloorRows | None, tolerance: float = 2e-4,
+                 swing: SwingCaps | None = None):
+        self.planted, self.floor, self.tolerance, self.swing = planted, floor, tolerance, swing
 
     def rows(self, data: mujoco.MjData, band: bool = True) -> tuple[np.ndarray | None, np.ndarray | None]:
         """All rows as inequalities ``G dq <= h``; ``band=False`` leaves the planted soles' band out
         (a back end that takes it as equalities, :meth:`PlantedSoles.band`)."""
         planted = self.planted.rows(data) if band else self.planted.turn_rows(data)
         rows = [planted] + ([self.floor.rows(data)] if self.floor is not None else [])
+        if self.swing is not None:
+            rows.append(self.swing.rows(data))
         rows = [(G, h) for G, h in rows if G is not None]
         if not rows:
             return None, None
         return np.vstack([G for G, _ in rows]), np.concatenate([h for _, h in rows])
+
+    def start_frame(self, data: mujoco.MjData, dt: float | None, feet: dict, plant: bool, first: bool,
+                    lagging: float = 0.25) -> None:
+        """A frame's steps start at ``data`` (after its landing soles were planted): the planted soles'
+        turn allowance, and each swinging sole's cap from its target (``feet``: side -> the
+        frame's ``(position, yaw, in contact)``; ``plant``: contact soles are planted).
+
+        While a swinging sole's toe edge is more than ``lagging`` m from its target (a clip that
+        starts mid-stride, a step faster than the legs), the planted soles may turn freely: the
+        body has to move over them for that foot to catch up, and the robot's ankles may need the
+        heel to rise where the human's did not."""
+        swinging = {s: not first and not (contact and plant) for s, (_, _, contact) in feet.items()}
+        toe = {s: self.planted.toe_target(s, p, yaw) for s, (p, yaw, _) in feet.items()}
+        lag = max((float(np.linalg.norm(self.planted.points(data, s).mean(axis=0)[:2] - toe[s][:2]))
+                   for s in feet if swinging[s] and s not in self.planted.held), default=0.0)
+        self.planted.start_frame(data, dt if lag <= lagging else None)
+        if self.swing is None:
+            return
+        for side in feet:
+            self.swing.plan(side, toe[side], swinging[side], dt)
+        self.swing.start_frame(data)
 
     def settled(self, data: mujoco.MjData) -> bool:
         """Every planted sole within ``tolerance`` of where it is held, and no geom below the floor
