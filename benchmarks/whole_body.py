@@ -50,6 +50,13 @@ CLIPS = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
     "raise-up-right-hand_active_001")) + tuple(f"bandai1/dataset-1_{c}.bvh" for c in (
         "dash_happy_001", "walk-back_normal_001", "walk-left_normal_001", "walk-right_active_001", "bye_normal_001",
         "slash_normal_001", "respond_normal_001"))
+#: clips the whole body's levers were never chosen on: other styles and takes of the same contents,
+#: and bandai1 contents outside CLIPS (``--clips-set held-out``)
+HELD_OUT = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
+    "walk_elderly_001", "walk_youthful_001", "run_elderly_003", "run_exhausted_006", "walk-turn-left_masculine_001",
+    "walk-turn-right_youthful_001")) + tuple(f"bandai1/dataset-1_{c}.bvh" for c in (
+        "walk_giant_002", "walk_chimpira_002", "run_angry_001", "dash_old_001", "walk-back_sad_001",
+        "walk-right_tired_001", "walk-left_proud_001", "byebye_happy_001"))
 RETARGETERS = ("mink", "placo")
 #: the body joints of the peer's SMPL-H demo layout (index in its 52, name, parent, role); fingers left out
 SMPLH_BODY = (
@@ -149,7 +156,9 @@ def peer_trajectory(robot, npz: Path, times: np.ndarray):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--clips", type=int, default=20, help=f"how many clips of CLIPS ({len(CLIPS)})")
+    ap.add_argument("--clips", type=int, default=20, help=f"how many clips of the set ({len(CLIPS)} in CLIPS)")
+    ap.add_argument("--clip-set", choices=("default", "held-out"), default="default",
+                    help=f"CLIPS, or HELD_OUT ({len(HELD_OUT)} clips no lever was chosen on)")
     ap.add_argument("--frames", type=int, default=90, help="each clip's first N frames (30 fps)")
     ap.add_argument("--retargeters", default=",".join(RETARGETERS))
     ap.add_argument("--robot", default="g1", help="the whole-body bundle (an installed name or a bundle folder), "
@@ -188,7 +197,7 @@ def main(argv=None) -> int:
     robot = get_robot(args.robot)
     out = Path(args.out)
     data_dir = out / "in"
-    clips = [c for c in CLIPS if (peer.HUMAN / c).is_file()][: args.clips]
+    clips = [c for c in (HELD_OUT if args.clip_set == "held-out" else CLIPS) if (peer.HUMAN / c).is_file()][: args.clips]
     peer.prepare_clips(clips, data_dir, frames=args.frames)
     names = [r.strip() for r in args.retargeters.split(",") if r.strip()]
     rows: dict[str, dict] = {n: {} for n in names + ([] if args.no_peer else ["holosoma"])}
