@@ -6,6 +6,7 @@ Errors name the file and the dotted key path (``retargeters[1].weights.head``).
 from __future__ import annotations
 
 import copy
+import math
 import os
 import re
 from pathlib import Path
@@ -28,9 +29,55 @@ SafeLoader.add_implicit_resolver(
 )
 
 
+#: most values a document may expand to through its aliases (a "billion laughs" file expands to 10^9)
+MAX_YAML_VALUES = 1_000_000
+
+
+class YAMLShapeError(yaml.YAMLError):
+    """A document that parses but cannot be used as data: nested too deeply, containing itself, or
+    expanding through its aliases to more than :data:`MAX_YAML_VALUES` values."""
+
+    def __init__(self, problem: str):
+        super().__init__(problem)
+        self.problem = problem
+
+
+def _check_shape(data: Any) -> None:
+    """Raise :class:`YAMLShapeError` where aliases make ``data`` contain itself or expand past
+    :data:`MAX_YAML_VALUES` values (without recursion: each shared node is counted once per use)."""
+    size: dict[int, int] = {}  # container id -> its expanded size, once done
+    on_path: set[int] = set()
+    stack: list[tuple[Any, bool]] = [(data, False)]
+    while stack:
+        node, done = stack.pop()
+        if not isinstance(node, (dict, list)):
+            continue
+        i = id(node)
+        children = list(node.keys()) + list(node.values()) if isinstance(node, dict) else node
+        if done:
+            on_path.discard(i)
+            size[i] = 1 + sum(size.get(id(c), 1) for c in children)
+            if size[i] > MAX_YAML_VALUES:
+                raise YAMLShapeError(f"its aliases expand to more than {MAX_YAML_VALUES:,} values")
+            continue
+        if i in size:
+            continue
+        if i in on_path:
+            raise YAMLShapeError("an alias refers to a mapping or list that contains it (the document contains itself)")
+        on_path.add(i)
+        stack.append((node, True))
+        stack.extend((c, False) for c in children if isinstance(c, (dict, list)) and id(c) not in size)
+
+
 def parse_yaml(text: str) -> Any:
-    """Parse YAML text with :class:`SafeLoader` (safe: plain data only)."""
-    return yaml.load(text, Loader=SafeLoader)  # noqa: S506 -- SafeLoader subclass
+    """Parse YAML text with :class:`SafeLoader` (safe: plain data only); a document nested too deeply,
+    containing itself or expanding past :data:`MAX_YAML_VALUES` values is a :class:`YAMLShapeError`."""
+    try:
+        data = yaml.load(text, Loader=SafeLoader)  # noqa: S506 -- SafeLoader subclass
+    except RecursionError:
+        raise YAMLShapeError("nested too deeply") from None
+    _check_shape(data)
+    return data
 
 
 def load_yaml(path: str | os.PathLike, error_cls: type[ConfigError] = ConfigError) -> Any:
@@ -57,6 +104,10 @@ def join_key(prefix: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{prefix}[{key}]"
     return f"{prefix}.{key}" if prefix else str(key)
+
+
+#: the largest integer a config value may be (64-bit: what sockets, queues and arrays take)
+MAX_INTEGER = 2**63 - 1
 
 
 class Checker:
@@ -120,6 +171,12 @@ class Checker:
         v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:  # v != v: NaN
             raise self.error(f"expected a number, got {v!r}", join_key(self.key, key))
+        try:
+            finite = math.isfinite(v)
+        except OverflowError:  # an int too large for a float
+            finite = False
+        if not finite:
+            raise self.error(f"expected a finite number, got {_show(v)}", join_key(self.key, key))
         if minimum is not None and v < minimum or maximum is not None and v > maximum:
             raise self.error(f"expected a number {_range(minimum, maximum)}, got {v!r}", join_key(self.key, key))
         return float(v)
@@ -130,6 +187,9 @@ class Checker:
         v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.error(f"expected an integer, got {v!r}", join_key(self.key, key))
+        if abs(v) > MAX_INTEGER:
+            raise self.error(f"expected an integer of at most {MAX_INTEGER:,} in size, got {_show(v)}",
+                             join_key(self.key, key))
         if minimum is not None and v < minimum or maximum is not None and v > maximum:
             raise self.error(f"expected an integer {_range(minimum, maximum)}, got {v!r}", join_key(self.key, key))
         return v
@@ -139,6 +199,12 @@ class Checker:
         if v not in choices:
             raise self.error(f"expected one of {', '.join(map(str, choices))}, got {v!r}", join_key(self.key, key))
         return v
+
+
+def _show(v: Any) -> str:
+    """``repr(v)``, shortened where long (an integer of 400 digits)."""
+    r = repr(v)
+    return r if len(r) <= 40 else f"{r[:20]}... ({len(r)} characters)"
 
 
 def _range(minimum: float | None, maximum: float | None) -> str:

@@ -1,4 +1,4 @@
-"""The safety filter: limits, NaN rejection, watchdog, start-up ramp."""
+"""The safety filter: limits, NaN rejection, watchdog, start-up ramp, the braking collision stop."""
 
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ from retargetkit.errors import ConfigError
 from retargetkit.live.safety import SafetyConfig, SafetyFilter
 
 DT = 0.04
+# both hands deep in the torso (tests/test_teleop_trust.py, benchmarks/safety.py)
+HANDS_IN_TORSO = np.array([0.0, 0.0, 0.0, 1.353, -0.022, -1.5, 1.967, 1.553, 0.465, 1.009, 3.542, -0.132, -1.844, 2.253,
+                           -0.161, 0.917, 0.594, 0.0, 0.0, 0.0])
 
 
 def run(f: SafetyFilter, targets, t0=0.0, age=0.0):
@@ -18,12 +21,21 @@ def run(f: SafetyFilter, targets, t0=0.0, age=0.0):
     return np.array(out)
 
 
-def check_limits(robot, f, qs):
+def check_limits(robot, f, qs, dts=None):
+    """Within the ranges, the velocity and the acceleration limits (``dts``: the periods, default all ``DT``)."""
+    dts = np.full(len(qs) - 1, DT) if dts is None else np.asarray(dts)
     assert np.all(qs >= f.lo - 1e-9) and np.all(qs <= f.hi + 1e-9)
-    v = np.abs(np.diff(qs, axis=0)) / DT
-    assert np.all(v <= robot.velocity_limits + 1e-6)
-    a = np.abs(np.diff(qs, n=2, axis=0)) / DT ** 2
-    assert np.all(a <= robot.acceleration_limits * 2 + 1e-6)  # two clipped steps
+    v = np.diff(qs, axis=0) / dts[:, None]
+    assert np.all(np.abs(v) <= robot.velocity_limits + 1e-6)
+    a = np.abs(np.diff(v, axis=0)) / dts[1:, None]  # a velocity changes by at most a * dt in the period it is sent
+    assert np.all(a <= robot.acceleration_limits + 1e-6), (a / robot.acceleration_limits).max()
+
+
+def colliding(robot, qs, dt=DT) -> int:
+    from retargetkit.evaluation.metrics import self_collisions
+    from retargetkit.trajectory import JointTrajectory
+
+    return self_collisions(robot, JointTrajectory(robot.joint_names, np.arange(len(qs)) * dt, qs))["self_collision_frames"]
 
 
 def test_random_targets_stay_within_limits(robot):
@@ -36,29 +48,62 @@ def test_random_targets_stay_within_limits(robot):
     assert f.stats()["position_clamped"] > 0 and f.stats()["velocity_limited"] > 0
 
 
-def test_random_targets_with_the_collision_check(robot):
-    """Never in self-collision; within the ranges and velocity limits. A collision stop may brake
-    harder than the acceleration limit, on the blocked ticks only."""
-    from retargetkit.evaluation.metrics import self_collisions
-    from retargetkit.trajectory import JointTrajectory
-
-    rng = np.random.default_rng(0)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_targets_with_the_collision_check(robot, seed):
+    """Never in self-collision, within the ranges, velocity and acceleration limits: the stop brakes."""
+    rng = np.random.default_rng(seed)
     f = SafetyFilter(robot)
     lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
-    targets = [rng.uniform(lo - 1, hi + 1) for _ in range(300)]
-    qs, blocked = [], []
-    for i, q in enumerate(targets):
-        before = f.counts.get("collision_blocked", 0)
-        qs.append(f.step(q, i * DT))
-        blocked.append(f.counts.get("collision_blocked", 0) > before)
-    qs = np.array(qs)
-    assert sum(blocked) > 0
-    assert self_collisions(robot, JointTrajectory(robot.joint_names, np.arange(len(qs)) * DT, qs))["self_collision_frames"] == 0
-    assert np.all(qs >= f.lo - 1e-9) and np.all(qs <= f.hi + 1e-9)
-    assert np.all(np.abs(np.diff(qs, axis=0)) / DT <= robot.velocity_limits + 1e-6)
-    a = np.abs(np.diff(qs, n=2, axis=0)) / DT ** 2
-    over = (a > robot.acceleration_limits * 2 + 1e-6).any(axis=1)  # tick i+1 of each second difference
-    assert all(blocked[i + 1] or blocked[i + 2] for i in np.flatnonzero(over))
+    qs = run(f, [rng.uniform(lo - 1, hi + 1) for _ in range(300)])
+    assert f.stats()["collision_blocked"] > 0
+    assert colliding(robot, qs) == 0
+    check_limits(robot, f, qs)
+
+
+def test_hands_driven_into_the_torso_brake_before_it(robot):
+    """The scripted motion of benchmarks/safety.py: the arms brake to a stop at the margin, within the limits,
+    starting before the first command the old one-tick cut blocked."""
+    a = np.clip(np.arange(200) / 50.0, 0, 1)[:, None]
+    targets = (1 - a) * robot.home + a * HANDS_IN_TORSO
+    f = SafetyFilter(robot)
+    qs = run(f, targets)
+    assert colliding(robot, targets) > 100 and colliding(robot, qs) == 0
+    check_limits(robot, f, qs)
+    assert f.stats()["collision_blocked"] > 100
+    assert np.abs(qs[-1] - robot.home).max() > 0.5  # still moved towards the target, up to the obstacle
+    clearance = [f.collision.min_distance(q, 0.1) for q in qs]
+    assert min(clearance) >= f.config.collision_margin - 1e-9
+    assert clearance[-1] < 0.02  # and stopped near it, not far off
+    assert np.allclose(qs[-5:], qs[-1])  # at rest
+
+
+def test_braking_with_a_jittery_period(robot):
+    """Periods that vary by up to 4 % (the live loop's clock): still no colliding command, and within the
+    limits of the period each command is sent in (braking plans with ``brake_scale`` of them)."""
+    rng = np.random.default_rng(3)
+    lo, hi = robot.joint_ranges[:, 0], robot.joint_ranges[:, 1]
+    a = np.clip(np.arange(200) / 50.0, 0, 1)[:, None]
+    blocked = 0
+    for targets in ((1 - a) * robot.home + a * HANDS_IN_TORSO, [rng.uniform(lo - 1, hi + 1) for _ in range(300)]):
+        dts = rng.uniform(0.96 * DT, 1.04 * DT, len(targets) - 1)
+        f = SafetyFilter(robot)
+        qs = np.array([f.step(q, t) for q, t in zip(targets, np.concatenate([[0.0], np.cumsum(dts)]))])
+        assert colliding(robot, qs) == 0
+        check_limits(robot, f, qs, dts)
+        blocked += f.stats().get("collision_blocked", 0)
+    assert blocked > 100
+
+
+def test_a_pose_in_contact_may_move_but_never_nearer(robot):
+    """A robot started in contact moves towards home (out, until another pair would come nearer), within the
+    limits, and is never nearer than it started."""
+    f = SafetyFilter(robot, q_current=HANDS_IN_TORSO)
+    start = f.collision.min_distance(f.q, 0.1)
+    assert start < 0  # in contact
+    qs = run(f, [robot.home] * 150)
+    d = [f.collision.min_distance(q, 0.1) for q in qs]
+    assert min(d) >= start - 1e-9 and d[-1] > start + 0.01
+    check_limits(robot, f, qs)
 
 
 def test_nan_is_rejected_and_last_command_held(robot):

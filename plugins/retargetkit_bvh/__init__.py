@@ -26,6 +26,7 @@ class BVHFileSource(ClipSource):
         b = None if stop is None else int(round(stop * motion.fps))
         super().__init__(motion.slice(a, b))
         self.path = path
+        self.clip_seconds = motion.duration  # before the cut
 
 
 @dataclass
@@ -36,18 +37,24 @@ class BVHSourceConfig(PluginConfig):
     profile: str | None = None              # a profile name, a profile YAML, or None: detected
     start: float = field(default=0.0, metadata={"minimum": 0.0})   # s
     stop: float | None = field(default=None, metadata={"minimum": 0.0})
-    fps: float | None = field(default=None, metadata={"minimum": 1.0})  # resample to this rate
+    fps: float | None = field(default=None, metadata={"minimum": 1.0, "maximum": 1000.0})  # resample to this rate
 
 
 def build_bvh_source(cfg: BVHSourceConfig, context: BuildContext) -> BVHFileSource:
     profile = cfg.profile
     if profile is not None and is_profile_path(profile):  # a profile YAML next to the pipeline file
         profile = str(context.resolve(profile))
+    where = str(context.config_path) if context.config_path else None
     try:
-        return BVHFileSource(str(context.resolve(cfg.path)), profile=profile, start=cfg.start, stop=cfg.stop, fps=cfg.fps)
+        source = BVHFileSource(str(context.resolve(cfg.path)), profile=profile, start=cfg.start, stop=cfg.stop,
+                               fps=cfg.fps)
     except ProfileError as e:
-        raise ConfigError(f"{cfg.path}: {e}", str(context.config_path) if context.config_path else None,
-                          join_key(context.key, "profile")) from None
+        raise ConfigError(f"{cfg.path}: {e}", where, join_key(context.key, "profile")) from None
+    if source.read().n_frames == 0:
+        cut = f"start {cfg.start:g} s" + (" leaves" if cfg.stop is None else f" and stop {cfg.stop:g} s leave")
+        raise ConfigError(f"{cut} no frames of {cfg.path} ({source.clip_seconds:.3f} s long)", where,
+                          join_key(context.key, "start" if cfg.stop is None or cfg.stop > cfg.start else "stop"))
+    return source
 
 
 @hookimpl

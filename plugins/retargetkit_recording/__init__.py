@@ -31,7 +31,7 @@ class RecordingSourceConfig(PluginConfig):
 
     path: str
     profile: str | None = None   # default: the recording's own
-    fps: float | None = field(default=None, metadata={"minimum": 1.0})
+    fps: float | None = field(default=None, metadata={"minimum": 1.0, "maximum": 1000.0})  # resample to this rate
 
 
 def build_recording_source(cfg: RecordingSourceConfig, context: BuildContext) -> RecordingSource:

@@ -104,8 +104,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise RetargetkitError(f"--workers: expected a positive integer, got {args.workers}")
     data = apply_overrides(load_yaml(args.pipeline), args.set or [])
-    spec = parse_pipeline({**data, "source": {**(data.get("source") or {}), "path": "<clip>"}}
-                          if isinstance(data, dict) else data, args.pipeline)  # fail fast on a bad pipeline
+    source = data.get("source") if isinstance(data, dict) else None
+    if isinstance(source, str):  # a stage given by its type alone
+        source = {"type": source}
+    probe = {**data, "source": {**source, "path": "<clip>"}} if isinstance(source, dict) else data
+    spec = parse_pipeline(probe, args.pipeline)  # fail fast on a bad pipeline (a source that is not a stage included)
     clips = find_clips(args.inputs)
     out = Path(args.out)
     show = not args.quiet and (sys.stderr.isatty() or args.progress)

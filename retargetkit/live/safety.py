@@ -5,11 +5,16 @@ freshness (hold the last safe command, then ramp slowly to the home pose),
 (3) clamps to the joint range minus a margin, (4) ramps from the robot's
 current pose to the first command at reduced speed, (5) limits joint
 velocity and acceleration (with braking so targets are not overshot), and
-(6) keeps the robot out of self-collision: a command that would bring two of
-the robot's bodies nearer than ``collision_margin`` (MuJoCo's signed
-distances over the IK's body pairs, :class:`retargetkit.robots.collision_pairs.CollisionGuard`)
-is shortened towards the last safe command, or held there
-(``collision_blocked``). Every intervention is counted and logged.
+(6) keeps the robot out of self-collision by braking predictively: a command
+is sent only if braking from it at the acceleration limits (every joint
+decelerating to rest, command by command: the stopping distance ``v^2/(2a)``)
+keeps every pair of the robot's bodies at least ``collision_margin`` apart
+(MuJoCo's signed distances over the IK's body pairs,
+:class:`retargetkit.robots.collision_pairs.CollisionGuard`). Otherwise the
+command moves less far towards the target, down to braking along the stop
+path checked on the previous tick (``collision_blocked``), so the robot
+stops before the obstacle within the velocity and acceleration limits.
+Every intervention is counted and logged.
 """
 
 from __future__ import annotations
@@ -44,6 +49,9 @@ class SafetyConfig(Config):
     self_collision: bool = True  # keep the robot's bodies apart
     #: m kept between bodies (or no nearer than the last safe command was)
     collision_margin: float = field(default=0.005, metadata=bounds(0.0, 0.1))
+    #: of the acceleration limits planned for braking (before the joint limits, targets and bodies); the
+    #: rest absorbs the command period's jitter
+    brake_scale: float = field(default=0.9, metadata=bounds(0.5, 1.0))
 
 
 class SafetyFilter:
@@ -58,8 +66,10 @@ class SafetyFilter:
         self.lo, self.hi = lo + margin, hi - margin
         self.vmax = robot.velocity_limits * c.velocity_scale
         self.amax = robot.acceleration_limits * c.acceleration_scale
+        self.abrake = self.amax * c.brake_scale
         self.home = np.clip(robot.home, self.lo, self.hi)
         self.collision = None
+        self.collision_halvings = 3  # blends between the command and braking tried before braking
         if c.enabled and c.self_collision:
             from retargetkit.robots.collision_pairs import CollisionGuard
 
@@ -82,6 +92,10 @@ class SafetyFilter:
         self.state = "startup"
         self.startup_since: float | None = None
         self.last_t: float | None = None
+        # the stop path from (q, v) checked last: its configurations and their distances (capped at the margin)
+        self._stop_path: list[np.ndarray] = []
+        self._stop_d: list[float] = []
+        self._stop_dt = 0.0
 
     def _event(self, t: float, kind: str) -> None:
         self.counts[kind] += 1
@@ -144,10 +158,9 @@ class SafetyFilter:
             speed_limit = speed_limit * c.startup_speed_scale
         q_new, v_new, limited = self._limit(self.target, dt, speed_limit)
         if self.collision is not None:
-            q_safe = self.collision.backtrack(self.q, q_new, margin=c.collision_margin)
-            if q_safe is not q_new:
+            q_new, v_new, blocked = self._collision_step(q_new, v_new, dt)
+            if blocked:
                 self._event(t, "collision_blocked")
-                q_new, v_new = q_safe, (q_safe - self.q) / dt
         if limited and self.state == "tracking":
             self._event(t, "velocity_limited")
         elif self.state == "startup":
@@ -162,10 +175,14 @@ class SafetyFilter:
     def _limit(self, target: np.ndarray, dt: float, vmax: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         err = target - self.q
         # braking: never faster than what can stop within the remaining distance (to the target and to the limits)
-        a = self.amax
+        a = self.abrake
 
-        def v_stop(d: np.ndarray) -> np.ndarray:  # fastest speed that still stops within d, in steps of dt
-            return a * (np.sqrt(dt * dt / 4 + 2 * np.maximum(d, 0.0) / a) - dt / 2)
+        def v_stop(d: np.ndarray) -> np.ndarray:
+            """Fastest speed for this step that still stops within ``d``: the steps after it slow down by
+            ``a * dt`` each (the last by less), so the distance is piecewise linear in the speed."""
+            d = np.maximum(d, 0.0)
+            n = np.floor((np.sqrt(1.0 + 8.0 * d / (a * dt * dt)) - 1.0) / 2.0)  # whole braking steps after this one
+            return (d + a * dt * dt * n * (n + 1) / 2) / (dt * (n + 1))
 
         v_cap = np.minimum(vmax, v_stop(np.abs(err)) + a * dt)
         v_up = np.minimum(v_cap, v_stop(self.hi - self.q))
@@ -175,6 +192,67 @@ class SafetyFilter:
         limited = bool(np.any(np.abs(v_new - err / dt) * dt > 1e-9))
         q_new = np.clip(self.q + v_new * dt, self.lo, self.hi)
         return q_new, (q_new - self.q) / dt, limited
+
+    @staticmethod
+    def _slower(v: np.ndarray, dv: np.ndarray) -> np.ndarray:
+        """``v`` with every speed ``dv`` nearer zero (or zero)."""
+        return np.sign(v) * np.maximum(np.abs(v) - dv, 0.0)
+
+    def _stop_path_from(self, q: np.ndarray, v: np.ndarray, dt: float) -> list[np.ndarray]:
+        """The commands from ``q`` (first) to rest when every joint brakes from ``v`` at its braking deceleration."""
+        path = [q]
+        while True:
+            v = self._slower(v, self.abrake * dt)
+            if not np.any(v):
+                return path
+            q = np.clip(q + v * dt, self.lo, self.hi)
+            path.append(q)
+
+    def _stop_distances(self, path: list[np.ndarray], floor: float) -> list[float] | None:
+        """Distances (capped at the margin) along ``path``, or None once one is below ``floor``."""
+        m = self.config.collision_margin
+        d = [0.0] * len(path)
+        for i in range(len(path) - 1, -1, -1):  # the stop first: that is where a blocked motion fails
+            d[i] = self.collision.min_distance(path[i], m)
+            if d[i] < floor:
+                return None
+        return d
+
+    def _collision_step(self, q_new: np.ndarray, v_new: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The command (and its velocity) nearest ``q_new`` whose stop path keeps the bodies apart, and
+        whether it is not ``q_new``.
+
+        Tried in turn: ``q_new``, blends of it with braking (within the same limits), braking. The stop path
+        from the last command was checked, so braking along it is always safe: re-planned for this period when
+        it differs from the last (at the full acceleration limit if need be), else as planned. A pose already
+        nearer than the margin may move, but never nearer.
+        """
+        m = self.config.collision_margin
+        if not self._stop_path or not np.array_equal(self._stop_path[0], self.q):
+            self._stop_path, self._stop_d, self._stop_dt = [self.q.copy()], [self.collision.min_distance(self.q, m)], dt
+        floor = min(min(self._stop_d), m)
+        v_brake = self._slower(self.v, self.abrake * dt)
+        tries = [(1.0, v_new)] + [(0.5 ** k, v_brake + 0.5 ** k * (v_new - v_brake))
+                                  for k in range(1, self.collision_halvings + 1)]
+        if dt != self._stop_dt:
+            tries += [(0.0, v_brake), (0.0, self._slower(self.v, self.amax * dt))]
+        for alpha, v in tries:
+            if alpha != 1.0:
+                q = np.clip(self.q + v * dt, self.lo, self.hi)
+                v = (q - self.q) / dt
+            else:
+                q = q_new
+            path = self._stop_path_from(q, v, dt)
+            d = self._stop_distances(path, floor)
+            if d is not None:
+                self._stop_path, self._stop_d, self._stop_dt = path, d, dt
+                return q, v, alpha != 1.0
+        # brake along the path checked last
+        if len(self._stop_path) > 1:
+            self._stop_path, self._stop_d = self._stop_path[1:], self._stop_d[1:]
+        self._stop_dt = dt
+        q = self._stop_path[0].copy()
+        return q, (q - self.q) / dt, True
 
     def stats(self) -> dict[str, int]:
         return dict(self.counts)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from retargetkit import registry
-from retargetkit.config import Config, apply_overrides, load_yaml
+from retargetkit.config import Config, apply_overrides, join_key, load_yaml
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError, PluginConflictError, UnknownNameError
 from retargetkit.retargeter import Retargeter
@@ -113,11 +113,28 @@ def parse_retargeters(items: list[Any], path: str | None, key: str = "retargeter
     return stages
 
 
+def check_string_keys(data: Any, path: str | None) -> None:
+    """Every mapping key in ``data`` is a string: YAML reads an unquoted ``null``, ``true``, ``1`` or ``1.5``
+    key as another type, which no stage's config names (and which batch cannot hash)."""
+    stack: list[tuple[Any, str]] = [(data, "")]
+    while stack:
+        node, key = stack.pop()
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if not isinstance(k, str):
+                    raise ConfigError(f"key {k!r} is not a string (quote it: YAML reads an unquoted null, true or 1 "
+                                      "as another type)", path, key or None)
+                stack.append((v, join_key(key, k)))
+        elif isinstance(node, list):
+            stack.extend((v, join_key(key, i)) for i, v in enumerate(node))
+
+
 def parse_pipeline(data: Any, path: str | os.PathLike | None = None) -> PipelineSpec:
     """Validate the structure of a pipeline mapping and its plugin types."""
     p = str(path) if path is not None else None
     if data is None:
         raise ConfigError("pipeline file is empty", p)
+    check_string_keys(data, p)
     f = PipelineFile.from_data(data, p)
     robot = f.robot
     if is_bundle_path(robot):  # a bundle folder or robot.yaml, tried before it is packaged

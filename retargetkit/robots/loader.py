@@ -33,14 +33,20 @@ def _load_model_joints(model_path: Path, error: Error) -> tuple[list[str], np.nd
     for j in range(model.njnt):
         if int(model.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
             continue
-        names.append(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j))
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if not name:
+            b = int(model.jnt_bodyid[j])
+            body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"#{b}"
+            raise error(f"joint {j} (on body {body!r}) has no name: every hinge and slide joint needs one", "model")
+        names.append(name)
         if model.jnt_limited[j]:
             ranges.append(model.jnt_range[j].copy())
         else:
             ranges.append(np.array([-np.pi, np.pi]))
-    bodies = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)}
+    # unnamed bodies cannot be named in robot.yaml
+    bodies = {n for b in range(model.nbody) if (n := mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b))}
     free = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[j])) for j in range(model.njnt)
-            if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE)}
+            if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE)} - {None}
     return names, np.array(ranges).reshape(-1, 2), bodies, free
 
 

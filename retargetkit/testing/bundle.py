@@ -59,11 +59,13 @@ def check_robot_bundle(robot: RobotBundle | str | Path, *, retargeters: Iterable
     report.run("skeleton axes are the model's joint axes at the T-pose", lambda: _axes(bundle))
     report.run("q -> rotations -> q round trip", lambda: _round_trip(bundle))
     installed = registry.all_registered("retargeter")
-    motion = clip if clip is not None else demo_motion(seconds)
+    motion = clip
     for name in ik_retargeters() if retargeters is None else retargeters:
         if name not in installed:
             report.add(f"{name}", True, "not installed: skipped")
             continue
+        if motion is None:  # read once, and only when a retargeter is checked (not for --no-ik)
+            motion = demo_motion(seconds)
         sub = check_retargeter(name, bundle, clip=motion, strict=False)
         report.merge(sub, name)
     return report.raise_for_failures() if strict else report
@@ -208,7 +210,8 @@ def _tpose_is_a_t(bundle: RobotBundle) -> str:
     pos, _ = forward_kinematics(sk.parents, sk.offsets, rot.identity((sk.n_joints,)))
     out = []
     for side, sign in (("left", 1.0), ("right", -1.0)):
-        hand, shoulder = sk.end_effectors[f"{side}_hand"], sk.roles.get(f"{side}_shoulder")
+        hand, shoulder = sk.end_effectors.get(f"{side}_hand"), sk.roles.get(f"{side}_shoulder")
+        assert hand, f"no {side}_hand end effector in the intermediate skeleton"
         assert shoulder, f"no {side}_shoulder role"
         v = pos[sk.index(hand)] - pos[sk.index(shoulder)]
         cos = float(v[0] * sign / np.linalg.norm(v))  # BVH +X = the robot's left
@@ -293,6 +296,8 @@ def _round_trip(bundle: RobotBundle) -> str:
     tpose = bundle.q_from_mapping(inter.tpose)
     lo = np.maximum(bundle.joint_ranges[:, 0], tpose - np.pi + 1e-3)
     hi = np.minimum(bundle.joint_ranges[:, 1], tpose + np.pi - 1e-3)
+    far = [n for n, a, b in zip(names, lo, hi) if a > b]
+    assert not far, f"T-pose more than pi outside the joint range of {', '.join(far)}"
     qs = np.random.default_rng(3).uniform(lo, hi, size=(100, len(names)))
     back = inter.q_from_rotations(inter.rotations_from_q(qs, names), names)
     err = float(np.max(np.abs(back - qs)))

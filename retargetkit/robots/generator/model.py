@@ -4,6 +4,7 @@ fixed base, or the whole body on a floating base.
 Through MuJoCo's model editing API (``mujoco.MjSpec``):
 
 * meshes whose files are missing are dropped, with the geoms that use them;
+* unnamed bodies and joints get names (``body_3``, ``joint_5``: robot.yaml refers to them by name);
 * upper body: a floating base becomes a fixed one (free joints removed); whole body: the base
   keeps its free joint, or gets one (a URDF's root link is fixed to the world);
 * hinges outside the driven ones (the legs of an upper body, fingers) are frozen at 0: the joint
@@ -80,12 +81,38 @@ def load_model(path: Path, keep_free: bool = False) -> LoadedModel:
         spec.delete(j)
     if free:
         out.notes.append(f"floating base {', '.join(j.name or '(unnamed)' for j in free)} made fixed")
+    named = name_unnamed(spec)
+    if named:
+        out.notes.append(f"{len(named)} unnamed bodies and joints named after their kind and index: "
+                         f"{', '.join(named[:6])}{' ...' if len(named) > 6 else ''}")
     keys = list(spec.keys)
     for k in keys:  # their qpos no longer matches the joints
         spec.delete(k)
     if keys and (free or missing or keep_free):
         out.notes.append(f"{len(keys)} keyframes dropped ({', '.join(k.name or '(unnamed)' for k in keys)})")
     return out
+
+
+def _unique(name: str, taken: set[str]) -> str:
+    """``name``, or ``name_2``, ``name_3`` ... where that is taken (added to ``taken``)."""
+    out, k = name, 2
+    while out in taken:
+        out, k = f"{name}_{k}", k + 1
+    taken.add(out)
+    return out
+
+
+def name_unnamed(spec) -> list[str]:
+    """Name the spec's unnamed bodies and joints ``body_<i>`` / ``joint_<i>`` (their index in the spec);
+    returns the names given."""
+    named = []
+    for items, kind in ((list(spec.bodies), "body"), (list(spec.joints), "joint")):
+        taken = {x.name for x in items if x.name}
+        for i, x in enumerate(items):
+            if not x.name:
+                x.name = _unique(f"{kind}_{i}", taken)
+                named.append(x.name)
+    return named
 
 
 def has_free_joint(model, body: int) -> bool:
@@ -98,9 +125,10 @@ def has_free_joint(model, body: int) -> bool:
 
 def add_free_joint(spec, body_name: str) -> None:
     """Give ``body_name`` (a child of the world) a free joint: the floating base of a legged robot."""
+    taken = {j.name for j in spec.joints if j.name}
     body = spec.body(body_name)
     j = body.add_freejoint()
-    j.name = "floating_base"
+    j.name = _unique("floating_base", taken)
 
 
 def raise_base(spec, body_name: str, dz: float) -> None:

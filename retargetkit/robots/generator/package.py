@@ -158,6 +158,8 @@ def _whole_body_model(source: Path) -> tuple[LoadedModel, object, BodyPlan, list
         return None
     base = model.body(plan.base_body).name
     if not has_free_joint(model, plan.base_body):
+        if int(model.body_jntnum[plan.base_body]):
+            return f"the base body {base} has joints of its own but no free joint"
         add_free_joint(spec, base)
         notes.append(f"the model has no free joint: added one on the base body {base} (a legged robot's floating base)")
         model = _compile(spec, source)

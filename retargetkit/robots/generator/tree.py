@@ -110,10 +110,12 @@ class KinematicTree:
         return float(sum(self.m.body_mass[b] for b in self.subtree(body)))
 
     def depth_hinges(self, body: int) -> int:
-        """Most hinges on one path from ``body`` down."""
+        """Most hinges on one path from ``body`` down (without recursion: trees may be deeper than Python's stack)."""
         if body not in self._depth:
-            below = [self.depth_hinges(c) for c in self.children[body]]
-            self._depth[body] = len(self.hinges[body]) + (max(below) if below else 0)
+            for b in reversed(self.subtree(body)):  # every body after its children
+                if b not in self._depth:
+                    below = [self._depth[c] for c in self.children[b]]
+                    self._depth[b] = len(self.hinges[b]) + (max(below) if below else 0)
         return self._depth[body]
 
     def path_to_root(self, body: int) -> list[int]:
