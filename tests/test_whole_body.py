@@ -83,7 +83,7 @@ def test_a_planted_sole_does_not_move(g1):
 def test_a_planted_sole_rolls_about_its_toe_edge_slowly(g1):
     """On a walk (unlimited, its soles turn by up to 0.48 rad in a frame): while planted, a sole
     turns by at most the configured rate (6 rad/s) per frame, so a point above its toe edge does
-    not swing. (A foot lagging 25 cm behind its target waives it: not on this walk.)"""
+    not swing. (A foot lagging 35 cm behind its target waives it: not on this walk.)"""
     motion = _clip("dataset-2_walk_active_001.bvh")
     rt, traj, _ = _retarget(g1, motion)
     from retargetkit.evaluation.whole_body import sole_points

@@ -190,19 +190,21 @@ class SwingCaps:
     """Rows that keep a swinging sole from racing its human's foot in the slow phases of a swing.
 
     While the human foot's toe moves slower than ``slow_speed`` (the approach to a landing, a
-    foot hovering), the front of the robot's foot moves horizontally by at most as much as the
-    human's toe target did in that frame: the toe edge's midpoint and the point above it at the
+    foot hovering), the front of the robot's foot moves horizontally by at most ``share`` (0.9) of
+    the human's toe target's step in that frame (the rows are first order: the margin keeps the
+    residual of a long step under the human's): the toe edge's midpoint and the point above it at the
     height of the foot's body origin (the ankle), so a foot that pitches does not swing its toes
     either (octagon rows on their displacements since the frame's start); and the sole turns by
     at most ``turn_rate`` about the horizontal axes. Otherwise a sole that lags its target
     (velocity limits, a fast first step) catches up just when the human foot slows down to land,
-    and skates in the frames before it touches down. A sole more than ``near`` (5 cm) from its
+    and skates in the frames before it touches down. A sole more than ``near`` (8 cm) from its
     target is not capped: it lags too far to land where the human does unless it catches up.
     """
 
-    def __init__(self, planted: PlantedSoles, slow_speed: float, turn_rate: float | None, near: float = 0.05):
+    def __init__(self, planted: PlantedSoles, slow_speed: float, turn_rate: float | None, near: float = 0.08,
+                 share: float = 0.9):
         self.planted, self.slow_speed, self.turn_rate = planted, float(slow_speed), turn_rate or None
-        self.near = float(near)
+        self.near, self.share = float(near), float(share)
         m = planted.model
         #: side -> the sole frame's height below its body's origin (the raised point's height)
         self.lift = {s: max(-float(m.site_pos[i][2]), 0.0) for s, i in planted.site_ids.items()}
@@ -224,7 +226,7 @@ class SwingCaps:
         if swinging and dt is not None and prev is not None:
             moved = float(np.linalg.norm(self._prev[side] - prev))
             if moved < self.slow_speed * dt:
-                self._cap[side] = moved
+                self._cap[side] = self.share * moved
         self._dt = dt
 
     def _fronts(self, data: mujoco.MjData, side: str) -> np.ndarray:
@@ -263,10 +265,11 @@ class SwingCaps:
         for side, (start, R0) in self._start.items():
             if side in p.held:
                 continue
+            # a step that overshot (the rows are first order) is pulled back on the next iteration
             for k, point in enumerate(self._fronts(data, side)):
                 mujoco.mj_jac(p.model, data, self._jacp, None, point, p.bodies[side])
                 G.append(_OCTAGON @ self._jacp)
-                h.append(np.maximum(self._cap[side] - _OCTAGON @ (point - start[k]), 0.0))
+                h.append(self._cap[side] - _OCTAGON @ (point - start[k]))
             if self.turn_rate is not None and self._dt is not None:
                 mujoco.mj_jacSite(p.model, data, None, self._jacr, p.site_ids[side])
                 R = data.site_xmat[p.site_ids[side]].reshape(3, 3) @ R0.T
@@ -395,7 +398,7 @@ class GroundRows:
         return np.vstack([G for G, _ in rows]), np.concatenate([h for _, h in rows])
 
     def start_frame(self, data: mujoco.MjData, dt: float | None, feet: dict, plant: bool, first: bool,
-                    lagging: float = 0.25) -> None:
+                    lagging: float = 0.35) -> None:
         """A frame's steps start at ``data`` (after its landing soles were planted): the planted soles'
         turn allowance, and each swinging sole's cap from its target (``feet``: side -> the
         frame's ``(position, yaw, in contact)``; ``plant``: contact soles are planted).
