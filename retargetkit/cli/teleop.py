@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, Callable
+import threading
+from pathlib import Path
+from typing import Any
 
 
 def _say(line: str) -> None:
@@ -18,37 +20,55 @@ def _recording_path(args: argparse.Namespace, configured: str | None) -> str:
     return args.record or configured or f"recordings/teleop-{datetime.now().strftime('%Y%m%d-%H%M%S')}.jsonl"
 
 
-def _status_printer(args: argparse.Namespace, source: Any) -> Callable[[Any], None]:
-    """The loop's ``on_tick``: one live stats line on stderr, at most once a second (none with --quiet)."""
-    import time
+def _log_file(spec: Any, record: str | None) -> Path | None:
+    """``<output folder>/retargetkit.log``: the first sink's ``dir``, else the recording's folder."""
+    from retargetkit.cli.common import output_folder
+    from retargetkit.cli.logs import LOG_NAME
 
-    last_print = [time.monotonic()]
+    folder = output_folder(spec) or (Path(record).expanduser().parent if record is not None else None)
+    return folder / LOG_NAME if folder is not None else None
 
-    def on_tick(lp) -> None:
-        now = time.monotonic()
-        if args.quiet or now - last_print[0] < 1.0:
-            return
-        last_print[0] = now
-        st = lp.stats
+
+class StatusLine:
+    """One live stats line on stderr, once a second, from its own thread (the tick never waits on the terminal)."""
+
+    def __init__(self, loop: Any, source: Any, every: float = 1.0):
+        self.loop, self.source, self.every = loop, source, every
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="teleop-status", daemon=True)
+
+    def line(self) -> str:
+        st = self.loop.stats
         lat = sorted(st.latencies_ms[-50:])
-        src = source.stats() if hasattr(source, "stats") else {}
-        print(f"\rcommands {st.commands}  inputs {src.get('accepted', st.inputs_used)}  lost {src.get('lost', 0)}  "
-              f"latency p50 {lat[len(lat) // 2] if lat else float('nan'):.1f} ms  misses {st.deadline_misses}   ",
-              end="", file=sys.stderr, flush=True)
+        src = self.source.stats() if hasattr(self.source, "stats") else {}
+        return (f"commands {st.commands}  inputs {src.get('accepted', st.inputs_used)}  lost {src.get('lost', 0)}  "
+                f"latency p50 {lat[len(lat) // 2] if lat else float('nan'):.1f} ms  misses {st.deadline_misses}   ")
 
-    return on_tick
+    def _run(self) -> None:
+        while not self._stop.wait(self.every):
+            print("\r" + self.line(), end="", file=sys.stderr, flush=True)
+
+    def __enter__(self) -> "StatusLine":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        print(file=sys.stderr)
 
 
-def _run_until_stopped(loop, source, duration: float | None, on_tick) -> dict[str, Any]:
+def _run_until_stopped(loop, source, duration: float | None, status: bool) -> dict[str, Any]:
     """Run ``loop`` until ``duration``, the end of a file source or Ctrl-C; the source is closed after."""
+    import contextlib
     import signal
 
     finished = getattr(source, "finished", None)
     previous = signal.getsignal(signal.SIGINT)
     signal.signal(signal.SIGINT, lambda *a: loop.stop())
     try:
-        return loop.run(duration=duration, on_tick=on_tick,
-                        until=(lambda: finished.is_set()) if finished is not None else None)
+        with StatusLine(loop, source) if status else contextlib.nullcontext():
+            return loop.run(duration=duration, until=(lambda: finished.is_set()) if finished is not None else None)
     finally:
         signal.signal(signal.SIGINT, previous)
         source.close()
@@ -56,12 +76,21 @@ def _run_until_stopped(loop, source, duration: float | None, on_tick) -> dict[st
 
 def _print_summary(summary: dict[str, Any], rate: float, record: str | None) -> None:
     print(f"teleop: {summary['commands']} commands at {summary['command_rate_hz'] or 0:.2f} Hz "
-          f"(target {rate:g}), latency p99 {summary['latency_ms_p99'] or float('nan'):.1f} ms, "
-          f"deadline misses {summary['deadline_misses']}")
+          f"(target {rate:g}), period p99 {summary['period_ms_p99'] or float('nan'):.1f} ms, "
+          f"latency p99 {summary['latency_ms_p99'] or float('nan'):.1f} ms, "
+          f"deadline misses {summary['deadline_misses']}"
+          + (" (" + ", ".join(f"{n} {v}" for n, v in summary["retargeter_deadline_misses"].items()) + ")"
+             if summary["deadline_misses"] else "")
+          + (f", overruns {summary['overruns']}" if summary["overruns"] else ""))
     for n, st in summary["safety"].items():
         print(f"  safety[{n}]: " + ", ".join(f"{k} {v}" for k, v in sorted(st.items())))
     if "source" in summary:
         print("  source: " + ", ".join(f"{k} {v}" for k, v in summary["source"].items()))
+    for n, st in summary.get("sinks", {}).items():
+        print(f"  {n}: {st['done']} commands, {st['dropped']} dropped (queue {st['queue']})"
+              + (f", {st['failed']} failed" if st["failed"] else ""))
+    if "recorder" in summary and summary["recorder"]["dropped"]:
+        print(f"  recording: {summary['recorder']['dropped']} lines dropped (queue {summary['recorder']['queue']})")
     for n, fc in summary["retargeter_failures"].items():
         if fc["failures"]:
             print(f"  retargeter[{n}]: {fc['failures']} failed steps"
@@ -73,6 +102,7 @@ def _print_summary(summary: dict[str, Any], rate: float, record: str | None) -> 
 def cmd_teleop(args: argparse.Namespace) -> int:
     import json
 
+    from retargetkit.cli import logs
     from retargetkit.live.recording import RecordingWriter
     from retargetkit.live.safety import SafetyConfig, SafetyFilter
     from retargetkit.live.teleop import ReplayAsLive, TeleopConfig, TeleopLoop, wait_for_source
@@ -82,29 +112,31 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     cfg = TeleopConfig.from_data(spec.raw.get("teleop"), spec.path, "teleop")
     safety_cfg = SafetyConfig.from_data(spec.raw.get("safety"), spec.path, "safety")
     rate = args.rate or cfg.rate
+    record = None if args.no_record else _recording_path(args, cfg.record)
+    log_file = _log_file(spec, record)
+    if log_file is not None:
+        logs.use_file(log_file)  # --log, when given, was taken first
     try:
         built = build_pipeline(spec, mode="live", wait=lambda src: wait_for_source(src, _say))
     except KeyboardInterrupt:
         _say("teleop: stopped before the source delivered a skeleton")
         return 0
     source = built.source if built.source.live else ReplayAsLive(built.source, loop=cfg.loop)  # a file: in real time
-    record = None if args.no_record else _recording_path(args, cfg.record)
     # the header (skeleton) is written with the first input frame
     recorder = None if record is None else RecordingWriter(record, None, built.robot.name, built.robot.joint_names)
     safety = {n: SafetyFilter(built.robot, safety_cfg) for n in built.retargeters}
     loop = TeleopLoop(source, built.robot, built.retargeters, built.sinks, safety, rate=rate, recorder=recorder,
                       max_failures=cfg.max_failures)
     duration = args.duration if args.duration is not None else cfg.duration
-    summary = _run_until_stopped(loop, source, duration, _status_printer(args, source))
-    if not args.quiet:
-        print(file=sys.stderr)
+    summary = _run_until_stopped(loop, source, duration, status=not args.quiet)
     if record is not None:
         summary["recording"] = str(record)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         _print_summary(summary, rate, record)
-    failed = [str(loop.held_error(n)) for n in summary["held_retargeters"]] + summary["sink_errors"]
+    failed = ([str(loop.held_error(n)) for n in summary["held_retargeters"]] + summary["sink_errors"]
+              + [f"retargeter {n!r} was still in its step when the run ended" for n in summary["stuck_retargeters"]])
     for line in failed:
         print(f"error: {line}", file=sys.stderr)
     return 1 if failed else 0

@@ -2,8 +2,17 @@
 
 The source runs at its own rate (its own thread); this loop wakes at the
 command rate (25 Hz by default, as in the paper), takes the freshest input
-frame, retargets it, passes the result through the safety filter and sends
+frame, retargets it, passes the result through the safety filter and hands
 the command to every sink, recording inputs and commands as it goes.
+
+The tick waits on nothing slow. Each retargeter steps on its own thread
+(:mod:`retargetkit.live.stepper`): a step still running at the tick's
+deadline (``step_deadline``, half the period by default, after the tick starts) gives that
+tick no new target, so the safety filter holds the last command, and the
+miss is counted. The safe commands go to each sink, and inputs and commands
+to the recording, through bounded queues, one thread each
+(:mod:`retargetkit.live.queued`): a sink slower than the loop loses its
+oldest queued commands, counted, instead of delaying the tick.
 
 A retargeter whose ``step`` raises gets no new target that period (the
 safety filter holds, then ramps home); every failure is counted and the first
@@ -16,9 +25,9 @@ the sinks are closed with that error.
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
-import traceback
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -26,7 +35,9 @@ import numpy as np
 
 from retargetkit.config import Config, bounds
 from retargetkit.errors import SourceNotReady
+from retargetkit.live.queued import QueuedWorker
 from retargetkit.live.recording import RecordingWriter
+from retargetkit.live.stepper import StepWorker
 from retargetkit.retargeter import Retargeter
 from retargetkit.robots.bundle import RobotBundle
 from retargetkit.live.safety import SafetyFilter
@@ -167,7 +178,8 @@ class TeleopStats:
 
     commands: int = 0
     inputs_used: int = 0
-    deadline_misses: int = 0
+    deadline_misses: int = 0  # ticks on which a retargeter's step ran past its deadline (all retargeters)
+    overruns: int = 0  # ticks whose own work took longer than the period
     latencies_ms: list[float] = field(default_factory=list)
     periods_ms: list[float] = field(default_factory=list)
     compute_ms: list[float] = field(default_factory=list)
@@ -187,10 +199,19 @@ class TeleopStats:
             "latency_ms_p99": pct(self.latencies_ms, 99),
             "compute_ms_p99": pct(self.compute_ms, 99),
             "safety_ms_p99": pct(self.safety_ms, 99),
+            "period_ms_p50": pct(self.periods_ms, 50),
             "period_ms_p99": pct(self.periods_ms, 99),
+            "period_ms_max": float(periods.max()) if len(periods) else None,
             "deadline_misses": self.deadline_misses,
+            "overruns": self.overruns,
             "inputs_used": self.inputs_used,
         }
+
+
+def _sink_names(sinks: list[RobotSink]) -> list[str]:
+    """``sink FilesSink`` per sink (``sink FilesSink #1``, ``#2``... when two sinks share a class)."""
+    kinds = [type(s).__name__ for s in sinks]
+    return [f"sink {k}" + (f" #{kinds[:i].count(k) + 1}" if kinds.count(k) > 1 else "") for i, k in enumerate(kinds)]
 
 
 class TeleopLoop:
@@ -198,8 +219,18 @@ class TeleopLoop:
 
     def __init__(self, source: MotionSource, robot: RobotBundle, retargeters: dict[str, Retargeter], sinks: list[RobotSink],
                  safety: dict[str, SafetyFilter], rate: float = 25.0, recorder: RecordingWriter | None = None,
-                 max_failures: int = 10):
-        """``source``: a :class:`~retargetkit.source.LiveSource` (others are adapted by ``as_live``)."""
+                 max_failures: int = 10, step_deadline: float = 0.5, sink_queue: int = 25,
+                 switch_interval: float | None = 0.0005, awake_s: float = 0.002):
+        """``source``: a :class:`~retargetkit.source.LiveSource` (others are adapted by ``as_live``).
+
+        ``step_deadline``: the share of the period a retargeter's step may take; ``sink_queue``: the
+        commands each sink's queue holds; ``switch_interval``: the interpreter's thread switch interval
+        (s) while the loop runs, so that the tick's thread gets the interpreter back within that long
+        when it wakes (None leaves it as it is); ``awake_s``: the last seconds before each tick are
+        waited awake (a thread woken from sleep on a busy machine can be milliseconds late).
+        """
+        if not 0.0 < step_deadline < 1.0:
+            raise ValueError(f"step_deadline: expected a share of the period in (0, 1), got {step_deadline:g}")
         self.source = as_live(source)
         self.robot = robot
         self.retargeters = retargeters
@@ -209,13 +240,26 @@ class TeleopLoop:
         self.recorder = recorder
         self.stats = TeleopStats()
         self.max_failures = int(max_failures)
+        self.step_deadline = float(step_deadline)
+        self.sink_queue = int(sink_queue)
+        self.switch_interval = switch_interval
+        self.awake_s = float(awake_s)
         self.failures = {n: FailureCounter() for n in retargeters}
         self.error: BaseException | None = None  # what the sinks were closed with
         self.sink_errors: list[str] = []
+        self.stuck: list[str] = []  # retargeters whose step was still running when the run ended
         self._stop = threading.Event()
 
     def stop(self) -> None:
         self._stop.set()
+
+    def _wait_until(self, due: float) -> None:
+        """Wait until ``due`` (``time.monotonic()``) or :meth:`stop`: asleep, then awake for the last ``awake_s``."""
+        left = due - time.monotonic()
+        if left > self.awake_s and self._stop.wait(left - self.awake_s):
+            return
+        while time.monotonic() < due and not self._stop.is_set():
+            time.sleep(0)  # lets the other threads run
 
     def _step(self, name: str, retargeter: Retargeter, frame: SourceFrame) -> np.ndarray | None:
         """The retargeter's target for ``frame``, or None when it fails (counted) or is held."""
@@ -232,8 +276,7 @@ class TeleopLoop:
             fc.last = e
             if kind not in fc.first:
                 fc.first[kind] = f"{kind}: {e}"
-                log.error("retargeter %r failed on input frame %d:\n%s", name, frame.seq,
-                          "".join(traceback.format_exception(e)).rstrip())
+                log.error("retargeter %r failed on input frame %d: %s: %s", name, frame.seq, kind, e, exc_info=e)
             if fc.in_a_row >= self.max_failures:
                 fc.held = True
                 log.error("%s", self.held_error(name))
@@ -245,14 +288,44 @@ class TeleopLoop:
         fc = self.failures[name]
         return RetargeterFailure(name, self.max_failures, fc.last if fc.last is not None else RuntimeError("?"))
 
+    def _start_sinks(self) -> list[QueuedWorker]:
+        """One queue and thread per sink, each opened on its own thread; a sink that fails to open closes
+        the ones already opened with its error and is raised."""
+        names = list(self.retargeters)
+        workers: list[QueuedWorker] = []
+        for label, s in zip(_sink_names(self.sinks), self.sinks):
+            w = QueuedWorker(label, self.sink_queue, setup=lambda s=s: s.open(self.robot, names), teardown=s.close)
+            try:
+                w.start()
+            except BaseException as e:
+                for started in workers:
+                    self.sink_errors += started.finish(e)
+                raise
+            workers.append(w)
+        return workers
+
     def run(self, duration: float | None = None, on_tick: Callable[["TeleopLoop"], None] | None = None,
             until: Callable[[], bool] | None = None) -> dict[str, Any]:
         """Loop until ``duration`` seconds pass, ``until()`` is true, or :meth:`stop`."""
         period = 1.0 / self.rate
         for r in self.retargeters.values():
             r.reset()
-        for s in self.sinks:
-            s.open(self.robot, list(self.retargeters))
+        try:
+            sinks = self._start_sinks()
+        except BaseException:
+            if self.recorder is not None:
+                self.recorder.close()
+            raise
+        recording = None
+        if self.recorder is not None:
+            recorder = self.recorder
+            recording = QueuedWorker("recorder", 1000, teardown=lambda e: recorder.close())
+            recording.start()
+        steppers = {n: StepWorker(n, lambda f, n=n, r=r: self._step(n, r, f), self.stats.compute_ms)
+                    for n, r in self.retargeters.items()}
+        previous_interval = sys.getswitchinterval()
+        if self.switch_interval is not None:
+            sys.setswitchinterval(min(previous_interval, self.switch_interval))
         t0 = time.monotonic()
         next_tick = t0
         last_seq = None
@@ -272,30 +345,32 @@ class TeleopLoop:
                 arrived = self.source.drain()
                 frame = arrived[-1] if arrived else None
                 fresh = frame is not None and frame.seq != last_seq
-                if self.recorder:
+                if recording is not None:
                     for f in arrived:
-                        self.recorder.input(f.arrival - t0, f.seq, f.motion)
+                        recording.put(self.recorder.input, f.arrival - t0, f.seq, f.motion)
                 if fresh:
                     last_seq = frame.seq
                     last_arrival = frame.arrival
                     self.stats.inputs_used += 1
+                    for w in steppers.values():
+                        w.submit(frame)  # a retargeter still on an earlier frame skips this one
+                deadline = now + self.step_deadline * period
                 age = (now - last_arrival) if last_arrival is not None else float("inf")
-                for name, r in self.retargeters.items():
-                    target = None
-                    if fresh:
-                        c0 = time.perf_counter()
-                        target = self._step(name, r, frame)
-                        self.stats.compute_ms.append((time.perf_counter() - c0) * 1e3)
+                for name, w in steppers.items():
+                    done, missed = w.collect(deadline)
+                    if missed:
+                        self.stats.deadline_misses += 1
+                    target = done.q if done is not None else None
                     c0 = time.perf_counter()
                     q = self.safety[name].step(target, now - t0, age)
                     self.stats.safety_ms.append((time.perf_counter() - c0) * 1e3)
                     cmd = JointCommand(seq, time.monotonic() - t0, self.robot.joint_names, q)
-                    for s in self.sinks:
-                        s.send(name, cmd)
-                    if self.recorder:
-                        self.recorder.command(cmd.time, seq, q, name)
-                if fresh:
-                    self.stats.latencies_ms.append((time.monotonic() - frame.arrival) * 1e3)
+                    for s, sw in zip(self.sinks, sinks):
+                        sw.put(s.send, name, cmd)
+                    if recording is not None:
+                        recording.put(self.recorder.command, cmd.time, seq, q, name)
+                    if target is not None:
+                        self.stats.latencies_ms.append((time.monotonic() - done.frame.arrival) * 1e3)
                 seq += 1
                 self.stats.commands += 1
                 if on_tick:
@@ -303,29 +378,38 @@ class TeleopLoop:
                 next_tick += period
                 sleep = next_tick - time.monotonic()
                 if sleep < 0:
-                    self.stats.deadline_misses += 1
+                    self.stats.overruns += 1
                     next_tick = time.monotonic()  # do not try to catch up with a burst
                 else:
-                    self._stop.wait(sleep)
+                    self._wait_until(next_tick)
         except BaseException as e:
             self.error = e
             raise
         finally:
-            if self.error is None:
-                self.error = next((self.held_error(n) for n, fc in self.failures.items() if fc.held), None)
-            for s in self.sinks:
-                try:
-                    s.close(self.error)
-                except Exception as e:  # surfaced in the summary and the exit code, never dropped
-                    msg = f"sink {type(s).__name__} failed to close: {type(e).__name__}: {e}"
-                    log.error(msg, exc_info=True)
-                    self.sink_errors.append(msg)
-            if self.recorder:
-                self.recorder.close()
+            sys.setswitchinterval(previous_interval)
+            self._finish(steppers, sinks, recording)
         out = self.stats.summary(self.rate)
+        out["retargeter_deadline_misses"] = {n: w.misses for n, w in steppers.items()}
+        out["step_deadline_ms"] = self.step_deadline * period * 1e3
         out["safety"] = {n: f.stats() for n, f in self.safety.items()}
         out["retargeter_failures"] = {n: fc.summary() for n, fc in self.failures.items()}
         out["held_retargeters"] = [n for n, fc in self.failures.items() if fc.held]
-        out["sink_errors"] = list(self.sink_errors)
+        out["stuck_retargeters"] = list(self.stuck)
+        out["sinks"] = {sw.name: sw.stats() for sw in sinks}
+        out["sink_errors"] = list(self.sink_errors)  # the recording's failures too
+        if recording is not None:
+            out["recorder"] = recording.stats()
         out["source"] = self.source.stats()
         return out
+
+    def _finish(self, steppers: dict[str, StepWorker], sinks: list[QueuedWorker], recording: QueuedWorker | None) -> None:
+        """Stop the step threads, then let each sink (and the recording) run what is queued and close
+        with the run's error; what failed goes to :attr:`sink_errors`."""
+        for name, w in steppers.items():
+            if not w.close():
+                self.stuck.append(name)
+                log.error("retargeter %r was still in its step when the run ended", name)
+        if self.error is None:
+            self.error = next((self.held_error(n) for n, fc in self.failures.items() if fc.held), None)
+        for sw in sinks + ([recording] if recording is not None else []):
+            self.sink_errors += sw.finish(self.error)
