@@ -57,6 +57,12 @@ HELD_OUT = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
     "walk-turn-right_youthful_001")) + tuple(f"bandai1/dataset-1_{c}.bvh" for c in (
         "walk_giant_002", "walk_chimpira_002", "run_angry_001", "dash_old_001", "walk-back_sad_001",
         "walk-right_tired_001", "walk-left_proud_001", "byebye_happy_001"))
+#: a second held-out set, kept blind after HELD_OUT was used to set the swing cap and the lag waiver
+#: (``--clip-set blind``)
+BLIND = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
+    "walk_masculine_001", "walk_exhausted_001", "run_youthful_001", "walk-turn-left_elderly_001",
+    "walk-turn-right_exhausted_001")) + tuple(f"bandai1/dataset-1_{c}.bvh" for c in (
+        "walk_old_002", "run_sad_001", "walk-left_happy_001", "walk-back_proud_001", "dash_tired_001"))
 RETARGETERS = ("mink", "placo")
 #: the body joints of the peer's SMPL-H demo layout (index in its 52, name, parent, role); fingers left out
 SMPLH_BODY = (
@@ -157,8 +163,8 @@ def peer_trajectory(robot, npz: Path, times: np.ndarray):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=20, help=f"how many clips of the set ({len(CLIPS)} in CLIPS)")
-    ap.add_argument("--clip-set", choices=("default", "held-out"), default="default",
-                    help=f"CLIPS, or HELD_OUT ({len(HELD_OUT)} clips no lever was chosen on)")
+    ap.add_argument("--clip-set", choices=("default", "held-out", "blind"), default="default",
+                    help=f"CLIPS, HELD_OUT ({len(HELD_OUT)} clips) or BLIND ({len(BLIND)} clips no lever was chosen on)")
     ap.add_argument("--frames", type=int, default=90, help="each clip's first N frames (30 fps)")
     ap.add_argument("--retargeters", default=",".join(RETARGETERS))
     ap.add_argument("--robot", default="g1", help="the whole-body bundle (an installed name or a bundle folder), "
@@ -197,7 +203,8 @@ def main(argv=None) -> int:
     robot = get_robot(args.robot)
     out = Path(args.out)
     data_dir = out / "in"
-    clips = [c for c in (HELD_OUT if args.clip_set == "held-out" else CLIPS) if (peer.HUMAN / c).is_file()][: args.clips]
+    chosen = {"default": CLIPS, "held-out": HELD_OUT, "blind": BLIND}[args.clip_set]
+    clips = [c for c in chosen if (peer.HUMAN / c).is_file()][: args.clips]
     peer.prepare_clips(clips, data_dir, frames=args.frames)
     names = [r.strip() for r in args.retargeters.split(",") if r.strip()]
     rows: dict[str, dict] = {n: {} for n in names + ([] if args.no_peer else ["holosoma"])}
