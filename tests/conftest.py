@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +13,34 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+#: the shipped demo clip (no ../shared needed)
+DEMO_BVH = REPO / "retargetkit" / "data" / "demo.bvh"
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that nobody listens on now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def demo_source():
+    """A MotionSource of the shipped demo clip."""
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.source import MotionSource
+
+    class DemoSource(MotionSource):
+        def __init__(self):
+            self.motion = read_bvh(DEMO_BVH)
+
+        @property
+        def skeleton(self):
+            return self.motion.skeleton
+
+        def read(self):
+            return self.motion
+
+    return DemoSource()
 
 
 def default_sigint() -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -16,11 +15,7 @@ from retargetkit.live.recording import read_recording
 from retargetkit.robots.bundle import get_robot
 from retargetkit.trajectory import JointTrajectory
 
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from conftest import free_udp_port
 
 
 @pytest.mark.parametrize("retargeter", ["mink", "placo", "gan"])

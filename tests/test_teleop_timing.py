@@ -7,7 +7,6 @@ import json
 import socket
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,24 +16,12 @@ from retargetkit.live.safety import SafetyConfig, SafetyFilter
 from retargetkit.live.teleop import ReplayAsLive, TeleopLoop
 from retargetkit.retargeter import Retargeter
 from retargetkit.sink import RobotSink
-from retargetkit.source import MotionSource
 
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
+from conftest import DEMO_BVH as DEMO
+from conftest import demo_source
+
 TICK_MS = 40.0
 JOINT = 3  # the joint the counting retargeter moves (an arm joint of Torobo)
-
-
-class DemoSource(MotionSource):
-    def __init__(self):
-        self.motion = read_bvh(DEMO)
-
-    @property
-    def skeleton(self):
-        return self.motion.skeleton
-
-    def read(self):
-        return self.motion
 
 
 class Counting(Retargeter):
@@ -98,7 +85,7 @@ class UDPReader:
 
 
 def run_loop(robot, retargeter, sinks, seconds: float, **kw):
-    source = ReplayAsLive(DemoSource(), rate=100.0, loop=True)  # a fresh frame for every tick
+    source = ReplayAsLive(demo_source(), rate=100.0, loop=True)  # a fresh frame for every tick
     loop = TeleopLoop(source, robot, {"r": retargeter}, sinks, {"r": SafetyFilter(robot, SafetyConfig(enabled=False))},
                       rate=1000.0 / TICK_MS, **kw)
     try:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,35 +18,15 @@ from retargetkit.evaluation.metrics import self_collisions
 from retargetkit.retargeter import Retargeter
 from retargetkit.live.safety import SafetyConfig, SafetyFilter
 from retargetkit.sink import RobotSink
-from retargetkit.source import MotionSource
 from retargetkit.live.teleop import ReplayAsLive, RetargeterFailure, TeleopLoop
 from retargetkit.trajectory import JointTrajectory
 
-from conftest import default_sigint
+from conftest import DEMO_BVH as DEMO
+from conftest import default_sigint, demo_source, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "retargetkit" / "data" / "demo.bvh"
 # both hands deep in the torso (found by a seeded search over the arm joints; MuJoCo reports contacts)
 HANDS_IN_TORSO = np.array([0.0, 0.0, 0.0, 1.353, -0.022, -1.5, 1.967, 1.553, 0.465, 1.009, 3.542, -0.132, -1.844, 2.253,
                            -0.161, 0.917, 0.594, 0.0, 0.0, 0.0])
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class DemoSource(MotionSource):
-    def __init__(self):
-        self.motion = read_bvh(DEMO)
-
-    @property
-    def skeleton(self):
-        return self.motion.skeleton
-
-    def read(self):
-        return self.motion
 
 
 class Recorder(RobotSink):
@@ -90,7 +69,7 @@ class Raising(Retargeter):
 
 
 def run_loop(robot, retargeter, seconds=4.0, sink=None, safety=None, max_failures=10):
-    source = ReplayAsLive(DemoSource(), loop=True)
+    source = ReplayAsLive(demo_source(), loop=True)
     sink = sink or Recorder()
     f = SafetyFilter(robot, safety)
     loop = TeleopLoop(source, robot, {"r": retargeter}, [sink], {"r": f}, rate=25.0, max_failures=max_failures)
