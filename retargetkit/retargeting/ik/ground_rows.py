@@ -33,6 +33,24 @@ SETTLE_STEPS = 4
 LIMIT_GAIN = 0.95
 
 
+def turn_since(data: mujoco.MjData, site: int, start: np.ndarray) -> np.ndarray:
+    """``(3,)`` world rotation vector of ``site`` since its rotation was ``start`` (3x3)."""
+    quat, vel = np.zeros(4), np.zeros(3)
+    mujoco.mju_mat2Quat(quat, (data.site_xmat[site].reshape(3, 3) @ start.T).reshape(-1))
+    mujoco.mju_quat2Vel(vel, quat, 1.0)
+    return vel
+
+
+def turn_box(model: mujoco.MjModel, data: mujoco.MjData, site: int, start: np.ndarray, turn: float,
+             jacr: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Rows ``G dq <= h`` keeping ``site``'s rotation since ``start`` within ``turn`` rad about the world
+    x and y axes (4 rows; ``jacr``: a ``(3, nv)`` buffer). A turn already past the allowance (a
+    linearisation residual) may not grow, only shrink."""
+    mujoco.mj_jacSite(model, data, None, jacr, site)
+    w = turn_since(data, site, start)[:2]
+    return [jacr[:2].copy(), -jacr[:2]], [np.maximum(turn - w, 0.0), np.maximum(turn + w, 0.0)]
+
+
 class PlantedSoles:
     """Rows holding planted soles by their toe edge: the two front corners of each sole stay where
     they were planted (world x, y, z).
@@ -102,18 +120,6 @@ class PlantedSoles:
         self._turn = None if dt is None or self.turn_rate is None else self.turn_rate * float(dt)
         self._start = {s: data.site_xmat[self.site_ids[s]].reshape(3, 3).copy() for s in self.held}
 
-    def turned(self, data: mujoco.MjData, side: str) -> np.ndarray:
-        """``(3,)`` world rotation vector of a sole since the frame's start (zeros without a start)."""
-        start = self._start.get(side)
-        if start is None:
-            return np.zeros(3)
-        R = data.site_xmat[self.site_ids[side]].reshape(3, 3) @ start.T
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, R.reshape(-1))
-        vel = np.zeros(3)
-        mujoco.mju_quat2Vel(vel, quat, 1.0)
-        return vel
-
     def held_bodies(self) -> frozenset[int]:
         """The bodies of the planted soles."""
         return frozenset(self.bodies[s] for s in self.held)
@@ -163,10 +169,9 @@ class PlantedSoles:
             return None, None
         G, h = [], []
         for side in sides:
-            mujoco.mj_jacSite(self.model, data, None, self._jacr, self.site_ids[side])
-            w = self.turned(data, side)[:2]
-            G += [self._jacr[:2].copy(), -self._jacr[:2]]
-            h += [np.maximum(self._turn - w, 0.0), np.maximum(self._turn + w, 0.0)]
+            Gt, ht = turn_box(self.model, data, self.site_ids[side], self._start[side], self._turn, self._jacr)
+            G += Gt
+            h += ht
         return np.vstack(G), np.concatenate(h)
 
     def rows(self, data: mujoco.MjData) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -271,14 +276,9 @@ class SwingCaps:
                 G.append(_OCTAGON @ self._jacp)
                 h.append(self._cap[side] - _OCTAGON @ (point - start[k]))
             if self.turn_rate is not None and self._dt is not None:
-                mujoco.mj_jacSite(p.model, data, None, self._jacr, p.site_ids[side])
-                R = data.site_xmat[p.site_ids[side]].reshape(3, 3) @ R0.T
-                quat, w = np.zeros(4), np.zeros(3)
-                mujoco.mju_mat2Quat(quat, R.reshape(-1))
-                mujoco.mju_quat2Vel(w, quat, 1.0)
-                turn = self.turn_rate * self._dt
-                G += [self._jacr[:2].copy(), -self._jacr[:2]]
-                h += [np.maximum(turn - w[:2], 0.0), np.maximum(turn + w[:2], 0.0)]
+                Gt, ht = turn_box(p.model, data, p.site_ids[side], R0, self.turn_rate * self._dt, self._jacr)
+                G += Gt
+                h += ht
         if not G:
             return None, None
         return np.vstack(G), np.concatenate(h)
