@@ -91,3 +91,16 @@ def test_a_union_with_a_list_checks_its_items(data, key, expected):
     with pytest.raises(ConfigError) as e:
         Folders.from_data(data, "f.yaml")
     assert str(e.value) == f"f.yaml: {key}: {expected}"
+
+
+def test_a_floating_base_takes_its_own_torso_cost_unless_the_config_sets_one():
+    from retargetkit.retargeting.ik.config import DEFAULT_WEIGHTS, FLOATING_TORSO, parse_ik_config
+
+    default = parse_ik_config({"type": "mink"})
+    assert default.for_base(False) is default and default.weights["torso"] == DEFAULT_WEIGHTS["torso"]
+    floating = default.for_base(True)
+    assert floating.weights["torso"] == FLOATING_TORSO != DEFAULT_WEIGHTS["torso"]
+    assert default.weights["torso"] == DEFAULT_WEIGHTS["torso"]  # the copy, not the config, changed
+    assert floating.weights["head"] == default.weights["head"]
+    given = parse_ik_config({"type": "mink", "weights": {"torso": 3.0}})
+    assert given.for_base(True).weights["torso"] == 3.0

@@ -61,7 +61,7 @@ class IKRetargeter(Retargeter):
 
     def __init__(self, robot: RobotBundle, human: Skeleton, config: IKConfig | None = None, fps: float = 30.0):
         super().__init__(robot, human)
-        self.config = config or IKConfig()
+        self.config = (config or IKConfig()).for_base(robot.floating_base)
         cfg = self.config
         #: a floating base: the root travels and turns, so the upper body's targets are taken with the
         #: heading removed per frame and turned back (:mod:`retargetkit.retargeting.whole_body`)

@@ -11,7 +11,7 @@ A retargeter entry of a pipeline file, all keys optional::
         right_hand: 2.0
         left_elbow: 1.0       # any TargetBuilder frame; 0 disables its task
         right_elbow: 1.0
-        torso: 2.0            # torso orientation task
+        torso: 2.0            # torso orientation task (a floating base: 1.0 unless set here; see FLOATING_TORSO)
         hand_orientation: 1.0 # orientation of the hand frames' bodies from the human hands (off, with a
                               # note in the trajectory's info, where the human profile has no T-pose)
         posture: 0.1          # regularisation toward the robot's home pose (per radian)
@@ -63,6 +63,7 @@ The costs mean the same for both back ends: a task contributes
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
@@ -88,6 +89,13 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "velocity": 0.0,
     "acceleration": 0.0,
 }
+#: The torso orientation cost of a floating base unless ``weights.torso`` is given: its trunk is carried
+#: by a pelvis that already turns with the human, and the fixed base's stiffer torso target pulled the
+#: head and the hands off their limb-relative targets (30 arm clips kept for tuning, mink = placo: hands
+#: 4.21 / 4.31 cm at 2.0, 4.10 / 4.14 at 1.0 against the fixed base's 4.10 / 4.16; the head 1.89 -> 1.59;
+#: the torso's own angle 4.5 -> 5.9 deg). 0.5 gained a little more but let mink and placo part at a
+#: swing on a walk (a knee 50 deg apart) with the whole body's two iterations per frame.
+FLOATING_TORSO = 1.0
 #: Weight keys that are not position tasks.
 SPECIAL_WEIGHTS = ("torso", "hand_orientation", "posture", "velocity", "acceleration")
 #: Frames that can carry a position task (``torso`` is an orientation task instead).
@@ -169,6 +177,8 @@ class IKConfig(PluginConfig):
     whole_body: WholeBodyConfig = field(default_factory=WholeBodyConfig)
     #: set when the config itself asks for hand orientation (then a profile without a T-pose is an error)
     hand_orientation_required: bool = field(default=False, init=False)
+    #: set when the config itself gives ``weights.torso`` (else a floating base takes :data:`FLOATING_TORSO`)
+    torso_given: bool = field(default=False, init=False)
 
     def check(self, c: Checker, context: Any = None) -> None:
         if self.collision_distance <= self.collision_margin:
@@ -178,6 +188,16 @@ class IKConfig(PluginConfig):
             raise c.error(f"up {self.up!r} and forward {self.forward!r} must be different axes", c.key_of("forward"))
         given = c.mapping().get("weights") or {}
         self.hand_orientation_required = self.weights["hand_orientation"] > 0 and "hand_orientation" in given
+        self.torso_given = "torso" in given
+
+    def for_base(self, floating: bool) -> "IKConfig":
+        """This config as a robot with a ``floating`` base uses it: a copy whose torso cost is
+        :data:`FLOATING_TORSO` where the config did not set one (self, unchanged, otherwise)."""
+        if not floating or self.torso_given:
+            return self
+        out = copy.copy(self)
+        out.weights = {**self.weights, "torso": FLOATING_TORSO}
+        return out
 
     def damping_for(self, first: bool) -> float:
         """Damping of a frame's solve (the first frame after reset may use its own)."""
