@@ -110,7 +110,7 @@ def test_a_planted_sole_rolls_about_its_toe_edge_slowly(g1):
 def test_a_swinging_foot_does_not_race_its_human_before_landing(g1):
     """In the slow phases of a swing (the human toe target slower than swing_cap_speed), the robot's
     toe edge moves no farther per frame than that target did; without the cap it catches up there
-    (at the fixed base's torso cost of 2.0, where it does on this clip: at the floating base's 1.0
+    (at the fixed base's torso cost of 2.0, where it does on this clip: at the floating base's 0.5
     the uncapped sole happens not to)."""
     motion = _clip("dataset-2_walk-turn-left_active_001.bvh")
     from retargetkit.evaluation.whole_body import sole_points

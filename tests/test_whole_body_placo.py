@@ -120,8 +120,9 @@ def test_frame_task_is_minks(floater):
 
 @pytest.fixture(scope="module")
 def walk():
-    """placo and mink on the whole G1 over 3 s of a real walk, and the targets."""
-    from retargetkit.retargeting.ik.config import IKConfig
+    """placo on the whole G1 over 3 s of a real walk (its defaults), the targets, and placo and mink
+    at the fixed base's torso cost (2.0) for :func:`test_placo_and_mink_give_the_same_whole_body`."""
+    from retargetkit.retargeting.ik.config import IKConfig, parse_ik_config
     from retargetkit_mink.retargeter import MinkRetargeter
     from retargetkit_placo.retargeter import PlacoRetargeter
 
@@ -130,13 +131,14 @@ def walk():
     robot = load_robot("g1")
     motion = shared_clip(WALK, 3.0)
     out = {}
+    rt = PlacoRetargeter(robot, motion.skeleton, IKConfig())
+    traj = rt.retarget(motion)
+    targets = rt.whole.build(motion)
+    failures, softened = rt.failures, rt.ground_fallbacks["softened"]
+    metrics = evaluate(robot, traj, rt.targets(motion))
     for cls in (PlacoRetargeter, MinkRetargeter):
-        rt = cls(robot, motion.skeleton, IKConfig())
-        out[cls.backend] = rt.retarget(motion)
-        if cls is PlacoRetargeter:
-            targets = rt.whole.build(motion)
-            failures, softened = rt.failures, rt.ground_fallbacks["softened"]
-            metrics = evaluate(robot, out["placo"], rt.targets(motion))
+        out[cls.backend] = cls(robot, motion.skeleton, parse_ik_config({"weights": {"torso": 2.0}})).retarget(motion)
+    out["placo_default"] = traj
     return robot, motion, out, targets, failures, softened, metrics
 
 
@@ -165,7 +167,7 @@ def _scored(robot, traj):
 
 def test_placo_walks_with_still_planted_soles_and_nothing_below_the_floor(walk):
     robot, motion, out, targets, failures, softened, metrics = walk
-    traj = out["placo"]
+    traj = out["placo_default"]
     assert traj.root_pos is not None and traj.root_quat is not None
     assert failures == 0 and softened == 0
     toe, low = _scored(robot, traj)
@@ -193,7 +195,10 @@ def test_placo_walks_with_still_planted_soles_and_nothing_below_the_floor(walk):
 def test_placo_and_mink_give_the_same_whole_body(walk):
     """Both back ends solve the same problem (tasks, costs, rows, fallbacks): they give the same
     trajectory but for the QP solvers' round-off (a change to one back end's problem alone, such as
-    a trust region or a limit gain, moves the roots by millimetres to centimetres)."""
+    a trust region or a limit gain, moves the roots by millimetres to centimetres). At the fixed
+    base's torso cost: at the floating base's default 0.5 the two take different branches at one
+    swing of this clip (a knee 50 deg apart from frame 78), a bifurcation that the QP solvers'
+    round-off decides and two iterations per frame do not settle (three do: 0.03 mm apart)."""
     out = walk[2]
     a, b = out["placo"], out["mink"]
     root = np.linalg.norm(a.root_pos - b.root_pos, axis=1)

@@ -11,7 +11,7 @@ A retargeter entry of a pipeline file, all keys optional::
         right_hand: 2.0
         left_elbow: 1.0       # any TargetBuilder frame; 0 disables its task
         right_elbow: 1.0
-        torso: 2.0            # torso orientation task (a floating base: 1.0 unless set here; see FLOATING_TORSO)
+        torso: 2.0            # torso orientation task (a floating base: 0.5 unless set here; see FLOATING_TORSO)
         hand_orientation: 1.0 # orientation of the hand frames' bodies from the human hands (off, with a
                               # note in the trajectory's info, where the human profile has no T-pose)
         posture: 0.1          # regularisation toward the robot's home pose (per radian)
@@ -92,10 +92,10 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 #: The torso orientation cost of a floating base unless ``weights.torso`` is given: its trunk is carried
 #: by a pelvis that already turns with the human, and the fixed base's stiffer torso target pulled the
 #: head and the hands off their limb-relative targets (30 arm clips kept for tuning, mink = placo: hands
-#: 4.21 / 4.31 cm at 2.0, 4.10 / 4.14 at 1.0 against the fixed base's 4.10 / 4.16; the head 1.89 -> 1.59;
-#: the torso's own angle 4.5 -> 5.9 deg). 0.5 gained a little more but let mink and placo part at a
-#: swing on a walk (a knee 50 deg apart) with the whole body's two iterations per frame.
-FLOATING_TORSO = 1.0
+#: 4.21 / 4.31 cm at 2.0, 4.07 / 4.10 at 0.5 against the fixed base's 4.10 / 4.16; the head 1.89 -> 1.51;
+#: the torso's own angle 4.5 -> 6.8 deg). 1.0 did about as well on the hands but put a sole under the
+#: floor on one hard first step (docs/benchmarks.md, "Hands, whole body against the upper-body G1").
+FLOATING_TORSO = 0.5
 #: Weight keys that are not position tasks.
 SPECIAL_WEIGHTS = ("torso", "hand_orientation", "posture", "velocity", "acceleration")
 #: Frames that can carry a position task (``torso`` is an orientation task instead).
