@@ -49,6 +49,16 @@ def retargetkit_register_sinks(register: Register) -> None:
 
 
 @hookspec
+def retargetkit_register_exports(register: Register) -> None:
+    """Register dataset exports of a batch folder: ``register(name, write, description=...)``.
+
+    ``write(ctx)`` gets a :class:`retargetkit.formats.exports.ExportContext` (the folder, its
+    manifest rows, the robot) and returns the paths it wrote under ``ctx.out / "export"``;
+    ``retargetkit batch --export NAME`` runs it.
+    """
+
+
+@hookspec
 def retargetkit_register_robots(register: Register) -> None:
     """Register robot bundles: ``register(name, path_to_robot_yaml, description=...)``.
 

@@ -1,6 +1,9 @@
 """Registries of named things that plugins provide, filled through the hooks.
 
-Each kind (source, retargeter, sink, robot, human profile) has one registry.
+Each kind (source, retargeter, sink, export, robot, human profile) has one registry.
+A registration may name the optional extra (``pip install 'retargetkit[EXTRA]'``) and the
+modules it needs (``extra=("vmc", ("pythonosc",))``): ``retargetkit plugins`` lists it with
+the extra and whether it is installed, and :func:`require_extra` says what to install.
 No plugin can take over another's name:
 
 - a name that a built-in plugin (the ``retargetkit`` distribution) registers
@@ -29,6 +32,7 @@ KINDS = {
     "source": "retargetkit_register_sources",
     "retargeter": "retargetkit_register_retargeters",
     "sink": "retargetkit_register_sinks",
+    "export": "retargetkit_register_exports",
     "robot": "retargetkit_register_robots",
     "robot_section": "retargetkit_register_robot_sections",
     "human_profile": "retargetkit_register_human_profiles",
@@ -48,6 +52,16 @@ class Registration:
     distribution: str
     description: str = ""
     config: Any = None  #: the factory's :class:`~retargetkit.config.PluginConfig` class (None: the raw mapping)
+    #: the optional extra it needs and the modules that extra installs (None: only the core's dependencies)
+    extra: tuple[str, tuple[str, ...]] | None = None
+
+    def missing_modules(self) -> list[str]:
+        """The modules of its extra that are not installed (found without importing them)."""
+        import importlib.util
+
+        if self.extra is None:
+            return []
+        return [m for m in self.extra[1] if importlib.util.find_spec(m) is None]
 
     @property
     def builtin(self) -> bool:
@@ -135,9 +149,11 @@ def _collect(kind: str) -> dict[str, Registration]:
     for impl in hook.get_hookimpls():
         plugin = impl.plugin_name
 
-        def register(name: str, target: Any, description: str = "", *, config: Any = None, _plugin: str = plugin) -> None:
+        def register(name: str, target: Any, description: str = "", *, config: Any = None,
+                     extra: tuple[str, tuple[str, ...] | list[str]] | None = None, _plugin: str = plugin) -> None:
+            extra_t = None if extra is None else (str(extra[0]), tuple(extra[1]))
             found.setdefault(name, []).append(
-                Registration(kind, name, target, _plugin, dists.get(_plugin, "?"), description, config))
+                Registration(kind, name, target, _plugin, dists.get(_plugin, "?"), description, config, extra_t))
 
         try:
             impl.function(register=register)
@@ -175,6 +191,19 @@ def lookup(kind: str, name: str) -> Registration:
             _told.add(msg)
             log.error("%s", msg)
     return table[name]
+
+
+def require_extra(what: str, extra: str, modules: tuple[str, ...] | list[str]) -> None:
+    """Raise :class:`~retargetkit.errors.RetargetkitError` naming the pip command when one of
+    ``modules`` (what the optional ``extra`` installs) is missing; ``what`` says who needs it
+    (``"the vmc source"``)."""
+    import importlib.util
+
+    from retargetkit.errors import RetargetkitError
+
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise RetargetkitError(f"{what} needs {', '.join(missing)}: pip install 'retargetkit[{extra}]'")
 
 
 def problems() -> list[str]:

@@ -399,3 +399,39 @@ def test_every_yaml_command_takes_set_overrides(tmp_path, capsys):
                  "--out", str(tmp_path / "rd")]) == 2
     err = capsys.readouterr().err
     assert "random.clips: expected a number, got 'x'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_plugin_export_is_listed_with_its_extra_and_a_missing_one_names_the_pip_command(fresh_plugins, tmp_path,
+                                                                                         capsys):
+    from retargetkit.errors import RetargetkitError
+    from retargetkit.formats.exports import ExportContext, run_exports
+    from retargetkit.hookspecs import hookimpl
+    from retargetkit.plugins import get_plugin_manager
+
+    wrote = []
+
+    class Plugin:
+        @staticmethod
+        @hookimpl
+        def retargetkit_register_exports(register):
+            register("needs_nothing", lambda ctx: wrote.append(ctx.out) or [], description="plain")
+            register("needs_a_lib", lambda ctx: wrote.append("never"), description="a library",
+                     extra=("nolib", ("retargetkit_no_such_module_zz",)))
+
+    get_plugin_manager().register(Plugin(), name="zz_exports")
+    exports = registry.all_registered("export")
+    assert {"npz", "beyondmimic", "csv", "needs_nothing", "needs_a_lib"} <= set(exports)
+    assert exports["needs_a_lib"].missing_modules() == ["retargetkit_no_such_module_zz"]
+    assert run_exports(["needs_nothing"], ExportContext(tmp_path, [])) == {"needs_nothing": []}
+    with pytest.raises(RetargetkitError, match=r"pip install 'retargetkit\[nolib\]'"):
+        run_exports(["needs_nothing", "needs_a_lib"], ExportContext(tmp_path, []))
+    assert wrote == [tmp_path]  # checked before any export ran
+    from retargetkit.cli.inspect import cmd_plugins
+
+    class Args:
+        json = False
+
+    cmd_plugins(Args())
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if "needs_a_lib" in ln)
+    assert "extra nolib: missing retargetkit_no_such_module_zz; pip install 'retargetkit[nolib]'" in line

@@ -98,6 +98,17 @@ def build_files_sink(cfg: FilesSinkConfig, context: BuildContext) -> FilesSink:
 
 
 @hookimpl
+def retargetkit_register_exports(register):
+    from retargetkit.formats.exports import EXPORTS
+
+    descriptions = {"npz": "one NPZ per retargeter over the library",
+                    "beyondmimic": "BeyondMimic / mjlab motion NPZ per clip (joint and body states)",
+                    "csv": "36-column G1-style CSV per clip (root xyz, quaternion xyzw, joints)"}
+    for name, write in EXPORTS.items():
+        register(name, write, description=descriptions.get(name, ""))
+
+
+@hookimpl
 def retargetkit_register_sinks(register):
     register("files", build_files_sink, description="joints.csv, motion.bvh, metrics.json per retargeter",
              config=FilesSinkConfig)

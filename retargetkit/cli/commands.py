@@ -26,9 +26,9 @@ def add_core_commands(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Ray: the cluster at ADDRESS; without one, the cluster RAY_ADDRESS names, else a "
                         "local Ray of its own (pip install 'retargetkit[ray]')")
-    p.add_argument("--export", action="append", choices=sorted(EXPORTS), metavar="NAME",
+    p.add_argument("--export", action="append", metavar="NAME",
                    help=f"also write a dataset export under DIR/export/, repeatable: {', '.join(sorted(EXPORTS))} "
-                        "(layouts: docs/batch.md)")
+                        "or one a plugin registers (retargetkit plugins; layouts: docs/batch.md)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="progress bar even when not on a terminal")

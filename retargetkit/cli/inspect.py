@@ -21,7 +21,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
             dist, version = dist_of.get(reg.plugin, ("?", "?"))
             by_kind.setdefault(kind, []).append(
                 {"name": name, "plugin": reg.plugin, "distribution": dist, "version": version, "description": reg.description,
-                 "config_keys": list(reg.config.keys()) if reg.config is not None else None}
+                 "config_keys": list(reg.config.keys()) if reg.config is not None else None,
+                 "extra": reg.extra[0] if reg.extra else None, "missing": reg.missing_modules()}
             )
     failed = [{"plugin": i.name, "distribution": i.distribution, "error": i.error} for i in infos if not i.loaded]
     problems = registry.problems()
@@ -33,7 +34,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
             "problems": problems,
         })
         return 0
-    titles = {"source": "sources", "retargeter": "retargeters", "sink": "sinks", "robot": "robots",
+    titles = {"source": "sources", "retargeter": "retargeters", "sink": "sinks", "export": "batch exports",
+              "robot": "robots",
               "robot_section": "robot.yaml plugin sections", "human_profile": "human profiles"}
     for kind in registry.KINDS:
         entries = by_kind.get(kind, [])
@@ -42,7 +44,11 @@ def cmd_plugins(args: argparse.Namespace) -> int:
             print("  (none)")
         for e in entries:
             desc = f"  {e['description']}" if e["description"] else ""
-            print(f"  {e['name']:<12} {e['distribution']} {e['version']}{desc}")
+            extra = ""
+            if e["extra"]:
+                extra = (f"  [extra {e['extra']}: installed]" if not e["missing"] else
+                         f"  [extra {e['extra']}: missing {', '.join(e['missing'])}; pip install 'retargetkit[{e['extra']}]']")
+            print(f"  {e['name']:<12} {e['distribution']} {e['version']}{desc}{extra}")
     if failed:
         print("failed to load:")
         for f in failed:

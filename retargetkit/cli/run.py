@@ -109,6 +109,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
         source = {"type": source}
     probe = {**data, "source": {**source, "path": "<clip>"}} if isinstance(source, dict) else data
     spec = parse_pipeline(probe, args.pipeline)  # fail fast on a bad pipeline (a source that is not a stage included)
+    if args.export:
+        from retargetkit.formats.exports import find_exports
+
+        find_exports(args.export)  # an unknown export or a missing extra, before any clip runs
     clips = find_clips(args.inputs)
     out = Path(args.out)
     show = not args.quiet and (sys.stderr.isatty() or args.progress)

@@ -1,7 +1,9 @@
 """Dataset exports of a motion library (``retargetkit batch --export NAME``).
 
-Each export is a function ``(ExportContext) -> written paths`` in :data:`EXPORTS`, which is what
-``--export`` offers; a new export format is one more function and entry here. The context holds
+Each export is a function ``(ExportContext) -> written paths`` that a plugin registers
+(``retargetkit_register_exports``; the built-in ones below through the ``files`` plugin, from
+:data:`EXPORTS`); ``--export NAME`` runs the registered one, so a new format is a plugin, not a
+core change. The context holds
 the batch folder, its manifest rows and the robot the clips were retargeted for (loaded only by
 the exports that need its model). The layouts are docs/batch.md's "Exports":
 
@@ -260,17 +262,26 @@ def export_csv(ctx: ExportContext) -> list[Path]:
     return written
 
 
-#: ``--export`` name -> the function writing it
+#: the built-in exports (registered by the ``files`` plugin): name -> the function writing it
 EXPORTS: dict[str, Callable[[ExportContext], list[Path]]] = {
     "npz": export_npz, "beyondmimic": export_beyondmimic, "csv": export_csv,
 }
 
 
-def run_exports(names: list[str], ctx: ExportContext) -> dict[str, list[Path]]:
-    """Each export of ``names`` in turn (unknown names listed with the known ones)."""
-    from retargetkit.errors import UnknownNameError
+def find_exports(names: list[str]) -> list:
+    """The registrations of the exports ``names`` (each once): an unknown name lists the installed
+    exports, one whose extra is missing names the pip command (checked before a batch runs)."""
+    from retargetkit import registry
 
-    for n in names:
-        if n not in EXPORTS:
-            raise UnknownNameError("export", n, list(EXPORTS))
-    return {n: EXPORTS[n](ctx) for n in dict.fromkeys(names)}
+    regs = [registry.lookup("export", n) for n in dict.fromkeys(names)]
+    for reg in regs:
+        if reg.extra is not None:
+            registry.require_extra(f"the {reg.name} export", *reg.extra)
+    return regs
+
+
+def run_exports(names: list[str], ctx: ExportContext) -> dict[str, list[Path]]:
+    """Each registered export of ``names`` in turn; every name is looked up first (an unknown one
+    lists the installed exports, one whose extra is missing names the pip command), so a bad name
+    writes nothing."""
+    return {reg.name: reg.target(ctx) for reg in find_exports(names)}
