@@ -67,7 +67,7 @@ def main() -> int:
     from retargetkit.live.safety import SafetyConfig, SafetyFilter
     from retargetkit.live.teleop import TeleopLoop
     from retargetkit.robots.bundle import get_robot
-    from retargetkit_mocopi.faults import FaultySend
+    from retargetkit.live.faults import FaultySend
     from retargetkit_mocopi.sender import MocopiReplay, MocopiSender, stream
     from retargetkit_mocopi.source import MocopiSource
 

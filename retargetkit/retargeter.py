@@ -45,6 +45,11 @@ class Retargeter(ABC):
     def step(self, motion: Motion) -> np.ndarray:
         """Joint values ``(n,)`` for the last frame of ``motion`` (earlier frames are context)."""
 
+    def root_pose(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A floating base's pose after the last :meth:`step` (position m, quaternion w x y z); None
+        for a fixed base (the default)."""
+        return None
+
     def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
         """Whole-clip retargeting; the default calls :meth:`step` frame by frame.
 

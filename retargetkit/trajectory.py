@@ -60,9 +60,13 @@ class JointTrajectory:
 
 @dataclass(frozen=True)
 class JointCommand:
-    """One command for a robot: joint values at a time, with a sequence number."""
+    """One command for a robot: joint values at a time, with a sequence number; for a floating base
+    also the retargeter's root pose (position m, quaternion w x y z), which no robot is commanded
+    with: it is for sinks that record or show the whole body (a bag's ``/tf``, a viewer)."""
 
     seq: int
     time: float
     joint_names: tuple[str, ...]
     q: np.ndarray
+    root_pos: np.ndarray | None = None
+    root_quat: np.ndarray | None = None

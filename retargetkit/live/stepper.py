@@ -26,16 +26,22 @@ class Target:
     q: np.ndarray | None
     frame: SourceFrame
     compute_ms: float
+    #: a floating base's root pose after the step (position, quaternion w x y z), else None
+    root: tuple[np.ndarray, np.ndarray] | None = None
 
 
 class StepWorker:
     """Runs ``step(frame)`` for one retargeter on its own thread, one frame at a time."""
 
     def __init__(self, name: str, step: Callable[[SourceFrame], np.ndarray | None],
-                 compute_ms: list[float] | None = None):
-        """``compute_ms``: every step's duration is appended to it (a target taken over by a fresher one too)."""
+                 compute_ms: list[float] | None = None,
+                 root: Callable[[], tuple[np.ndarray, np.ndarray] | None] | None = None):
+        """``compute_ms``: every step's duration is appended to it (a target taken over by a fresher one
+        too); ``root``: read on the step's thread after a step that gave a target (the retargeter's
+        :meth:`~retargetkit.retargeter.Retargeter.root_pose`), so that it belongs to that target."""
         self.name = name
         self._step = step
+        self._root = root
         self.compute_ms = compute_ms if compute_ms is not None else []
         self._cond = threading.Condition()
         self._job: SourceFrame | None = None  # submitted, not yet taken by the thread
@@ -82,14 +88,15 @@ class StepWorker:
                 if self._stop:
                     return
                 frame, self._job = self._job, None
-            q = None
+            q = root = None
             c0 = time.perf_counter()
             try:
                 q = self._step(frame)  # counts and logs its own failures (TeleopLoop._step)
+                root = self._root() if q is not None and self._root is not None else None
             finally:
                 ms = (time.perf_counter() - c0) * 1e3
                 self.compute_ms.append(ms)
                 with self._cond:
-                    self._result = Target(q, frame, ms)
+                    self._result = Target(q, frame, ms, root)
                     self._busy = False
                     self._cond.notify_all()

@@ -321,8 +321,10 @@ class TeleopLoop:
             recorder = self.recorder
             recording = QueuedWorker("recorder", 1000, teardown=lambda e: recorder.close())
             recording.start()
-        steppers = {n: StepWorker(n, lambda f, n=n, r=r: self._step(n, r, f), self.stats.compute_ms)
+        steppers = {n: StepWorker(n, lambda f, n=n, r=r: self._step(n, r, f), self.stats.compute_ms, r.root_pose)
                     for n, r in self.retargeters.items()}
+        # each retargeter's last root pose (before its first target: where it stands after reset)
+        roots: dict[str, tuple[np.ndarray, np.ndarray] | None] = {n: r.root_pose() for n, r in self.retargeters.items()}
         previous_interval = sys.getswitchinterval()
         if self.switch_interval is not None:
             sys.setswitchinterval(min(previous_interval, self.switch_interval))
@@ -364,7 +366,11 @@ class TeleopLoop:
                     c0 = time.perf_counter()
                     q = self.safety[name].step(target, now - t0, age)
                     self.stats.safety_ms.append((time.perf_counter() - c0) * 1e3)
-                    cmd = JointCommand(seq, time.monotonic() - t0, self.robot.joint_names, q)
+                    if done is not None and done.root is not None:
+                        roots[name] = done.root
+                    root = roots[name]
+                    cmd = JointCommand(seq, time.monotonic() - t0, self.robot.joint_names, q,
+                                       *(root if root is not None else (None, None)))
                     for s, sw in zip(self.sinks, sinks):
                         sw.put(s.send, name, cmd)
                     if recording is not None:

@@ -181,6 +181,12 @@ class IKRetargeter(Retargeter):
             frames = self.frame_targets(motion.slice(n - 1, n), self._heading)
         return self._advance(frames[-1], 1.0 / motion.fps)
 
+    def root_pose(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The floating base's pose after the last step (None for a fixed base)."""
+        if self._root is None:
+            return None
+        return self._root[:3].copy(), self._root[3:7].copy()
+
     def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
         """Whole clip: targets built at once, then one warm-started solve per frame.
 

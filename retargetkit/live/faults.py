@@ -1,10 +1,10 @@
-"""Network faults for a mocopi replay: a ``send`` wrapper for :func:`.sender.stream`.
+"""Network faults for a live-source replay sender (``mocopi-replay``, ``vmc-replay``): a ``send`` wrapper.
 
 ``FaultySend(sender.send, loss=0.1, reorder=0.1, garbage=0.1, silences=[(10.0, 2.0)])``
 loses frames, sends some after the next one (reordering), adds truncated or
 random datagrams, and sends nothing at all during each ``(start_s, length_s)``
-silence (counted from the first datagram). Skeleton definitions (``keep``) are
-never lost or reordered, only silenced. Every fault is counted in :attr:`counts`.
+silence (counted from the first datagram). Datagrams equal to ``keep`` (mocopi's skeleton
+definition) are never lost or reordered, only silenced. Every fault is counted in :attr:`counts`.
 """
 
 from __future__ import annotations
@@ -12,6 +12,15 @@ from __future__ import annotations
 import random
 import time
 from typing import Callable, Sequence
+
+
+def parse_silence(text: str) -> tuple[float, float]:
+    """``START:LENGTH`` seconds -> ``(start, length)``; ValueError otherwise."""
+    a, sep, b = str(text).partition(":")
+    start, length = float(a), float(b) if sep else float("nan")
+    if not (start >= 0 and length > 0):
+        raise ValueError(f"expected START:LENGTH seconds (e.g. 3:2), got {text!r}")
+    return start, length
 
 
 class FaultySend:
