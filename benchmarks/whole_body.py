@@ -18,8 +18,9 @@ foot sliding (contact frames, by its rule from the human toes, whose robot toe m
 1 cm in one frame). retargetkit's own metrics (``evaluation/whole_body.py``: toe sliding above
 1 cm/s, floating, penetration) are computed on every output too, the peer's included.
 The peer's own demo sequences (OMOMO, SMPL-H world joint positions, ``demo_data/OMOMO_new``) go
-to retargetkit as a motion of those positions (:meth:`retargetkit.kinematics.motion.Motion.from_positions`:
-the body joints, no fingers; no bone rotations, so no hand orientation task).
+to retargetkit as a motion of those positions, read as the ``positions`` source reads them (layout
+``omomo``, :meth:`retargetkit.kinematics.motion.Motion.from_positions`; no bone rotations, so no hand
+orientation task).
 """
 
 from __future__ import annotations
@@ -64,40 +65,14 @@ BLIND = tuple(f"bandai2/dataset-2_{c}.bvh" for c in (
     "walk-turn-right_exhausted_001")) + tuple(f"bandai1/dataset-1_{c}.bvh" for c in (
         "walk_old_002", "run_sad_001", "walk-left_happy_001", "walk-back_proud_001", "dash_tired_001"))
 RETARGETERS = ("mink", "placo")
-#: the body joints of the peer's SMPL-H demo layout (index in its 52, name, parent, role); fingers left out
-SMPLH_BODY = (
-    (0, "Pelvis", None, "pelvis"), (1, "L_Hip", "Pelvis", "left_upper_leg"), (2, "L_Knee", "L_Hip", "left_lower_leg"),
-    (3, "L_Ankle", "L_Knee", "left_foot"), (4, "L_Toe", "L_Ankle", "left_toes"),
-    (5, "R_Hip", "Pelvis", "right_upper_leg"), (6, "R_Knee", "R_Hip", "right_lower_leg"),
-    (7, "R_Ankle", "R_Knee", "right_foot"), (8, "R_Toe", "R_Ankle", "right_toes"),
-    (9, "Torso", "Pelvis", "spine"), (10, "Spine", "Torso", None), (11, "Chest", "Spine", "chest"),
-    (12, "Neck", "Chest", "neck"), (13, "Head", "Neck", "head"),
-    (14, "L_Thorax", "Chest", "left_shoulder"), (15, "L_Shoulder", "L_Thorax", "left_upper_arm"),
-    (16, "L_Elbow", "L_Shoulder", "left_forearm"), (17, "L_Wrist", "L_Elbow", "left_hand"),
-    (33, "R_Thorax", "Chest", "right_shoulder"), (34, "R_Shoulder", "R_Thorax", "right_upper_arm"),
-    (35, "R_Elbow", "R_Shoulder", "right_forearm"), (36, "R_Wrist", "R_Elbow", "right_hand"))
-
-
 def demo_motion(path: Path):
     """One of the peer's OMOMO demo sequences (``<task>.pt``: a float tensor, columns 162:318 the 52
-    SMPL-H joints in metres, z up, 30 fps) as a retargetkit motion of its body joints."""
-    import torch
+    SMPL-H joints in metres, z up, 30 fps) as a retargetkit motion, read by the ``positions`` source's
+    reader (layout ``omomo``: its joint order, tree and roles)."""
+    from retargetkit_positions.layouts import LAYOUTS
+    from retargetkit_positions.source import read_positions
 
-    from retargetkit.kinematics.motion import Motion
-    from retargetkit.kinematics.skeleton import Skeleton
-
-    data = torch.load(path, map_location="cpu", weights_only=True).detach().numpy().astype(np.float64)
-    joints = data[:, 162:318].reshape(len(data), 52, 3)[:, [i for i, *_ in SMPLH_BODY]]
-    names = tuple(n for _, n, _, _ in SMPLH_BODY)
-    parents = tuple(-1 if p is None else names.index(p) for _, _, p, _ in SMPLH_BODY)
-    roles = {r: n for _, n, _, r in SMPLH_BODY if r}
-    lateral = joints[0, names.index("L_Hip")] - joints[0, names.index("R_Hip")]
-    forward = np.cross(lateral, [0.0, 0.0, 1.0])  # facing: left x up
-    axis = ("X", "Y")[int(abs(forward[1]) > abs(forward[0]))]
-    sign = "" if forward["XY".index(axis)] > 0 else "-"
-    sk = Skeleton(names, parents, np.zeros((len(names), 3)), units="m", roles=roles, up="Z", forward=sign + axis,
-                  profile="smplh_positions")
-    return Motion.from_positions(sk, joints, 30.0)
+    return read_positions(path, LAYOUTS["omomo"], fps=30.0, units="m", up="Z")
 
 
 def task_name(clip: str) -> str:

@@ -22,6 +22,9 @@ class BuildContext:
         config_path: the pipeline file, for resolving relative paths.
         key: the key path of the stage being built (for error messages).
         mode: ``"offline"`` or ``"live"``.
+        extra: what a stage declares for the stages built after it; ``positions_only``: set by a
+            source whose motion has no bone rotations (a line saying so), refused by retargeters
+            that need them.
     """
 
     robot: "RobotBundle | None" = None

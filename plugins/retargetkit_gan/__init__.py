@@ -16,6 +16,11 @@ def build_gan_retargeter(cfg, context):
 
     if context.robot is None or context.human is None:
         raise ConfigError("the gan retargeter needs the robot and the human skeleton", key=context.key or None)
+    positions_only = context.extra.get("positions_only")  # set by a source whose motion has no bone rotations
+    if positions_only:
+        raise ConfigError(f"the gan retargeter needs joint rotations; {positions_only}: use mink or placo, or a "
+                          "source with rotations (bvh, smplx)", str(context.config_path) if context.config_path else None,
+                          context.key or None)
     import torch
 
     from .retargeter import SHIPPED_MODEL, GANRetargeter, default_checkpoint
