@@ -182,3 +182,27 @@ def test_json_is_strict():
 
     assert json.loads(to_json({"a": float("nan"), "b": [1.5, float("inf")], "c": {"d": None}})) == \
         {"a": None, "b": [1.5, None], "c": {"d": None}}
+
+
+def test_run_reports_evals_limb_relative_figures_for_every_retargeter(setup, capsys, tmp_path):
+    """``run``'s metrics.json and summary line carry eval's limb-relative errors (not each retargeter's
+    error against its own targets), equal to eval's on the same clip, for the gan and mink alike."""
+    clip = setup["clips"] / "clip_1.bvh"
+    ckpt = setup["trainer"].run_dir / "model.safetensors"
+    pipe = tmp_path / "run.yaml"
+    pipe.write_text(yaml.safe_dump({
+        "source": {"type": "bvh", "path": str(clip), "profile": "bandai"}, "robot": "torobo",
+        "retargeters": [{"type": "gan", "checkpoint": str(ckpt)}, {"type": "mink", "iterations": 2}],
+        "sinks": [{"type": "files", "dir": str(tmp_path / "out"), "bvh": False}]}))
+    rc, out, err = _run(capsys, "run", str(pipe))
+    assert rc == 0, err
+    rc, ev, err = _run(capsys, "eval", str(setup["config"]), "--json", "--set", "human.names=[clip_1.bvh]")
+    assert rc == 0, err
+    ev = json.loads(ev)
+    for name in ("gan", "mink"):
+        m = json.loads((tmp_path / "out" / name / "metrics.json").read_text())
+        want = ev["retargeters"][name]["clips"][0]["ee_error_cm"]
+        assert m["limb_relative_cm"] == pytest.approx(want, abs=1e-6)
+        line = next(ln for ln in out.splitlines() if ln.strip().startswith(name))
+        shown = " / ".join(f"{want[k]:.1f}" for k in ROLES)
+        assert f"limb-relative as eval) {shown}" in line, line

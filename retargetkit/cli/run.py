@@ -30,9 +30,16 @@ def _summary_line(result) -> str:
     from retargetkit.evaluation.metrics import physics_tracking
 
     m = result.metrics
-    ee = m.get("ee_error_cm", {})
-    ee_txt = " ".join(f"{k}={v['mean']:.1f}" for k, v in ee.items())
-    parts = [f"{result.name:<8}", f"ee error cm (mean) {ee_txt}" if ee_txt else "",
+    short = {"head": "head", "left_hand": "L", "right_hand": "R"}
+    limb = m.get("limb_relative_cm", {})
+    limb_txt = " / ".join(f"{limb[k]:.1f}" for k in short if k in limb)
+    orient = m.get("hand_orientation_error_deg", {})
+    orient_txt = " / ".join(f"{orient[k]['mean']:.0f}" for k in ("left_hand", "right_hand") if k in orient)
+    parts = [f"{result.name:<8}",
+             f"hands cm (head / L / R, limb-relative as eval) {limb_txt}" if limb_txt else "",
+             f"hand deg {orient_txt}" if orient_txt else "",
+             f"jerk {m['jerk_rms']:.0f}" if "jerk_rms" in m else "",
+             f"self-collision frames {m.get('self_collision_frames', 0)}",
              f"limit violations {m.get('joint_limit_violations', 0)}",
              f"velocity violations {m.get('velocity_limit_violations', 0)}"]
     wb = m.get("whole_body")
@@ -147,8 +154,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
           f"{result.skipped} already done; {len(result.failed)} failed")
     table = summary_table(all_rows(out))
     for name, s in table.items():
-        ee = " ".join(f"{k}={v:.1f}" for k, v in s["ee_error_cm"].items())
-        print(f"  {name:<8} {s['clips']} clips, {s['frames']} frames  ee error cm (mean) {ee}  limit violations "
+        limb = s.get("limb_relative_cm") or {}
+        ee = " / ".join(f"{limb[k]:.1f}" for k in ("head", "left_hand", "right_hand") if k in limb)
+        print(f"  {name:<8} {s['clips']} clips, {s['frames']} frames  hands cm (head / L / R, limb-relative as eval) "
+              f"{ee}  limit violations "
               f"{s['joint_limit_violations']}  velocity violations {s['velocity_limit_violations']}  "
               f"self-collision frames {s['self_collision_frames']}"
               + (f"  {s['compute_fps']:.0f} frames/s per worker" if "compute_fps" in s else "")

@@ -105,4 +105,29 @@ def limb_relative_errors_cm(human_pos: np.ndarray, human: list[Limb], robot_pos:
             for e, a, b in zip(robot, dh, dr)}
 
 
-__all__ = ["EE_ROLES", "Limb", "human_limbs", "robot_limbs", "robot_positions_m", "kabsch", "limb_relative_errors_cm"]
+def human_reference_positions(robot: RobotBundle, motion, heading: str = "per_frame") -> np.ndarray:
+    """``(T, J, 3)`` the human's joints (robot axes, metres) that a retargeter's robot is compared with:
+    ``heading`` removed for a fixed base (its base never turns), kept for a floating one (it turns with
+    the human)."""
+    from retargetkit.retargeting.targets import TargetBuilder
+
+    return TargetBuilder(robot, motion.skeleton, heading="keep" if robot.floating_base else heading).human_world(motion)
+
+
+def limb_relative_metrics(robot: RobotBundle, motion, traj: JointTrajectory,
+                          human_pos: np.ndarray | None = None) -> dict[str, dict[str, float]]:
+    """``{"limb_relative_cm": {head, left_hand, right_hand}}`` and, for a floating base on a human with
+    legs, ``"foot_limb_relative_cm"``: what ``retargetkit eval`` reports as ``ee_error_cm`` /
+    ``foot_error_cm``, the same for every retargeter (``human_pos``: :func:`human_reference_positions`,
+    computed when not given)."""
+    hp = human_reference_positions(robot, motion) if human_pos is None else human_pos
+    r_pos = robot_positions_m(robot, traj)
+    out = {"limb_relative_cm": limb_relative_errors_cm(hp, human_limbs(motion.skeleton), r_pos, robot_limbs(robot))}
+    if robot.floating_base and all(motion.skeleton.has_role(f"{s}_upper_leg") for s in ("left", "right")):
+        out["foot_limb_relative_cm"] = limb_relative_errors_cm(hp, human_limbs(motion.skeleton, FOOT_ROLES), r_pos,
+                                                               robot_limbs(robot, FOOT_ROLES))
+    return out
+
+
+__all__ = ["EE_ROLES", "Limb", "human_limbs", "robot_limbs", "robot_positions_m", "kabsch", "limb_relative_errors_cm",
+           "human_reference_positions", "limb_relative_metrics"]

@@ -139,9 +139,15 @@ def compute_speed(traj: JointTrajectory) -> dict[str, float]:
             "frame_ms_p50": float(np.percentile(c, 50) * 1e3), "frame_ms_p99": float(np.percentile(c, 99) * 1e3)}
 
 
-def evaluate(robot: RobotBundle, traj: JointTrajectory, targets: Targets | None) -> dict[str, Any]:
-    """All metrics of one trajectory, as a JSON-ready dict."""
+def evaluate(robot: RobotBundle, traj: JointTrajectory, targets: Targets | None, motion=None) -> dict[str, Any]:
+    """All metrics of one trajectory, as a JSON-ready dict. With the human ``motion``, also the
+    limb-relative errors ``retargetkit eval`` reports (``limb_relative_cm``, a floating base's
+    ``foot_limb_relative_cm``): the same figure for every retargeter, whatever its own targets."""
     out: dict[str, Any] = {"frames": traj.n_frames, "fps": traj.fps}
+    if motion is not None:
+        from retargetkit.evaluation.limb_error import limb_relative_metrics
+
+        out.update(limb_relative_metrics(robot, motion, traj))
     if targets is not None:
         out["ee_error_cm"] = end_effector_errors_cm(robot, traj, targets)
         orient = hand_orientation_errors_deg(robot, traj, targets)

@@ -42,8 +42,7 @@ from retargetkit import registry
 from retargetkit.context import BuildContext
 from retargetkit.errors import RetargetkitError
 from retargetkit.evaluation.eval_config import EvalSpec, load_eval, parse_eval
-from retargetkit.evaluation.limb_error import (EE_ROLES, FOOT_ROLES, human_limbs, limb_relative_errors_cm, robot_limbs,
-                                               robot_positions_m)
+from retargetkit.evaluation.limb_error import EE_ROLES, human_reference_positions, limb_relative_metrics
 from retargetkit.evaluation.splits import clip_content, spread
 from retargetkit.evaluation.eval_tables import format_table, to_json
 from retargetkit.kinematics.motion import Motion
@@ -77,14 +76,13 @@ def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np
     t0 = time.perf_counter()
     traj = retargeter.retarget(motion)
     wall = time.perf_counter() - t0
-    r_pos = robot_positions_m(robot, traj)
-    ee = limb_relative_errors_cm(human_pos, human_limbs(motion.skeleton), r_pos, robot_limbs(robot))
+    limb = limb_relative_metrics(robot, motion, traj, human_pos)
     own = retargeter.targets(motion) if isinstance(retargeter, Retargeter) else None
     tgt = end_effector_errors_cm(robot, traj, own if own is not None else targets, EE_ROLES)
     lim = limit_violations(robot, traj)
     row: dict[str, Any] = {
         "frames": traj.n_frames,
-        "ee_error_cm": ee,
+        "ee_error_cm": limb["limb_relative_cm"],
         "ee_target_error_cm": {k: v["rms"] for k, v in tgt.items()},
         # (a floating base's hands turn with its root: against its own world targets)
         "hand_orientation_error_deg": {k: v["mean"] for k, v in hand_orientation_errors_deg(
@@ -98,9 +96,8 @@ def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np
         "self_collision_frames": self_collisions(robot, traj)["self_collision_frames"],
         "ms_per_frame": 1000.0 * wall / max(traj.n_frames, 1),
     }
-    if robot.floating_base and all(motion.skeleton.has_role(f"{s}_upper_leg") for s in ("left", "right")):
-        row["foot_error_cm"] = limb_relative_errors_cm(human_pos, human_limbs(motion.skeleton, FOOT_ROLES), r_pos,
-                                                       robot_limbs(robot, FOOT_ROLES))
+    if "foot_limb_relative_cm" in limb:
+        row["foot_error_cm"] = limb["foot_limb_relative_cm"]
     if own is not None and own.whole_body is not None and traj.has_root:
         from retargetkit.evaluation.whole_body import whole_body_metrics
 
@@ -172,10 +169,8 @@ def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None
                 ctx.key = s.key
                 built[s.name] = registry.build("retargeter", s.type, s.config, ctx)
             builder = TargetBuilder(robot, skeleton, heading=spec.heading)
-            # a floating base turns with the human: its limbs are compared with the heading kept
-            human_heading_kept = TargetBuilder(robot, skeleton, heading="keep")
         targets = builder.build(motion)
-        human_pos = (human_heading_kept.human_world(motion) if robot.floating_base else builder.human_world(motion))
+        human_pos = human_reference_positions(robot, motion, spec.heading)  # once for every retargeter
         for s in spec.retargeters:
             if progress:
                 progress(f"{s.name} {clip}")

@@ -110,6 +110,7 @@ def pipeline_hash(data: dict) -> str:
 def _summary(metrics: dict) -> dict:
     out = {k: metrics.get(k) for k in ("joint_limit_violations", "velocity_limit_violations", "self_collision_frames")}
     out["ee_error_cm"] = {k: round(float(v["mean"]), 4) for k, v in (metrics.get("ee_error_cm") or {}).items()}
+    out["limb_relative_cm"] = {k: round(float(v), 4) for k, v in (metrics.get("limb_relative_cm") or {}).items()}
     if "compute_fps" in metrics:
         out["compute_fps"] = round(float(metrics["compute_fps"]), 2)
     wb = metrics.get("whole_body")
@@ -492,9 +493,13 @@ def summary_table(rows: list[dict]) -> dict[str, dict]:
     for name, items in by.items():
         frames = np.array([f for f, _ in items], float)
         roles = items[0][1]["ee_error_cm"].keys()
+        # (rows of a manifest written before limb_relative_cm existed have none)
+        limb = [k for k in items[0][1].get("limb_relative_cm", {}) if all(k in m.get("limb_relative_cm", {}) for _, m in items)]
         out[name] = {
             "clips": len(items), "frames": int(frames.sum()),
             "ee_error_cm": {k: float(np.sum([f * m["ee_error_cm"][k] for f, m in items]) / frames.sum()) for k in roles},
+            "limb_relative_cm": {k: float(np.sum([f * m["limb_relative_cm"][k] for f, m in items]) / frames.sum())
+                                 for k in limb},
             **{k: int(sum(m.get(k) or 0 for _, m in items)) for k in
                ("joint_limit_violations", "velocity_limit_violations", "self_collision_frames")},
         }

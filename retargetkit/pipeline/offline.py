@@ -55,7 +55,7 @@ def run_offline(built: BuiltPipeline, show_progress: bool = True) -> list[Retarg
                     if default_targets is None:
                         default_targets = TargetBuilder(built.robot, human).build(motion)
                     targets = default_targets
-                metrics = evaluate(built.robot, traj, targets)
+                metrics = evaluate(built.robot, traj, targets, motion)
                 result = RetargetResult(name, traj, motion, built.robot, metrics, targets)
                 result.metrics.update(sink_metrics(built.sinks, result))
                 for sink in built.sinks:

@@ -40,11 +40,17 @@ def _fmt(v: Any, digits: int = 2) -> str:
 
 def summary_rows(entries: list[RunEntry]) -> tuple[list[str], list[list[str]]]:
     roles = [r for r in EE_ROLES if any(r in e.metrics.get("ee_error_cm", {}) for e in entries)]
+    limb_roles = [r for r in EE_ROLES if any(r in e.metrics.get("limb_relative_cm", {}) for e in entries)]
+    hands = [r for r in ("left_hand", "right_hand")
+             if any(r in e.metrics.get("hand_orientation_error_deg", {}) for e in entries)]
     cycle_any = any(_find_cycle(e.metrics) for e in entries)
     physics_any = any(physics_tracking(e.metrics) for e in entries)
-    header = ["retargeter", "frames"] + [f"{r} error mean / p95 (cm)" for r in roles] + [
+    # the figures eval reports, the same for every retargeter, first; then each one's error against its own targets
+    header = (["retargeter", "frames"] + [f"{r} limb-relative (cm, as eval)" for r in limb_roles]
+              + [f"{r} orientation mean (deg)" for r in hands]
+              + [f"{r} vs own targets mean / p95 (cm)" for r in roles] + [
         "joint-limit violations", "velocity violations (max ratio)", "jerk rms (rad/s³)",
-        "self-collision frames", "compute (frames/s)"]
+        "self-collision frames", "compute (frames/s)"])
     if physics_any:
         header.append("physics tracking rms (rad)")
     if cycle_any:
@@ -54,6 +60,10 @@ def summary_rows(entries: list[RunEntry]) -> tuple[list[str], list[list[str]]]:
         m = e.metrics
         ee = m.get("ee_error_cm", {})
         row = [e.name, _fmt(m.get("frames", None if e.q is None else len(e.q)))]
+        limb = m.get("limb_relative_cm", {})
+        row += [_fmt(limb[r]) if r in limb else "–" for r in limb_roles]
+        orient = m.get("hand_orientation_error_deg", {})
+        row += [_fmt(orient[r]["mean"], 1) if r in orient else "–" for r in hands]
         for r in roles:
             row.append(f"{_fmt(ee[r]['mean'])} / {_fmt(ee[r]['p95'])}" if r in ee else "–")
         vel = m.get("velocity_limit_violations")
