@@ -6,10 +6,10 @@
 # Then open out/positions_g1/<retargeter>/contact_sheet.png; joints.csv holds the root pose and the joints.
 source: {type: positions, path: sub3_largebox_003.pt, layout: omomo, up: Z, units: m, fps: 30}
 robot: g1
-# positions carry no bone rotations: the IK's hand-orientation task has nothing to follow (weight 0 says so)
+# positions carry no bone rotations: the IK turns its hand-orientation task off for this source
 retargeters:
-  - {type: mink, weights: {hand_orientation: 0}}
-  - {type: placo, weights: {hand_orientation: 0}}
+  - {type: mink}
+  - {type: placo}
 sinks:
   - {type: files, dir: out/positions_g1}
   - {type: mujoco, render: out/positions_g1/render.mp4}

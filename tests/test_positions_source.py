@@ -207,3 +207,24 @@ def test_omomo_demo_onto_the_whole_g1(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     w = json.loads((tmp_path / "out" / "mink" / "metrics.json").read_text())["whole_body"]
     assert w["penetration_share"] < 0.05 and w["foot_sliding_share"] < 0.1, w
+
+
+def test_the_ik_turns_hand_orientation_off_for_positions_and_refuses_it_when_asked(tmp_path):
+    """Positions carry no bone rotations: by default the IK's hand-orientation task is off for this
+    source (no T-pose warning); asked for explicitly, it is one line naming the key."""
+    from retargetkit import registry
+    from retargetkit.context import BuildContext
+    from retargetkit.errors import ConfigError
+    from retargetkit.robots.bundle import get_robot
+
+    robot = get_robot("torobo")
+    path = tmp_path / "h.npy"
+    np.save(path, demo_h36m(10))
+    ctx = BuildContext(robot=robot, key="source")
+    source = registry.build("source", "positions", {"type": "positions", "path": str(path), "layout": "h36m17",
+                                                    "units": "cm", "up": "Y"}, ctx)
+    ctx.human, ctx.key = source.skeleton, "retargeters[0]"
+    rt = registry.build("retargeter", "mink", {"type": "mink"}, ctx)
+    assert rt.hand_frames == () and rt.config.weights["hand_orientation"] == 0.0
+    with pytest.raises(ConfigError, match=r"retargeters\[0\]\.weights\.hand_orientation: hand orientation needs bone"):
+        registry.build("retargeter", "mink", {"type": "mink", "weights": {"hand_orientation": 1.0}}, ctx)

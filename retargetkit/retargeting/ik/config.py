@@ -226,6 +226,17 @@ def build_ik_retargeter(name: str, retargeter_class: Callable[[], type], cfg: IK
     """The factory both IK back ends register: ``retargeter_class()`` (imported only once the
     context has a robot and a human) built from ``cfg``; its config errors get the key path."""
     robot, human = require_context(context, name)
+    positions_only = context.extra.get("positions_only")  # a source whose motion has no bone rotations
+    if positions_only and cfg.weights["hand_orientation"] > 0:
+        if cfg.hand_orientation_required:
+            path = str(context.config_path) if context.config_path else None
+            key = f"{context.key}.weights.hand_orientation" if context.key else "weights.hand_orientation"
+            raise ConfigError(f"hand orientation needs bone rotations; {positions_only}: set it to 0", path, key)
+        import logging
+
+        logging.getLogger(__name__).info("%s: hand orientation task off: %s", name, positions_only)
+        cfg = copy.copy(cfg)
+        cfg.weights = {**cfg.weights, "hand_orientation": 0.0}
     cls = retargeter_class()
     return build_with_key(lambda: cls(robot, human, cfg, fps=context.fps), context)
 
