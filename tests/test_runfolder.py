@@ -234,7 +234,7 @@ def test_exports_refuse_what_does_not_fit_the_robot(tmp_path, floater):
         wrong.joint_names[:-1] + ("extra",), wrong.times, wrong.q))
     with pytest.raises(RetargetkitError, match="expected the joints of robot 'floater'; unknown: extra; missing: head_yaw_joint$"):
         run_exports(["beyondmimic"], ExportContext(tmp_path, rows, str(floater.root)))
-    with pytest.raises(UnknownNameError, match="unknown export 'bvh' .installed: beyondmimic, csv, npz."):
+    with pytest.raises(UnknownNameError, match="unknown export 'bvh' .installed: beyondmimic, csv, gmr, lerobot, npz."):
         run_exports(["bvh"], ExportContext(tmp_path, rows, "torobo"))
     with pytest.raises(RetargetkitError, match="this export needs the pipeline's robot"):
         run_exports(["csv"], ExportContext(tmp_path, rows))

@@ -494,7 +494,9 @@ def test_report_has_every_table_and_plot(run_dir, tmp_path):
     page.feed((out / "index.html").read_text())
     assert page.tables == ["summary", "metrics-mink", "metrics-placo"]
     head = " ".join(page.headers)
-    for col in ("head error", "left_hand error", "right_hand error", "joint-limit violations", "velocity violations",
+    for col in ("head limb-relative (cm, as eval)", "left_hand limb-relative", "right_hand limb-relative",
+                "left_hand orientation", "head vs own targets", "left_hand vs own targets", "right_hand vs own targets",
+                "joint-limit violations", "velocity violations",
                 "jerk", "self-collision", "compute (frames/s)"):
         assert col in head, head
     expected = {"plot-ee-head", "plot-ee-left_hand", "plot-ee-right_hand", "plot-error",
