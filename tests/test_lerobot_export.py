@@ -108,11 +108,14 @@ def _build_venv(venv: Path) -> None:
     shutil.rmtree(partial, ignore_errors=True)
     t0 = time.monotonic()
     subprocess.run([sys.executable, "-m", "venv", str(partial)], check=True, capture_output=True, timeout=300)
-    r = subprocess.run([str(partial / "bin" / "python"), "-m", "pip", "install", "-q", "--disable-pip-version-check",
-                        "--retries", "1", "--timeout", "30", LEROBOT], capture_output=True, text=True, timeout=2400)
-    if r.returncode != 0:
+    try:
+        r = subprocess.run([str(partial / "bin" / "python"), "-m", "pip", "install", "-q", "--disable-pip-version-check",
+                            "--retries", "1", "--timeout", "30", LEROBOT], capture_output=True, text=True, timeout=2400)
+        why = None if r.returncode == 0 else (r.stderr.strip().splitlines() or ["?"])[-1]
+    except subprocess.TimeoutExpired:
+        why = "pip took more than 40 minutes"
+    if why is not None:
         shutil.rmtree(partial, ignore_errors=True)
-        why = (r.stderr.strip().splitlines() or ["?"])[-1]
         pytest.skip(f"cannot build a venv with {LEROBOT} to load the dataset back (offline?): {why}")
     os.replace(partial, venv)  # (its bin/ scripts still name the old folder: only bin/python is used)
     (venv / "retargetkit-build-seconds.txt").write_text(f"{time.monotonic() - t0:.0f}\n")
