@@ -520,7 +520,25 @@ def test_floating_base_physics_through_the_sink(floater, gl, tmp_path, seen):
     assert np.abs(root[:, 2] - traj.root_pos[0, 2]).max() < 0.03  # standing, not fallen
 
 
+def test_live_floating_base_follows_the_commands_root(floater):
+    """Commands that carry a root pose (a whole-body retargeter live) move the simulated base along
+    it: at each command's time the base is at that command's pose."""
+    sink = build_for(floater, {})
+    sink.open(floater, ["live"])
+    traj = walking_trajectory(floater, duration=1.0, fps=25.0)
+    sim = None
+    for i, t in enumerate(traj.times):
+        sink.send("live", JointCommand(i, float(t), traj.joint_names, traj.q[i], traj.root_pos[i], traj.root_quat[i]))
+        sim = sink._live["live"]
+        rm = sink.rm
+        # the steps up to this command's time carried the base from the previous pose to this one
+        np.testing.assert_allclose(sim.data.qpos[rm.root_qpos:rm.root_qpos + 3], traj.root_pos[i], atol=0.01)
+    assert traj.root_pos[-1, 0] - traj.root_pos[0, 0] > 0.2
+    sink.close()
+
+
 def test_live_floating_base_is_held(floater):
+    """Commands without a root pose hold a floating base at its reference pose."""
     sink = build_for(floater, {})
     sink.open(floater, ["live"])
     traj = walking_trajectory(floater, duration=1.0, fps=25.0)

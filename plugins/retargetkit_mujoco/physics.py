@@ -228,7 +228,8 @@ class LiveSim:
     command first steps the simulation until its clock reaches the command's
     time (measured from the first command), then sets the new targets.
     Gaps longer than ``max_gap`` seconds are not simulated (the clock jumps).
-    A floating base is held at its reference pose (commands carry joints only).
+    A floating base follows the commands' root pose (interpolated from the previous command's over
+    the steps up to the new one), or is held at its reference pose when they carry none.
     """
 
     def __init__(self, rm: RobotModel, max_gap: float = 1.0):
@@ -258,24 +259,39 @@ class LiveSim:
         if self._hold is None:
             mujoco.mj_step(m, d, nstep=n)
             return
-        pose, vel, acc = self._hold.sample(np.zeros(1))
         for _ in range(n):
+            pose, vel, acc = self._hold.sample(np.array([d.time]))
             self._hold.set(d, pose[0], vel[0], acc[0])
             mujoco.mj_step(m, d)
 
-    def command(self, t: float, joint_names, q: np.ndarray) -> None:
+    def command(self, t: float, joint_names, q: np.ndarray, root_pos: np.ndarray | None = None,
+                root_quat: np.ndarray | None = None) -> None:
+        """Step to the command's time ``t``, then set its joint targets ``q``; a floating base moves
+        to ``root_pos`` / ``root_quat`` (w x y z) over those steps, where given."""
         m, d = self.model, self.data
         s = self._servos(joint_names)
         q = np.asarray(q, dtype=np.float64)
+        root = (None if not self.rm.floating or root_pos is None or root_quat is None
+                else np.concatenate([np.asarray(root_pos, np.float64), np.asarray(root_quat, np.float64)]))
         if self.t0 is None:
             self.t0 = float(t)
             mujoco.mj_resetData(m, d)
             d.qpos[s.qpos_adr] = q
+            if root is not None:
+                self._hold = DrivenBase(self.rm, np.array([0.0]), root[None, :3], root[None, 3:])
+                self._hold.set(d, *(x[0] for x in self._hold.sample(np.zeros(1))))
             mujoco.mj_forward(m, d)
         else:
             target = float(t) - self.t0
             if target - d.time > self.max_gap:
                 d.time = target - self.max_gap
+            if root is not None:  # from where the base is now to the command's pose at its time
+                now = d.qpos[self.rm.root_qpos:self.rm.root_qpos + 7].copy()
+                if target > d.time + 1e-9:
+                    self._hold = DrivenBase(self.rm, np.array([d.time, target]), np.stack([now[:3], root[:3]]),
+                                            np.stack([now[3:], root[3:]]))
+                else:
+                    self._hold = DrivenBase(self.rm, np.array([0.0]), root[None, :3], root[None, 3:])
             dt = float(m.opt.timestep)
             n = int(np.floor((target - d.time) / dt + 1e-9))
             if n > 0:

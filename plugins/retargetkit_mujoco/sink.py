@@ -297,12 +297,13 @@ class MujocoSink(RobotSink):
         if sim is None:
             sim = self._live[name] = LiveSim(rm)
         viewer = self._open_viewer(name, sim.data, sim.model) if self.config.viewer else None
+        args = (command.time, command.joint_names, command.q, command.root_pos, command.root_quat)
         if viewer is not None:
             with viewer.lock():
-                sim.command(command.time, command.joint_names, command.q)
+                sim.command(*args)
             viewer.sync()
         else:
-            sim.command(command.time, command.joint_names, command.q)
+            sim.command(*args)
 
     def live_state(self, name: str) -> np.ndarray:
         """Current simulated joint positions of retargeter ``name`` (trajectory order of its commands)."""
