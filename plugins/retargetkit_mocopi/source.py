@@ -17,21 +17,18 @@ restarting its stream (counted as ``restarts``; ``seq`` starts again).
 
 from __future__ import annotations
 
-import ipaddress
 import logging
-import socket
-import threading
-import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 from retargetkit.config import Checker, PluginConfig, bounds, join_key
 from retargetkit.context import BuildContext
 from retargetkit.errors import ConfigError, ProfileError, RetargetkitError, SourceNotReady
 from retargetkit.humans.profiles import HumanProfile, get_profile
 from retargetkit.kinematics.skeleton import Skeleton
-from retargetkit.source import LiveSource, SourceFrame
+from retargetkit.live.udp_source import UdpLiveSource, parse_ipv4, parse_network
+from retargetkit.source import SourceFrame
 
 from .convert import PROFILE, BoneLayout, BoneMismatchError, frame_to_motion, skeleton_from_definition
 from .protocol import DEFAULT_PORT, FrameMessage, ProtocolError, SkeletonDefinition, decode
@@ -118,21 +115,7 @@ class FrameOrder:
         return "late"
 
 
-def _parse_ipv4(text: Any, what: str) -> ipaddress.IPv4Address:
-    try:
-        return ipaddress.IPv4Address(text)
-    except (ipaddress.AddressValueError, ValueError, TypeError):
-        raise ValueError(f"{what}: expected an IPv4 address such as 127.0.0.1, got {text!r}") from None
-
-
-def _parse_network(text: Any) -> ipaddress.IPv4Network:
-    try:
-        return ipaddress.IPv4Network(text, strict=False)
-    except (ipaddress.AddressValueError, ipaddress.NetmaskValueError, ValueError, TypeError):
-        raise ValueError(f"expected an IPv4 address or network (192.168.1.20, 192.168.1.0/24), got {text!r}") from None
-
-
-class MocopiSource(LiveSource):
+class MocopiSource(UdpLiveSource):
     """Receives mocopi UDP datagrams and delivers 1-frame motions.
 
     Args:
@@ -146,59 +129,23 @@ class MocopiSource(LiveSource):
         queue: frames kept for :meth:`frames` (oldest dropped when full).
     """
 
-    live = True
 
     def __init__(self, bind: str = "127.0.0.1", port: int = DEFAULT_PORT, allow: Sequence[str] | None = None,
                  timeout: float | None = None, profile: HumanProfile | str = PROFILE, fps: float = 50.0, queue: int = 256):
-        ip = _parse_ipv4(bind, "bind")
-        if allow is None:
-            if not ip.is_loopback:
-                raise ValueError("allow: required when bind is not a loopback address "
-                                 "(list the senders' addresses; the mocopi stream is unauthenticated)")
-            allow = [str(ip)]
-        self._allow = tuple(_parse_network(a) for a in allow)
-        if not self._allow:
-            raise ValueError("allow: list at least one sender address")
         self._profile = profile if isinstance(profile, HumanProfile) else get_profile(profile)
         self.timeout = None if timeout is None else float(timeout)
         self.fps = float(fps)
-        self._allowed_cache: dict[str, bool] = {}
         self._order = FrameOrder()
-        self._counts = dict.fromkeys(STAT_KEYS, 0)
         self._layout: BoneLayout | None = None
         self._definition: SkeletonDefinition | None = None
-        self._queue: deque[SourceFrame] = deque(maxlen=max(1, int(queue)))
-        self._latest: SourceFrame | None = None
-        self._cond = threading.Condition()
-        self._stop = threading.Event()
-        self._closed = False
-        self.last_error: str | None = None
 
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            try:
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)  # bursts over Wi-Fi
-            except OSError:
-                pass
-            sock.bind((str(ip), int(port)))
-        except OSError as e:
-            sock.close()
-            raise RetargetkitError(f"mocopi: cannot listen on UDP {ip}:{port}: {e.strerror or e}") from None
-        sock.settimeout(0.05)
-        self._sock = sock
-        self.address: tuple[str, int] = sock.getsockname()[:2]
-        self._thread = threading.Thread(target=self._run, name=f"mocopi-{self.address[1]}", daemon=True)
-        self._thread.start()
+        super().__init__("mocopi", bind, port, allow, STAT_KEYS, queue)
 
     # -- public API ------------------------------------------------------------------
     @property
     def skeleton(self) -> Skeleton:
         """The current skeleton; waits up to ``timeout`` s for the first definition."""
         return self.wait_for_skeleton(self.timeout)
-
-    def describe(self) -> str:
-        host, port = self.address
-        return f"mocopi on {host}:{port}"
 
     def wait_for_skeleton(self, timeout: float | None = None) -> Skeleton:
         """The skeleton once a definition arrived; waits up to ``timeout`` s (None: no limit)."""
@@ -217,119 +164,15 @@ class MocopiSource(LiveSource):
         """Current skeleton and bone-id order (None before the first definition)."""
         return self._layout
 
-    def frames(self, idle_timeout: float | None = None) -> Iterator[SourceFrame]:
-        """Frames in arrival order until :meth:`close` (or ``idle_timeout``
-        seconds without a frame)."""
-        while True:
-            with self._cond:
-                deadline = None if idle_timeout is None else time.monotonic() + idle_timeout
-                while not self._queue and not self._closed:
-                    wait = 0.5 if deadline is None else deadline - time.monotonic()
-                    if wait <= 0:
-                        return
-                    self._cond.wait(min(wait, 0.5))
-                if not self._queue:
-                    return
-                frame = self._queue.popleft()
-            yield frame
-
-    def drain(self) -> list[SourceFrame]:
-        """Every queued frame since the last call, oldest first, without waiting
-        (a real-time loop records them all and acts on the last)."""
-        with self._cond:
-            out = list(self._queue)
-            self._queue.clear()
-        return out
-
-    def latest(self) -> SourceFrame | None:
-        """The freshest frame (or None), without waiting and without consuming
-        it: a loop at its own rate checks ``seq`` to see whether it is new."""
-        return self._latest
-
     def stats(self) -> dict[str, int]:
         """Counters (see ``STAT_KEYS``)."""
+        out = super().stats()
         with self._cond:
-            out = dict(self._counts)
             out.update(duplicates=self._order.duplicates, late=self._order.late, lost=self._order.lost,
                        restarts=self._order.restarts)
         return out
 
-    def is_allowed(self, host: str) -> bool:
-        """Whether datagrams from ``host`` are accepted."""
-        ok = self._allowed_cache.get(host)
-        if ok is None:
-            try:
-                addr = ipaddress.IPv4Address(host)
-            except ValueError:
-                ok = False
-            else:
-                ok = any(addr in net for net in self._allow)
-            if len(self._allowed_cache) < 4096:
-                self._allowed_cache[host] = ok
-        return ok
-
-    @property
-    def ended(self) -> bool:
-        return self._closed
-
-    @property
-    def running(self) -> bool:
-        return self._thread.is_alive()
-
-    def close(self) -> None:
-        """Stop the receiver thread and close the socket (idempotent)."""
-        self._stop.set()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(timeout=5.0)
-        self._sock.close()
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
-
-    def __repr__(self) -> str:
-        host, port = self.address
-        return f"MocopiSource({host}:{port}, allow={[str(n) for n in self._allow]})"
-
-    # -- receiver thread -------------------------------------------------------------
-    def _run(self) -> None:
-        sock = self._sock
-        while not self._stop.is_set():
-            try:
-                data, addr = sock.recvfrom(65535)
-            except socket.timeout:
-                continue
-            except OSError as e:
-                if self._stop.is_set():
-                    break
-                self._count("errors")
-                self.last_error = f"recvfrom: {e}"
-                time.sleep(0.01)
-                continue
-            try:
-                self.handle_datagram(data, addr)
-            except Exception as e:  # never let one datagram kill the receiver
-                self._count("errors")
-                self.last_error = f"{type(e).__name__}: {e}"
-                log.exception("mocopi: unexpected error handling a datagram")
-
-    def _count(self, key: str, n: int = 1) -> None:
-        with self._cond:
-            self._counts[key] += n
-
-    def handle_datagram(self, data: bytes, addr: tuple[str, int], now: float | None = None) -> None:
-        """Process one datagram from ``addr`` (the receiver thread calls this)."""
-        now = time.monotonic() if now is None else now
-        try:
-            self._handle(data, addr, now)
-        finally:
-            # counted once the datagram is fully handled, so a reader that sees
-            # ``received`` grow also sees every other counter it touched
-            self._count("received")
-
     def _handle(self, data: bytes, addr: tuple[str, int], now: float) -> None:
-        if not self.is_allowed(addr[0]):
-            self._count("dropped_not_allowed")
-            return
         try:
             msg = decode(data)
         except ProtocolError as e:
@@ -402,7 +245,7 @@ class MocopiSourceConfig(PluginConfig):
 
     def check(self, c: Checker, context: Any = None) -> None:
         try:
-            ip = _parse_ipv4(self.bind, "bind")
+            ip = parse_ipv4(self.bind, "bind")
         except ValueError:
             raise c.error(f"expected an IPv4 address such as 127.0.0.1 (mocopi needs an IPv4 literal), got {self.bind!r}",
                           c.key_of("bind")) from None
@@ -415,7 +258,7 @@ class MocopiSourceConfig(PluginConfig):
             raise c.error("list at least one sender address", c.key_of("allow"))
         for i, a in enumerate(self.allow):
             try:
-                _parse_network(a)
+                parse_network(a)
             except ValueError as e:
                 raise c.error(str(e), join_key(c.key_of("allow"), i)) from None
 
