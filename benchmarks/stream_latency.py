@@ -1,6 +1,6 @@
 """Streaming step latency of the gan retargeter: a 64-frame window in, one frame of joint angles out.
 
-    python benchmarks/stream_latency.py [--checkpoint PATH] [--steps 500] [--stream fast|reference] [--compare]
+    python benchmarks/stream_latency.py [--checkpoint PATH] [--steps 500] [--stream fast|reference] [--compare | --against-network]
                                         [--rate HZ] [--json]
 
 Runs on one CPU thread. The input is a real bandai clip when ../shared is
@@ -17,6 +17,11 @@ Steps run back to back unless ``--rate`` paces them.
 on the same frames, alternating which goes first, so that both see the same
 machine load; adds ``reference_p50_ms``, ``reference_p99_ms`` and
 ``max_abs_diff_rad`` (largest difference of the two outputs).
+
+``--against-network``: the same, against the network-only step (``stream_refine:
+false``: no refinement of the newest frame); adds ``network_p50_ms``,
+``network_p99_ms`` and ``p99_ratio`` (this step's p99 over the network-only one's,
+issue 21's live-step figure; ``cpu_p99_ratio`` the same for thread CPU time).
 """
 
 from __future__ import annotations
@@ -42,6 +47,8 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--stream", choices=("fast", "reference"), default="fast")
     ap.add_argument("--compare", action="store_true", help="interleave with stream: reference")
+    ap.add_argument("--against-network", action="store_true",
+                    help="interleave with the network-only step (stream_refine: false)")
     ap.add_argument("--rate", type=float, default=0.0,
                     help="pace the steps at this rate (Hz), as a teleop loop does; 0 (default): back to back")
     ap.add_argument("--json", action="store_true")
@@ -63,8 +70,8 @@ def main() -> int:
     motion = read_bvh(clips[0])
     motion = motion.with_skeleton(with_profile(motion.skeleton))
     robot = get_robot("torobo")
-    def build(stream: str):
-        config = {"type": "gan", "threads": 1, "stream": stream}
+    def build(stream: str, stream_refine: bool = True):
+        config = {"type": "gan", "threads": 1, "stream": stream, "stream_refine": stream_refine}
         if args.checkpoint:
             config["checkpoint"] = args.checkpoint
         g = registry.build("retargeter", "gan", config, BuildContext(robot=robot, human=motion.skeleton))
@@ -78,7 +85,12 @@ def main() -> int:
     except CheckpointError as e:
         print(f"error: {e} (pass --checkpoint PATH)", file=sys.stderr)
         return 2
-    other = build("reference" if args.stream == "fast" else "fast") if args.compare else None
+    if args.compare and args.against_network:
+        print("error: give --compare or --against-network, not both", file=sys.stderr)
+        return 2
+    other = (build("reference" if args.stream == "fast" else "fast") if args.compare
+             else build(args.stream, stream_refine=False) if args.against_network else None)
+    other_name = "network" if args.against_network else ("reference" if args.stream == "fast" else "fast")
     runs = [(gan, {"wall": [], "cpu": []})] + ([(other, {"wall": [], "cpu": []})] if other is not None else [])
     diff = 0.0
     warmup = 20
@@ -113,8 +125,11 @@ def main() -> int:
                 "window": gan.window, "model_fps": gan.fps, "input_fps": motion.fps,
                 "threads": torch.get_num_threads(), "checkpoint": str(gan.checkpoint)})
     if other is not None:
-        out.update(stats(runs[1][1], f"{other.stream}_"))
+        out.update(stats(runs[1][1], f"{other_name}_"))
         out["max_abs_diff_rad"] = diff
+        if args.against_network:
+            out["p99_ratio"] = out["p99_ms"] / out["network_p99_ms"]
+            out["cpu_p99_ratio"] = out["cpu_p99_ms"] / out["network_cpu_p99_ms"]
     if args.json:
         print(json.dumps(out))
     else:
@@ -123,10 +138,11 @@ def main() -> int:
               f"over {out['steps']} steps (window {out['window']} at {out['model_fps']:g} fps, 1 thread"
               f"{f', paced at {args.rate:g} Hz' if args.rate > 0 else ', back to back'})")
         if other is not None:
-            o = f"{other.stream}_"
-            print(f"  interleaved {other.stream}: p50 {out[o + 'p50_ms']:.2f} ms, p99 {out[o + 'p99_ms']:.2f} ms, "
+            o = f"{other_name}_"
+            print(f"  interleaved {other_name}: p50 {out[o + 'p50_ms']:.2f} ms, p99 {out[o + 'p99_ms']:.2f} ms, "
                   f"max {out[o + 'max_ms']:.2f} ms (CPU p50 {out[o + 'cpu_p50_ms']:.2f}, p99 {out[o + 'cpu_p99_ms']:.2f} ms); "
-                  f"largest output difference {diff:.2e} rad")
+                  f"largest output difference {diff:.2e} rad"
+                  + (f"; p99 ratio {out['p99_ratio']:.2f} (CPU {out['cpu_p99_ratio']:.2f})" if args.against_network else ""))
     return 0
 
 

@@ -129,6 +129,25 @@ def test_eval_table_and_human_dir(setup, capsys):
     assert any(line.startswith("mink ") for line in lines) and "cycle" in out and "L hand" in out
 
 
+def test_stream_mode_feeds_each_retargeter_frame_by_frame(setup, capsys):
+    """``mode: stream`` scores the step() path: the same figures, from one frame at a time."""
+    args = ("eval", str(setup["config"]), "--json", "--set", "human.names=[clip_1.bvh]")
+    rc, out, err = _run(capsys, *args)
+    assert rc == 0, err
+    offline = json.loads(out)
+    rc, out, err = _run(capsys, *args, "--set", "mode=stream")
+    assert rc == 0, err
+    stream = json.loads(out)
+    assert offline["mode"] == "offline" and stream["mode"] == "stream"
+    for name in ("gan", "mink"):
+        a, b = offline["retargeters"][name]["summary"], stream["retargeters"][name]["summary"]
+        assert b["frames"] == a["frames"] == 40 and b["joint_limit_violations"] == 0
+        assert all(math.isfinite(v) for v in b["ee_error_cm"].values())
+        assert b["ee_error_cm"] != a["ee_error_cm"], name  # another path: not the offline figures again
+    rc, out, err = _run(capsys, *args, "--set", "mode=live")
+    assert rc == 2 and "mode" in err and "offline" in err and len(err.strip().splitlines()) == 1
+
+
 def test_cycle_error_is_the_trainers_validation_cycle(setup):
     from retargetkit_gan.evaluate import window_cycle_errors_mm
 

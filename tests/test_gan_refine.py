@@ -132,6 +132,36 @@ def test_training_with_the_collision_term(tmp_path):
     assert np.isfinite(row["total"])
 
 
+def test_training_with_the_hand_orientation_term(tmp_path):
+    """``loss.orient``: a positive, finite term whose gradient reaches the generator, zero for equal hands."""
+    from test_gan_ddp import _write_tiny_files
+
+    from retargetkit_gan.hands import TorchHands
+    from retargetkit_gan.training.config import load_config
+    from retargetkit_gan.training.trainer import Trainer
+
+    cfg = load_config(_write_tiny_files(tmp_path), ["loss.orient=10", "train.steps=2"])
+    tr = Trainer(cfg, progress=False)
+    assert tr.source_skeleton is not None
+    row = tr.train_step()
+    assert np.isfinite(row["orient"]) and 0.0 < row["orient"] <= 2.0  # two terms, each at most 1
+    th = tr._hands
+    assert isinstance(th, TorchHands)
+    q = torch.nn.functional.normalize(torch.randn(2, 5, tr.setup.kin["r"].E, 4), dim=-1)
+    hands = th.robot(q)
+    assert float(th.cost(hands, hands).abs().max()) < 1e-5 and float(th.cost(hands, -hands).abs().max()) < 1e-5  # float32
+    x = {"h": tr._batch(tr.human_train, "h", 2), "r": tr._batch(tr.robot_train, "r", 2)}
+    s = tr.setup
+    out = tr.G(x["h"], x["r"], s.offsets["h"].expand(2, -1), s.offsets["r"].expand(2, -1), None)
+    tr.G.zero_grad(set_to_none=True)
+    tr._orient_term(x, out).backward()
+    assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in tr.G.parameters())
+    # without a source skeleton (data built in memory) the term cannot be anchored: one line, not a guess
+    tr.source_skeleton, tr._hands = None, None
+    with pytest.raises(ConfigError, match="loss.orient"):
+        tr._orient_term(x, out)
+
+
 # -- self-collision term ---------------------------------------------------------------------------
 def test_collision_rows_are_the_distance_derivative(robot):
     from retargetkit_gan.collision import SelfCollision
@@ -162,20 +192,73 @@ def test_collision_rows_are_the_distance_derivative(robot):
 
 
 def test_streaming_jacobians(robot, demo):
+    from retargetkit.kinematics import rotations as rot
+
     g = _gan(robot, demo.skeleton)
     fr = g._frame_refiner
+    assert g.refiner.hands_status == "ok" and fr.hands is not None
     rng = np.random.default_rng(0)
     q = rng.uniform(robot.joint_ranges[:, 0], robot.joint_ranges[:, 1])
-    vec, J = fr.limb_and_jacobian(q)
     eq = g.setup.jmap.torch_edge_quats(torch.tensor(q, dtype=torch.float32)[None, None], g.setup.kin["r"].E)
+    pos, G = fr.fk.fk(q)
+    vec = (pos[fr.ee_joint] - pos[fr.ee_base]) / fr.ee_len[:, None]
     assert np.abs(vec - g.refiner.robot_limb(eq)[0, 0].numpy()).max() < 1e-5
-    eps = 1e-6
-    Jn = np.stack([(fr.limb_and_jacobian(q + eps * np.eye(len(q))[i])[0] - vec).reshape(-1) / eps for i in range(len(q))], 1)
-    assert np.abs(Jn - J).max() < 1e-4
+    world = g.refiner.torch_hands.robot(eq)[0, 0].numpy()
+    assert np.abs(rot.to_matrix(world) - G[fr.hand_joint]).max() < 1e-5  # torch and numpy FK agree
     f = g._features(demo)[100]
+    limb_h, hands_h = fr.human_targets(f)
+    # the orientation rows are exact near the target (a Gauss-Newton step's linearisation)
+    near = [tuple(v) for v in rot.multiply(rot.from_matrix(G[fr.hand_joint]),
+                                           rot.from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array([0.01, -0.01])))]
+    r, J = fr.residuals(q, limb_h, near)
+    eps = 1e-6
+    Jn = np.stack([-(fr.residuals(q + eps * np.eye(len(q))[i], limb_h, near)[0] - r) / eps for i in range(len(q))], 1)
+    assert np.abs(Jn - J).max() < 5e-3 and np.abs(J).max() > 0.1
     x = torch.as_tensor(f, dtype=torch.float32)[None, :, None]
     ref = g.setup.ee["h"].limb_relative(g.setup.kin["h"](x))[0, 0].numpy()
-    assert np.abs(fr.human_limb(f) - ref).max() < 1e-5
+    assert np.abs(limb_h - ref).max() < 1e-5
+    ref_hands = g.refiner.human_hands(g.setup.normalise("h", x))[0, 0].numpy()
+    assert np.abs(rot.to_matrix(ref_hands) - rot.to_matrix(np.array(hands_h))).max() < 1e-5
+    # the fast path (MuJoCo's kinematics) is the intermediate skeleton's own, rows and residuals alike
+    assert fr.bodies is not None
+    r2, J2 = fr._skeleton_residuals(q, limb_h, near)
+    assert np.abs(r - r2).max() < 1e-5 and np.abs(J - J2).max() < 1e-5
+
+
+@pytest.mark.parametrize("clip", ["demo", "bandai"])
+def test_hand_targets_are_the_ik_orientation_targets(robot, demo, clip):
+    """The gan's hand target (the human domain's hand rotation from the profile's T-pose) turns the robot
+    hand body as the IK's orientation target does (TargetBuilder.hand_rotations), on the mocopi demo
+    (mocopi model) and a Bandai clip (Bandai model, whose upper-body rest differs from the profile's
+    T-pose at the left hand by about 55 deg: measured 0.05 deg apart after the correction, 54 before)."""
+    from retargetkit.retargeting.targets import TargetBuilder
+
+    if clip == "bandai":
+        from conftest import shared_path
+        from retargetkit.formats.bvh import read_bvh
+        from retargetkit.humans.profiles import with_profile
+
+        path = shared_path("data", "human", "bandai2", "dataset-2_wave-both-hands_normal_001.bvh")
+        motion = read_bvh(path)
+        motion = motion.with_skeleton(with_profile(motion.skeleton))
+    else:
+        motion = demo
+    g = _gan(robot, motion.skeleton)
+    fr = g._frame_refiner
+    feats = g._features(motion)
+    tg = TargetBuilder(robot, motion.skeleton).build(motion)
+    kin = robot.kinematics
+    A = robot.intermediate.axes_from_robot
+    kin.set_q(robot.q_from_mapping(robot.intermediate.tpose))
+    worst = 0.0
+    for hand, role in enumerate(fr.hands.roles):
+        frame = robot.end_effectors[role]
+        rest = kin.data.xmat[kin.body_id(robot.frames[frame].body)].reshape(3, 3).copy()
+        for t in range(0, len(feats), 10):
+            want = A.T @ rot.to_matrix(np.array(fr.human_targets(feats[t])[1][hand])) @ A @ rest
+            cos = (np.trace(want.T @ tg.hand_rotations[frame][t]) - 1) / 2
+            worst = max(worst, float(np.degrees(np.arccos(np.clip(cos, -1, 1)))))
+    assert worst < 1.0, worst
 
 
 # -- refinement ----------------------------------------------------------------------------------

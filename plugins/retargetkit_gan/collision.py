@@ -79,6 +79,7 @@ class SelfCollision:
         self.reach = (m.geom_rbound[self.g1] + m.geom_rbound[self.g2]) if pairs else np.zeros(0)
         self.body_names = [m.body(i).name for i in range(m.nbody)]
         self._fromto = np.zeros(6)
+        self._jp = np.zeros((2, 3, m.nv))
 
     @property
     def n_pairs(self) -> int:
@@ -118,25 +119,42 @@ class SelfCollision:
     def contact_rows(self, q: np.ndarray, within: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """For one configuration ``(n,)``: rows ``(K, n)`` and distances ``(K,)`` of the pairs nearer than
         ``within``, so that to first order ``d(q + dq) = d + rows @ dq`` (MuJoCo's point Jacobians at
-        the witness points)."""
+        the witness points). The streaming step's path: one ``mj_kinematics``, the bounding-sphere
+        prefilter, then per near pair its distance and two ``mj_jac`` calls, nothing else."""
         mj, m, d = self._mj, self.model, self.data
-        contacts = self.near_contacts(np.asarray(q, dtype=np.float64)[None], within)
-        if not contacts:
-            return np.zeros((0, len(self.qadr))), np.zeros(0)
-        mj.mj_comPos(m, d)  # mj_jac needs the com-based quantities of this configuration
-        dof = self.dof_adr
-        jp = np.zeros((3, m.nv))
+        within = self.margin if within is None else float(within)
+        d.qpos[:] = m.qpos0
+        d.qpos[self.qadr] = q
+        mj.mj_kinematics(m, d)
+        gx = d.geom_xpos
+        delta = gx[self.g1] - gx[self.g2]
+        near = np.flatnonzero(np.sqrt(np.einsum("ij,ij->i", delta, delta)) - self.reach < within)
         rows, dist = [], []
-        for _, ba, bb, la, lb, n, d0 in contacts:
-            pa = d.xpos[ba] + d.xmat[ba].reshape(3, 3) @ la
-            pb = d.xpos[bb] + d.xmat[bb].reshape(3, 3) @ lb
-            mj.mj_jac(m, d, jp, None, pa, ba)
-            Ja = jp[:, dof].copy()
-            mj.mj_jac(m, d, jp, None, pb, bb)
-            Jb = jp[:, dof].copy()
-            rows.append(n @ (Jb - Ja))
-            dist.append(d0)
-        return np.array(rows), np.array(dist)
+        jp = self._jp
+        ft = self._fromto
+        com = False
+        for k in near.tolist():
+            g1, g2 = int(self.g1[k]), int(self.g2[k])
+            dk = mj.mj_geomDistance(m, d, g1, g2, within, ft)
+            if dk >= within:
+                continue
+            if not com:
+                mj.mj_comPos(m, d)  # mj_jac needs the com-based quantities of this configuration
+                com = True
+            v = ft[3:] - ft[:3]
+            nv = float(np.sqrt(v @ v))
+            if nv > 1e-9:
+                n = v * ((1.0 if dk >= 0 else -1.0) / nv)
+            else:
+                c = gx[g2] - gx[g1]
+                n = c / max(float(np.sqrt(c @ c)), 1e-9)
+            mj.mj_jac(m, d, jp[0], None, ft[:3], int(self.b1[k]))
+            mj.mj_jac(m, d, jp[1], None, ft[3:], int(self.b2[k]))
+            rows.append(n @ (jp[1] - jp[0]))
+            dist.append(dk)
+        if not rows:
+            return np.zeros((0, len(self.qadr))), np.zeros(0)
+        return np.array(rows)[:, self.dof_adr], np.array(dist)
 
     def cost(self, q: torch.Tensor) -> torch.Tensor:
         """``sum over near pairs of max(0, margin - d(q))^2`` / frames, for joint values ``(N, n)``."""

@@ -210,6 +210,11 @@ class Kinematics(nn.Module):
 
     def fk_quats(self, q, root=None):
         """Joint positions ``(B, T, J, 3)`` from edge quaternions ``(B, T, E, 4)`` (depth by depth)."""
+        return self.fk_world(q, root)[0]
+
+    def fk_world(self, q, root=None):
+        """Joint positions ``(B, T, J, 3)`` and each edge's world rotation ``(B, T, E, 4)`` (its parent
+        joint's rotation away from the rest pose, a T-pose in both domains) from edge quaternions."""
         B, T = q.shape[:2]
         qs = q.unbind(2)
         world: list = [None] * self.E
@@ -228,7 +233,7 @@ class Kinematics(nn.Module):
         out = torch.stack(pos, 2)
         if root is not None and self.domain.root_mode == "window":
             out = out + root[:, :, None, :]
-        return out
+        return out, torch.stack(world, 2)
 
     def forward(self, x, project: bool = False):
         q, root = self.quats(x)

@@ -22,6 +22,10 @@ cycle      MSE of FK positions / height, h -> r -> h vs h, with the robot motion
            reconstruction the paper evaluates, trained directly (not in the paper)
 limits     mean squared excess (rad) of the twist angles of x_hr and x_rr beyond the
            joint ranges (not in the paper: keeps the retargeted motion executable)
+orient     hand orientation: ``1 - <q_r, q_h>^2`` between each robot hand's rotation from its
+           T-pose and the human hand's from the profile's T-pose (:class:`.hands.TorchHands`),
+           the executable x_hr vs x_h and x_r vs x_rh (not in the paper: the IK's orientation
+           task, the paper's named limit)
 collision  self-collision of the executable x_hr: squared shortfall (m) of every near geom
            pair's distance below 1 cm, summed over pairs, per frame (every 4th frame of each
            window; :mod:`.collision`, MuJoCo distances through pytorch-kinematics FK; not in
@@ -55,13 +59,14 @@ class LossConfig(Config):
     limits: float = 0.0
     cycle: float = 0.0
     collision: float = 0.0
+    orient: float = 0.0
     ee_velocity: str = "per_frame"
     ee_normalise: str = "chain"
     rec3_on_retargeted: bool = False
 
     def weight_terms(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "limits", "cycle",
-                                              "collision")}
+                                              "collision", "orient")}
 
 
 class EndEffectorTable:
@@ -92,7 +97,7 @@ def lsgan(pred, target: float):
 
 
 def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, limit_excess=None,
-                     collision=None) -> dict[str, torch.Tensor]:
+                     collision=None, orient=None) -> dict[str, torch.Tensor]:
     """Every weighted G term and the total.
 
     ``x``: normalised inputs ``{"h", "r"}``; ``out``: the generators' outputs;
@@ -123,6 +128,7 @@ def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, lim
         t["cycle"] = torch.zeros((), device=t["rec1"].device)
     t["limits"] = limit_excess if limit_excess is not None else torch.zeros((), device=t["rec1"].device)
     t["collision"] = collision if collision is not None else torch.zeros((), device=t["rec1"].device)
+    t["orient"] = orient if orient is not None else torch.zeros((), device=t["rec1"].device)
     w = cfg.weight_terms()
     t["total"] = sum(w[k] * t[k] for k in w)
     return t

@@ -170,7 +170,7 @@ class GANRetargeter(Retargeter):
         self._net = StreamNet(self.setup, self.window) if stream == "fast" else None
         self._frame_angles = FrameAngles(self.jmap, self.setup.kin["r"].E)
         self._frame_feat: FrameFeatures | None = None
-        self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None)
+        self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None, self._input.skeleton)
                         if refine is not None else None)
         self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
         self._frame_refiner = self.refiner.frame_refiner() if self.stream_refine else None
@@ -281,7 +281,7 @@ class GANRetargeter(Retargeter):
         if n_new or self._target is None:
             q = self._latest_angles()
             if self.stream_refine:
-                q = self._frame_refiner(q, self._frame_refiner.human_limb(f), self._out)
+                q = self._frame_refiner(q, self._frame_refiner.human_targets(f), self._out)
                 self._prev = q.copy()
             self._target = q
         # every call moves the output towards the latest target, at most vmax x the input's frame time

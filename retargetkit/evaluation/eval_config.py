@@ -40,6 +40,9 @@ from retargetkit.evaluation.splits import find_clip, spread
 from retargetkit.pipeline.spec import StageSpec, parse_retargeters
 from retargetkit.retargeting.targets import HEADINGS
 
+#: how ``retargetkit eval`` runs each retargeter (``mode:``)
+EVAL_MODES = ("offline", "stream")
+
 
 @dataclass
 class HumanClips(Config):
@@ -80,6 +83,8 @@ class EvalConfig(Config):
     retargeters: list[Any]
     name: str | None = None  # default: the file's stem
     description: str = ""
+    #: offline: each retargeter's whole-clip retarget(); stream: its step() fed frame by frame, as teleop does
+    mode: str = field(default="offline", metadata={"choices": EVAL_MODES})
 
 
 @dataclass
@@ -100,6 +105,8 @@ class EvalSpec:
     human_dirs: list[Path] = field(default_factory=list)
     #: the heading removed from the human reference (``human.heading``, see TargetBuilder)
     heading: str = "per_frame"
+    #: ``offline`` or ``stream`` (:data:`EVAL_MODES`)
+    mode: str = "offline"
 
     def clip_path(self, name: str) -> Path:
         return find_clip(name, self.human_dirs or [self.human_dir]) or self.human_dir / name
@@ -210,7 +217,7 @@ def parse_eval(data: Any, path: str | Path | None = None, human_dir: str | None 
     stages = parse_retargeters(cfg.retargeters, p)
     name = cfg.name if cfg.name is not None else (Path(p).stem if p else "eval")
     return EvalSpec(Path(p) if p else None, cfg.robot, hdirs[0], profile, clips, stages, name, dict(data), subsets, hdirs,
-                    human.heading)
+                    human.heading, cfg.mode)
 
 
 def load_eval(path: str | Path, overrides: Sequence[str] = (), human_dir: str | None = None,

@@ -20,7 +20,11 @@ Metrics per retargeter and clip (:func:`evaluate_clip`):
   origin, mm at the human's scale; ``None`` for the others;
 * ``joint_limit_violations`` (joint-frames outside the range),
   ``velocity_limit_violations``, ``jerk_rms`` (rad/s^3), ``self_collision_frames``,
-  ``ms_per_frame`` (wall time of the offline retarget call).
+  ``ms_per_frame`` (wall time of the offline retarget call, or of the steps).
+
+``mode: stream`` in the evaluation file feeds each retargeter frame by frame through its
+``step()`` instead (:func:`stream_trajectory`: what ``retargetkit teleop`` sends), so the
+same figures measure the live path.
 
 Summaries (:func:`summarise`), overall, per subset (``subsets``) and per motion
 content (``contents``, from the file names: :func:`retargetkit.evaluation.splits.clip_content`):
@@ -43,6 +47,7 @@ from retargetkit.context import BuildContext
 from retargetkit.errors import RetargetkitError
 from retargetkit.evaluation.eval_config import EvalSpec, load_eval, parse_eval
 from retargetkit.evaluation.limb_error import EE_ROLES, human_reference_positions, limb_relative_metrics
+from retargetkit.trajectory import JointTrajectory
 from retargetkit.evaluation.splits import clip_content, spread
 from retargetkit.evaluation.eval_tables import format_table, to_json
 from retargetkit.kinematics.motion import Motion
@@ -68,13 +73,33 @@ def cycle_error(retargeter: Any, motion: Motion, trajectory: Any = None) -> floa
     return float(v) if v is not None and math.isfinite(float(v)) else None
 
 
-def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np.ndarray) -> dict[str, Any]:
-    """Every metric of one retargeter on one clip (see the module docstring)."""
+def stream_trajectory(retargeter: Any, motion: Motion) -> JointTrajectory:
+    """The retargeter's :meth:`~retargetkit.retargeter.Retargeter.step` fed ``motion`` one frame at a time
+    (what teleop sends; a floating base's root pose read after each step), as a trajectory."""
+    retargeter.reset()
+    n = retargeter.robot.n_joints
+    q, dt = np.empty((motion.n_frames, n)), np.empty(motion.n_frames)
+    roots: list = []
+    for t in range(motion.n_frames):
+        t0 = time.perf_counter()
+        q[t] = retargeter.step(motion.slice(t, t + 1))
+        dt[t] = time.perf_counter() - t0
+        roots.append(retargeter.root_pose() if hasattr(retargeter, "root_pose") else None)
+    if all(r is not None for r in roots) and roots:
+        return JointTrajectory(retargeter.robot.joint_names, motion.times, q, compute_s=dt,
+                               root_pos=np.stack([r[0] for r in roots]), root_quat=np.stack([r[1] for r in roots]))
+    return JointTrajectory(retargeter.robot.joint_names, motion.times, q, compute_s=dt)
+
+
+def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np.ndarray,
+                  mode: str = "offline") -> dict[str, Any]:
+    """Every metric of one retargeter on one clip (see the module docstring); ``mode``: ``offline``
+    (its whole-clip retarget) or ``stream`` (:func:`stream_trajectory`)."""
     from retargetkit.evaluation.metrics import (end_effector_errors_cm, hand_orientation_errors_deg, jerk, limit_violations, self_collisions,
                           velocity_feasible_share)
 
     t0 = time.perf_counter()
-    traj = retargeter.retarget(motion)
+    traj = stream_trajectory(retargeter, motion) if mode == "stream" else retargeter.retarget(motion)
     wall = time.perf_counter() - t0
     limb = limb_relative_metrics(robot, motion, traj, human_pos)
     own = retargeter.targets(motion) if isinstance(retargeter, Retargeter) else None
@@ -174,11 +199,12 @@ def run_evaluation(spec: EvalSpec, progress: Callable[[str], None] | None = None
         for s in spec.retargeters:
             if progress:
                 progress(f"{s.name} {clip}")
-            row = evaluate_clip(robot, built[s.name], motion, targets, human_pos)
+            row = evaluate_clip(robot, built[s.name], motion, targets, human_pos, spec.mode)
             rows[s.name].append({"clip": clip, **row})
     result: dict[str, Any] = {
         "name": spec.name,
         "config": str(spec.path) if spec.path else None,
+        "mode": spec.mode,
         "robot": robot.name,
         "human": {"dir": str(spec.human_dir), "dirs": [str(d) for d in spec.human_dirs or [spec.human_dir]],
                   "profile": spec.profile, "clips": list(spec.clips),

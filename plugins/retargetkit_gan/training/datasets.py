@@ -33,11 +33,14 @@ class TrainingData:
     human_train: WindowSet
     robot_train: WindowSet
     val: list[tuple[str, np.ndarray]]  # (clip name, raw features (T, C))
+    #: the skeleton (with its profile) the upper body was built from: its profile's T-pose anchors the
+    #: hand orientation term (``loss.orient``); None: no such term
+    source: Any = None
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any]) -> "TrainingData":
-        """From ``{"upper", "human_train", "robot_train", "val"}`` (data built in memory, e.g. by tests)."""
-        return cls(m["upper"], m["human_train"], m["robot_train"], m["val"])
+        """From ``{"upper", "human_train", "robot_train", "val"[, "source"]}`` (data built in memory, e.g. by tests)."""
+        return cls(m["upper"], m["human_train"], m["robot_train"], m["val"], m.get("source"))
 
 
 def load_training_data(cfg: TrainConfig, robot, meta: Mapping | None = None, progress: bool = True,
@@ -134,4 +137,4 @@ def load_training_data(cfg: TrainConfig, robot, meta: Mapping | None = None, pro
     dom_r = make_domain("robot", robot.intermediate.skeleton, model.pools, axes=robot.intermediate.axis)
     rfeats = [robot_clip_features(q, robot.joint_names, robot, dom_r).astype(np.float32) for q in clips]
     robot_train = WindowSet.from_clips(rfeats, rnames, W, dom_r.n_slots, False)
-    return TrainingData(upper, human_train, robot_train, val)
+    return TrainingData(upper, human_train, robot_train, val, ref.skeleton)

@@ -79,6 +79,8 @@ class Trainer:
         self.upper = data.upper
         self.setup = GANSetup(self.robot, self.upper, self.model_cfg, self.device)
         s = self.setup
+        self.source_skeleton = data.source
+        self._hands = None  # the hand orientation term's tables, built on first use
         self.human_train = data.human_train
         self.robot_train = data.robot_train
         self.val_clips = data.val
@@ -98,6 +100,27 @@ class Trainer:
         self.ema = WeightAverage(s.G, float(tc.ema)) if tc.ema > 0 else None
         if saved is not None:
             state.restore(self, *saved, str(last))
+
+    def _orient_term(self, x, out):
+        """``loss.orient``: the executable x_hr's hands against x_h's, x_r's against x_rh's."""
+        s = self.setup
+        if self._hands is None:
+            from ..hands import TorchHands
+            from ..refine import hand_terms
+
+            edges, status = (hand_terms(s, self.robot, self.source_skeleton) if self.source_skeleton is not None
+                             else (None, "the training data names no source skeleton"))
+            if edges is None:
+                raise ConfigError(f"loss.orient: no hand orientation term for this model ({status})", self.cfg.source)
+            self._hands = TorchHands(s, edges)
+        th = self._hands
+        quats = lambda key, f: s.kin[key].quats(s.denormalise(key, f))[0]
+        with torch.no_grad():
+            target_h = th.targets(quats("h", x["h"]))
+            real_r = th.robot(quats("r", x["r"]))
+        hr = th.robot(s.kin["r"].project(quats("r", out["hr"])))
+        rh = th.targets(quats("h", out["rh"]))
+        return th.cost(hr, target_h).mean() + th.cost(real_r, rh).mean()
 
     def _batch(self, ws, key: str, B: int):
         x = torch.from_numpy(ws.sample(self.rng, B, float(self.cfg.train.reverse_p))).to(self.device)
@@ -141,7 +164,8 @@ class Trainer:
                 self._collision = SelfCollision(self.robot, self.robot.joint_names, 0.01, self.device)
             ang = s.feasible_robot(out["hr"])[1]  # (B, T, n) what the robot would execute
             coll = self._collision.cost(ang[:, ::4].reshape(-1, ang.shape[-1]))
-        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess, coll)
+        orient = self._orient_term(x, out) if self.loss_cfg.orient > 0 else None
+        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess, coll, orient)
         set_learning_rate((self.opt_g, self.opt_d), self.lr_at(self.step))
         self.opt_g.zero_grad(set_to_none=True)
         terms["total"].backward()
