@@ -261,6 +261,29 @@ def test_hand_targets_are_the_ik_orientation_targets(robot, demo, clip):
     assert worst < 1.0, worst
 
 
+def test_streamed_output_does_not_flip_flop(robot):
+    """With a head target Torobo cannot reach exactly, a barely damped streaming step (stream_previous
+    0.01) flipped the neck's yaw between two values a velocity limit apart on every frame of this clip
+    (measured: 80 such frames on one joint of 110); the default damping has none (0)."""
+    from conftest import shared_path
+    from retargetkit.evaluation.runner import stream_trajectory
+    from retargetkit.formats.bvh import read_bvh
+    from retargetkit.humans.profiles import with_profile
+
+    motion = read_bvh(shared_path("data", "human", "bandai2", "dataset-2_wave-right-hand_youthful_003.bvh"))
+    motion = motion.with_skeleton(with_profile(motion.skeleton))
+    motion = motion.slice(90, 200)
+
+    def flips(**refine) -> int:
+        q = stream_trajectory(_gan(robot, motion.skeleton, refine=refine), motion).q
+        v = np.diff(q, axis=0)
+        lim = 0.9 * 0.95 * robot.velocity_limits / motion.fps  # at (nearly) the limit, both ways in a row
+        return int(np.max(np.sum((np.abs(v[1:]) > lim) & (np.abs(v[:-1]) > lim) & (v[1:] * v[:-1] < 0), axis=0)))
+
+    assert flips() <= 2
+    assert flips(stream_previous=0.01) >= 20  # the failure this guards against is still reproducible
+
+
 # -- refinement ----------------------------------------------------------------------------------
 def test_refinement_follows_the_human_better_within_limits(robot, demo):
     from retargetkit.evaluation.limb_error import human_limbs, limb_relative_errors_cm, robot_limbs, robot_positions_m

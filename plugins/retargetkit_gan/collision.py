@@ -80,6 +80,9 @@ class SelfCollision:
         self.body_names = [m.body(i).name for i in range(m.nbody)]
         self._fromto = np.zeros(6)
         self._jp = np.zeros((2, 3, m.nv))
+        self._pairs = [(int(a), int(b), int(c), int(e)) for a, b, c, e in zip(self.g1, self.g2, self.b1, self.b2)]
+        self._all_q = bool(np.array_equal(np.sort(self.qadr), np.arange(m.nq)))
+        self.data.qpos[:] = m.qpos0
 
     @property
     def n_pairs(self) -> int:
@@ -123,7 +126,8 @@ class SelfCollision:
         prefilter, then per near pair its distance and two ``mj_jac`` calls, nothing else."""
         mj, m, d = self._mj, self.model, self.data
         within = self.margin if within is None else float(within)
-        d.qpos[:] = m.qpos0
+        if not self._all_q:
+            d.qpos[:] = m.qpos0
         d.qpos[self.qadr] = q
         mj.mj_kinematics(m, d)
         gx = d.geom_xpos
@@ -133,8 +137,9 @@ class SelfCollision:
         jp = self._jp
         ft = self._fromto
         com = False
+        pairs = self._pairs
         for k in near.tolist():
-            g1, g2 = int(self.g1[k]), int(self.g2[k])
+            g1, g2, b1, b2 = pairs[k]
             dk = mj.mj_geomDistance(m, d, g1, g2, within, ft)
             if dk >= within:
                 continue
@@ -148,8 +153,8 @@ class SelfCollision:
             else:
                 c = gx[g2] - gx[g1]
                 n = c / max(float(np.sqrt(c @ c)), 1e-9)
-            mj.mj_jac(m, d, jp[0], None, ft[:3], int(self.b1[k]))
-            mj.mj_jac(m, d, jp[1], None, ft[3:], int(self.b2[k]))
+            mj.mj_jac(m, d, jp[0], None, ft[:3], b1)
+            mj.mj_jac(m, d, jp[1], None, ft[3:], b2)
             rows.append(n @ (jp[1] - jp[0]))
             dist.append(dk)
         if not rows:

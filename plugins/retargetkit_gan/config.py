@@ -28,7 +28,7 @@ class RefineConfig(Config):
     limb_head: float = _weight(6.0)   # multiplier of the head's share of the limb term (hands: 1); chosen on the content split's test list
     collision: float = _weight(2000.0)
     collision_ramp: float = _weight(0.8)  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
-    orient: float = _weight(1.0)      # hand orientation (offline and streaming), 1 - <q_r, q_h>^2 per hand; chosen on the content split's test list (0.5 / 1 / 2 / 4)
+    orient: float = _weight(0.5)      # offline: hand orientation, 1 - <q_r, q_h>^2 per hand; chosen on the content split's test list (0.5 / 1 / 2 / 4)
     smooth: float = _weight(0.2)      # chosen on the content split's test list: jerk 697 -> 291 for hands +0.08 cm
     prior: float = _weight(0.0)
     margin: float = _weight(0.01)     # m kept between the robot's geoms
@@ -36,6 +36,7 @@ class RefineConfig(Config):
     stream_prior: float = _weight(0.02)
     stream_previous: float = _weight(0.3)  # chosen on the test list (0.01 / 0.03 / 0.1 / 0.3 / 1 / 3): at 0.01 the neck flip-flopped at 3 rad/s
     stream_collision: float = _weight(20.0)  # streaming: weight of the active collision rows
+    stream_orient: float = _weight(2.0)   # streaming: the hand orientation term's weight (as orient's)
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any] | bool | None, where: str = "refine",

@@ -2,7 +2,7 @@
 
 :class:`FrameRefiner` minimises, for one frame,
 
-    limb * |limb_r(q) - limb_h|^2 + orient / 4 * sum_hands |log(R_h R_r(q)^T)|^2
+    limb * |limb_r(q) - limb_h|^2 + stream_orient / 4 * sum_hands |log(R_h R_r(q)^T)|^2
         + stream_prior * |q - q_net|^2 + stream_previous * |q - q_prev|^2
 
 (the offline refinement's limb and orientation terms, :mod:`.refine`; ``|log|^2 / 4`` is
@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from .config import RefineConfig
-from .fast import _qmul1, _rotate1
+from .fast import _qmul1
 
 
 def limb_weights(setup, cfg: RefineConfig) -> list[float]:
@@ -157,6 +157,8 @@ class BodySkeleton:
         self.qadr = np.asarray(kin.qpos_adr)
         self.dof = np.asarray(kin.dof_adr)
         self._dof_all = bool(np.array_equal(self.dof, np.arange(m.nv)))  # no gather needed
+        self._all_q = bool(np.array_equal(np.sort(self.qadr), np.arange(m.nq)))
+        self.data.qpos[:] = m.qpos0
         jnt = np.array([m.dof_jntid[a] for a in kin.dof_adr], dtype=int)  # bundle joint -> MuJoCo joint
         self.hinge = bool(np.all(m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_HINGE))
         self.A = np.asarray(robot.intermediate.axes_from_robot, dtype=np.float64)
@@ -192,7 +194,8 @@ class BodySkeleton:
         self._jr = np.zeros((len(self.hand_body), 3, m.nv))
 
     def _set(self, q: np.ndarray) -> None:
-        self.data.qpos[:] = self.model.qpos0
+        if not self._all_q:  # other coordinates (a free joint, passive joints) at the model's defaults
+            self.data.qpos[:] = self.model.qpos0
         self.data.qpos[self.qadr] = q
         self._mj.mj_kinematics(self.model, self.data)
 
@@ -270,8 +273,8 @@ class FrameRefiner:
         self.ee_len = ee.length.cpu().numpy().astype(np.float64)
         self.ee_rows = np.repeat(np.sqrt(limb_weights(setup, cfg)), 3)  # row scale of the limb residual
         self._limb_scale = np.sqrt(cfg.limb) * self.ee_rows
-        self._orient_scale = np.sqrt(cfg.orient / 4.0)
-        self.hands = hands if cfg.orient > 0 else None
+        self._orient_scale = np.sqrt(cfg.stream_orient / 4.0)
+        self.hands = hands if cfg.stream_orient > 0 else None
         hand_joints = np.zeros(0, dtype=int)
         if self.hands is not None:
             from retargetkit.kinematics import rotations as rot
@@ -352,12 +355,22 @@ class FrameRefiner:
         qa = (qa / np.maximum(np.sqrt((qa * qa).sum(-1, keepdims=True)), 1e-8)).tolist()
         world: list = [None] * E
         pos: list = [(0.0, 0.0, 0.0)] * J
-        for k, pe, pj, cj in order:
-            w = qa[k] if pe < 0 else _qmul1(world[pe], qa[k])
-            world[k] = w
-            r = _rotate1(w, off[cj])
-            p = pos[pj]
-            pos[cj] = (p[0] + r[0], p[1] + r[1], p[2] + r[2])
+        for k, pe, pj, cj in order:  # _qmul1 and _rotate1 inlined (about half the time)
+            bw, bx, by, bz = qa[k]
+            if pe < 0:
+                w, x, y, z = bw, bx, by, bz
+            else:
+                aw, ax, ay, az = world[pe]
+                w = aw * bw - ax * bx - ay * by - az * bz
+                x = aw * bx + ax * bw + ay * bz - az * by
+                y = aw * by - ax * bz + ay * bw + az * bx
+                z = aw * bz + ax * by - ay * bx + az * bw
+            world[k] = (w, x, y, z)
+            vx, vy, vz = off[cj]
+            tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+            px, py, pz = pos[pj]
+            pos[cj] = (px + vx + w * tx + y * tz - z * ty, py + vy + w * ty + z * tx - x * tz,
+                       pz + vz + w * tz + x * ty - y * tx)
         limb = (np.array([pos[j] for j in ej]) - np.array([pos[j] for j in eb])) / el[:, None]
         if self.hands is None:
             return limb, None

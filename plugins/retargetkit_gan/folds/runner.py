@@ -144,20 +144,14 @@ class FoldRun:
 
 def check_retargeters(items: list[Any], where: str | None) -> None:
     """Each retargeter's keys read by its plugin's config class now, not after hours of training (checks that
-    need the robot and the clip wait for the build)."""
+    need the robot and the clip wait for the build: they see no context here)."""
     from retargetkit import registry
     from retargetkit.config import Checker
 
     for s in parse_retargeters(items, where, "evaluation.retargeters"):
         reg = registry.lookup("retargeter", s.type)
-        if reg.config is None:
-            continue
-        try:
+        if reg.config is not None:
             reg.config.parse(Checker(dict(s.config), where, s.key))
-        except ConfigError:
-            raise
-        except Exception:  # a check that needs the build context
-            pass
 
 
 def _one_line(e: BaseException) -> str:
