@@ -140,6 +140,24 @@ def check_hand_bodies(robot, edges: HandEdges, world_rotations, trials: int = 8,
 
 
 
+def hand_terms(setup, robot, source) -> tuple[HandEdges | None, str]:
+    """The hands the orientation terms can use, and "ok" or why there are none. ``source``: the
+    skeleton (with its profile) the model's human upper body was built from; its profile's T-pose
+    anchors the hand orientations, as for the IK (where that T-pose is not one, there is no term)."""
+    from retargetkit.retargeting.targets import TargetBuilder
+
+    from .stream_refine import SkeletonFK
+
+    status = TargetBuilder(robot, source).hands.status
+    if status != "ok":
+        return None, status
+    edges = hand_edges(setup.dom_h, setup.dom_r, robot.intermediate, setup.upper, source)
+    if edges is None:
+        return None, "no hand in both skeletons"
+    status = check_hand_bodies(robot, edges, SkeletonFK(robot).world_rotations)
+    return (edges if status == "ok" else None), status
+
+
 class TorchHands:
     """The hand orientation term in torch, for the trainer and the offline refinement.
 
@@ -175,4 +193,4 @@ class TorchHands:
         return (1.0 - (a * b).sum(-1).pow(2)).mean(-1)
 
 
-__all__ = ["HandEdges", "TorchHands", "hand_edges", "check_hand_bodies", "HAND_ROLES"]
+__all__ = ["HandEdges", "TorchHands", "hand_edges", "hand_terms", "check_hand_bodies", "HAND_ROLES"]

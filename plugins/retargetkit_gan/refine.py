@@ -31,12 +31,12 @@ prior      squared distance to the network's own angles (rad)
 =========  =========================================================================
 
 Offline (:meth:`Refiner.refine_clip`): the whole clip at once, the cycle term
-over non-overlapping model windows. Streaming (:class:`FrameRefiner`): only
-the newest frame's angles, warm-started from the previous frame's refined
-angles and pulled towards the network's output, by damped Gauss-Newton
-steps on the limb, hand orientation, collision, prior and a closeness term to the previous
-command (no cycle: it needs whole windows), within a millisecond. The velocity limits are applied afterwards by
-the retargeter, as for the pure network.
+over non-overlapping model windows. Streaming (:class:`~.stream_refine.FrameRefiner`):
+only the newest frame's angles, warm-started from the robot's last command and
+pulled towards the network's output, by a damped Gauss-Newton step on the limb,
+hand orientation, collision, prior and previous-command terms (no cycle: it needs
+whole windows), about 0.4 ms. The velocity limits are applied afterwards by the
+retargeter, as for the pure network.
 
 This is an optimisation at inference, not the paper's method: ``refine: false``
 gives the pure model (report both).
@@ -48,27 +48,11 @@ import numpy as np
 import torch
 
 from .angles import limit_velocity
-from .hands import HandEdges, TorchHands, check_hand_bodies, hand_edges
-from .stream_refine import FrameRefiner, SkeletonFK, limb_weights
+from .hands import TorchHands, hand_terms
+from .stream_refine import FrameRefiner, limb_weights
 from .config import RefineConfig  # read with GANConfig (light, no torch); also importable from here
 
-__all__ = ["Refiner", "RefineConfig", "FrameRefiner", "hand_terms", "limb_weights"]
-
-
-def hand_terms(setup, robot, source) -> tuple[HandEdges | None, str]:
-    """The hands the orientation terms can use, and "ok" or why there are none. ``source``: the
-    skeleton (with its profile) the model's human upper body was built from; its profile's T-pose
-    anchors the hand orientations, as for the IK (where that T-pose is not one, there is no term)."""
-    from retargetkit.retargeting.targets import TargetBuilder
-
-    status = TargetBuilder(robot, source).hands.status
-    if status != "ok":
-        return None, status
-    edges = hand_edges(setup.dom_h, setup.dom_r, robot.intermediate, setup.upper, source)
-    if edges is None:
-        return None, "no hand in both skeletons"
-    status = check_hand_bodies(robot, edges, SkeletonFK(robot).world_rotations)
-    return (edges if status == "ok" else None), status
+__all__ = ["Refiner", "RefineConfig", "FrameRefiner", "limb_weights"]
 
 
 class Refiner:

@@ -105,8 +105,7 @@ class Trainer:
         """``loss.orient``: the executable x_hr's hands against x_h's, x_r's against x_rh's."""
         s = self.setup
         if self._hands is None:
-            from ..hands import TorchHands
-            from ..refine import hand_terms
+            from ..hands import TorchHands, hand_terms
 
             edges, status = (hand_terms(s, self.robot, self.source_skeleton) if self.source_skeleton is not None
                              else (None, "the training data names no source skeleton"))
