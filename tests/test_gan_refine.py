@@ -223,6 +223,16 @@ def test_streaming_jacobians(robot, demo):
     assert fr.bodies is not None
     r2, J2 = fr._skeleton_residuals(q, limb_h, near)
     assert np.abs(r - r2).max() < 1e-5 and np.abs(J - J2).max() < 1e-5
+    # ... and a skeleton that does not reproduce the robot's chains is caught (it then keeps its own FK)
+    import copy
+
+    from retargetkit_gan.stream_refine import BodySkeleton
+
+    off = copy.copy(fr.fk)
+    off.offsets = fr.fk.offsets * 1.1
+    points = np.concatenate([fr.ee_joint, fr.ee_base])
+    assert BodySkeleton(robot, fr.fk, points, fr.hand_joint).matches(fr.fk, robot)
+    assert not BodySkeleton(robot, off, points, fr.hand_joint).matches(off, robot)
 
 
 @pytest.mark.parametrize("clip", ["demo", "bandai"])

@@ -6,18 +6,21 @@
         + stream_prior * |q - q_net|^2 + stream_previous * |q - q_prev|^2
 
 (the offline refinement's limb and orientation terms, :mod:`.refine`; ``|log|^2 / 4`` is
-the small-angle form of its ``1 - <q_r, q_h>^2``) with analytic Jacobians of the robot's
-intermediate skeleton (each actuated joint turns its subtree about its world axis),
-plus, for every geom pair nearer than ``margin``, a row asking its distance (MuJoCo's,
-linearised with MuJoCo's point Jacobians) back to the margin (weight ``stream_collision``).
-The joint ranges are kept by a bounded step.
+the small-angle form of its ``1 - <q_r, q_h>^2``) plus, for every geom pair nearer than
+``margin``, a row asking its distance (MuJoCo's, linearised with MuJoCo's point Jacobians)
+back to the margin (weight ``stream_collision``). The joint ranges are kept by a bounded
+step. The prior and previous terms damp the step (Levenberg-Marquardt-like); at
+``stream_previous`` 0.01 a head target the robot could not reach made it overshoot about the
+neck's yaw every frame.
 
-What keeps it within a fraction of a millisecond: the skeleton's FK runs depth level by
-depth level (one batched product per level, not one per joint); the prior and previous
-terms, being diagonal, are added to the normal equations instead of stacked as rows; the
-drive-to-joint scatter is one matrix product; and the contact rows are measured once per
-frame, at the warm start, and moved to first order with the step (their geometry
-changes little within one frame's steps).
+The kinematics: :class:`BodySkeleton` (the fast path) reads the needed skeleton points and
+hand frames off one ``mj_kinematics`` call, with ``mj_jac`` Jacobians, wherever the
+intermediate skeleton reproduces the robot's chains (measured at load); otherwise
+:class:`SkeletonFK`, the intermediate skeleton's own FK (each actuated joint turns its subtree
+about its world axis; depth level by depth level). What keeps a step near 0.4 ms: one
+Gauss-Newton step by default, the contact rows measured once per frame at the warm start
+(and moved to first order with the step), the diagonal terms added to the normal equations
+instead of stacked as rows, and the human side in plain floats.
 """
 
 from __future__ import annotations
