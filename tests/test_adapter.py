@@ -57,3 +57,25 @@ def test_needs_roles(clips):
     bare = mocopi.skeleton.with_roles({}, {})
     with pytest.raises(ProfileError):
         adapt_motion(mocopi.with_skeleton(bare), bandai.skeleton)
+
+
+def test_a_source_with_other_world_axes_is_adapted_as_the_same_motion(clips):
+    """The same motion written Z-up (forward -Y) adapts to what it adapts to Y-up: the change of axes
+    is applied (without it a Z-up rig came out lying on its back: the gan on video2bvh's dance, 60 cm off)."""
+    from dataclasses import replace
+
+    from retargetkit.kinematics import rotations as rot
+    from retargetkit.kinematics.motion import Motion
+
+    mocopi, bandai = clips
+    mocopi = mocopi.slice(0, 200)
+    R = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # Y-up, Z-forward files -> Z-up, -Y-forward
+    qR = rot.from_matrix(R)
+    sk = replace(mocopi.skeleton, offsets=mocopi.skeleton.offsets @ R.T, up="Z", forward="-Y")
+    conj = lambda q: rot.multiply(rot.multiply(np.broadcast_to(qR, q.shape), q), np.broadcast_to(rot.conjugate(qR), q.shape))
+    jt = mocopi.joint_translations
+    z_up = Motion(sk, conj(mocopi.rotations), mocopi.root_translation @ R.T, mocopi.fps,
+                  joint_translations=None if jt is None else jt @ R.T)
+    assert np.abs(z_up.positions() - mocopi.positions() @ R.T).max() < 1e-6  # the same motion, other axes
+    a, b = adapt_motion(mocopi, bandai.skeleton), adapt_motion(z_up, bandai.skeleton)
+    assert np.abs(a.positions() - b.positions()).max() < 1e-4  # cm

@@ -39,17 +39,12 @@ from retargetkit.kinematics.skeleton import Skeleton, axis_vector
 EE_ROLES = ("head", "left_hand", "right_hand")
 TIP_SUFFIX = "_tip"
 
-def profile_axes(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """(up, forward) unit vectors of the skeleton's files (from its profile; Y/Z by default)."""
-    up, fwd = "Y", "Z"
-    if skeleton.profile:
-        try:
-            from retargetkit.humans.profiles import get_profile
 
-            prof = get_profile(skeleton.profile)
-            up, fwd = prof.up, prof.forward
-        except Exception:
-            pass
+def profile_axes(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """(up, forward) unit vectors of the skeleton's files (:func:`retargetkit.humans.profiles.skeleton_axes`)."""
+    from retargetkit.humans.profiles import skeleton_axes
+
+    up, fwd = skeleton_axes(skeleton)
     return axis_vector(up), axis_vector(fwd)
 
 

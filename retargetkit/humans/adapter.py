@@ -29,6 +29,12 @@ world orientation and every position do not depend on it, the local
 rotations do, so the twist about the forearm (relative to the T-pose) is
 moved to the joint the target keeps it in.
 
+Files with other world axes (a Z-up source for a Y-up target:
+:func:`retargetkit.humans.profiles.skeleton_axes`) are first turned into the
+target's: the source's world rotations, positions and T-pose are taken as
+``W R``, ``W p`` and ``W T`` with ``W`` the change of axes (a rig without this
+step was adapted lying on its back).
+
 Joints without a role (or whose role the source lacks) keep their rest
 rotation relative to their parent, so a chain of unmapped joints bends as a
 whole. Bone lengths stay the target's; the pelvis translation is scaled by
@@ -169,6 +175,18 @@ def tpose_rotations(skeleton: Skeleton, tpose: np.ndarray | Mapping[str, object]
     return out
 
 
+def _axes_change(source: Skeleton, target: Skeleton) -> np.ndarray:
+    """``(3, 3)`` taking coordinates of ``source``'s files to ``target``'s (both through (forward, left, up))."""
+    from retargetkit.humans.profiles import skeleton_axes
+    from retargetkit.kinematics.skeleton import axis_vector
+
+    def basis(sk: Skeleton) -> np.ndarray:
+        up, fwd = (axis_vector(a) for a in skeleton_axes(sk))
+        return np.stack([fwd, np.cross(up, fwd), up])  # rows: forward, left, up in file coordinates
+
+    return basis(target).T @ basis(source)
+
+
 class SkeletonAdapter:
     """Re-expresses motions of ``source`` on ``target`` (both with profile roles); see the module doc.
 
@@ -183,7 +201,9 @@ class SkeletonAdapter:
         if not source.has_role("pelvis") or not target.has_role("pelvis"):
             raise ProfileError("both skeletons need a 'pelvis' role to adapt a motion")
         self.source, self.target = source, target
-        Ts = rot.to_matrix(tpose_rotations(source, source_tpose))
+        #: the change of world axes, source files -> target files (identity for the same axes)
+        self.axes = _axes_change(source, target)
+        Ts = self.axes @ rot.to_matrix(tpose_rotations(source, source_tpose))
         Tt = rot.to_matrix(tpose_rotations(target, target_tpose))
         t_roles, s_roles = _role_of(target), _role_of(source)
         t_kids, s_kids = _role_children(target, t_roles), _role_children(source, s_roles)
@@ -278,6 +298,9 @@ class SkeletonAdapter:
             else:
                 G[:, j] = G[:, p] @ R_local[:, k]
                 pos[:, j] = pos[:, p] + (G[:, p] @ trans[:, j, :, None])[..., 0]
+        if not np.allclose(self.axes, np.eye(3)):  # into the target's world axes
+            G[:, idx] = self.axes @ G[:, idx]
+            pos[:, idx] = pos[:, idx] @ self.axes.T
         return pos, G
 
     def __call__(self, motion: Motion) -> Motion:

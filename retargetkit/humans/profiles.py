@@ -94,6 +94,15 @@ def profile_of(skeleton: Skeleton) -> HumanProfile | None:
         return None
 
 
+def skeleton_axes(skeleton: Skeleton) -> tuple[str, str]:
+    """The world up axis and the performer's facing at rest of ``skeleton``'s files: its own (set by the
+    rig detection), else its profile's, else the BVH convention (Y, Z)."""
+    if skeleton.up is not None and skeleton.forward is not None:
+        return skeleton.up, skeleton.forward
+    prof = profile_of(skeleton)
+    return (prof.up, prof.forward) if prof is not None else ("Y", "Z")
+
+
 @dataclass(kw_only=True)
 class ProfileYaml(Config):
     """A human-profile YAML file (the module docstring), read by the generic reader."""

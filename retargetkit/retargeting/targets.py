@@ -194,20 +194,6 @@ def _frame_basis(lateral: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.stack([fwd, left, up], axis=-1)
 
 
-def _profile_axes(human) -> tuple[str, str]:
-    """Up and forward axes of the human skeleton (set by its profile), else of its installed
-    profile by name, else the BVH convention (Y, Z)."""
-    if human.up is not None and human.forward is not None:
-        return human.up, human.forward
-    try:
-        from retargetkit.humans.profiles import get_profile
-
-        prof = get_profile(human.profile)
-        return prof.up, prof.forward
-    except Exception:  # no such profile installed: BVH convention
-        return "Y", "Z"
-
-
 class TargetBuilder:
     """Builds :class:`Targets` for one (human skeleton, robot) pair.
 
@@ -244,7 +230,9 @@ class TargetBuilder:
             raise ConfigError(f"head_target must be limb or chain, got {head_target!r}")
         self.head_target = head_target
         if up is None or forward is None:
-            prof_up, prof_forward = _profile_axes(human)
+            from retargetkit.humans.profiles import skeleton_axes
+
+            prof_up, prof_forward = skeleton_axes(human)
             up, forward = up or prof_up, forward or prof_forward
         self.axes = human_to_robot_axes(up, forward)
         self.to_m = human.scale_to_m
