@@ -225,3 +225,18 @@ def test_run_reports_evals_limb_relative_figures_for_every_retargeter(setup, cap
         line = next(ln for ln in out.splitlines() if ln.strip().startswith(name))
         shown = " / ".join(f"{want[k]:.1f}" for k in ROLES)
         assert f"limb-relative as eval) {shown}" in line, line
+
+
+def test_summary_takes_every_role_any_clip_has():
+    """A clip without a usable T-pose has no hand orientation; the summary still has the others' (it used to
+    take the roles of the first clip only, so one such clip first blanked the column)."""
+    from retargetkit.evaluation.runner import summarise
+
+    base = dict(frames=10, ee_error_cm={"head": 1.0}, ee_target_error_cm={"head": 1.0}, cycle_error_mm=None,
+                joint_limit_violations=0, velocity_limit_violations=0, nan_values=0, self_collision_frames=0,
+                jerk_rms=1.0, ms_per_frame=1.0)
+    rows = [dict(base, hand_orientation_error_deg={}), dict(base, hand_orientation_error_deg={"left_hand": 4.0}),
+            dict(base, hand_orientation_error_deg={"left_hand": 6.0, "right_hand": 2.0})]
+    s = summarise(rows, 20)
+    assert s["hand_orientation_error_deg"] == {"left_hand": 5.0, "right_hand": 2.0}
+    assert s["ee_error_cm"] == {"head": 1.0} and s["clips"] == 3

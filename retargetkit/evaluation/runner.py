@@ -141,7 +141,8 @@ def summarise(rows: list[dict[str, Any]], n_joints: int) -> dict[str, Any]:
     frames = np.array([r["frames"] for r in rows], float)
     out: dict[str, Any] = {"clips": len(rows), "frames": int(frames.sum())}
     for key in ("ee_error_cm", "ee_target_error_cm", "hand_orientation_error_deg", "foot_error_cm"):
-        roles = rows[0].get(key, {}) if rows else {}
+        # every role any clip has (a clip without a usable T-pose has no hand orientation; the others do)
+        roles = list(dict.fromkeys(k for r in rows for k in r.get(key, {})))
         out[key] = {k: float(np.mean([r[key][k] for r in rows if k in r.get(key, {})])) for k in roles}
     if rows and all("velocity_feasible_share" in r for r in rows):
         out["velocity_feasible_share"] = float(np.sum([r["velocity_feasible_share"] * r["frames"] for r in rows])
