@@ -74,6 +74,21 @@ def upper():
     return build_upper_body(sk, tpose_reference(sk))
 
 
+@pytest.mark.parametrize("yaw_deg", [43.0, -120.0])
+def test_upper_body_rest_does_not_depend_on_the_reference_heading(yaw_deg):
+    """The rest rotations come from the reference frame with the performer's facing removed: a reference
+    turned 43 deg gave a root rest that could not snap to the axes, and its model pointed every hand 43 deg
+    off the human's (a fold's first clip); now the same rest as facing forward."""
+    sk = bandai_like()
+    ref = tpose_reference(sk)
+    q = ref.rotations.copy()
+    q[:, 0] = rot.multiply(rot.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.radians(yaw_deg)), q[:, 0])
+    turned = Motion(sk, q, ref.root_translation, ref.fps)
+    a, b = build_upper_body(sk, ref), build_upper_body(sk, turned)
+    same = np.minimum(np.abs(a.rest_rotations - b.rest_rotations).max(-1), np.abs(a.rest_rotations + b.rest_rotations).max(-1))
+    assert same.max() < 1e-6, same
+
+
 # -- topology -------------------------------------------------------------------------
 def test_human_upper_body_rest_and_tips(upper):
     sk = upper.skeleton

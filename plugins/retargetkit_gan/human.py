@@ -174,6 +174,23 @@ def _tpose_direction(skeleton: Skeleton, j: int, up: np.ndarray, left: np.ndarra
     return up
 
 
+def _facing_removed(skeleton: Skeleton, pos: np.ndarray, up: np.ndarray, left: np.ndarray) -> np.ndarray:
+    """``(3, 3)``: the turn about ``up`` that makes the performer at joint positions ``pos`` (one frame) face
+    the files' forward: the hips' (else the shoulders') left-right line, levelled, onto ``left``."""
+    pair = ("left_upper_leg", "right_upper_leg")
+    if not all(skeleton.has_role(r) for r in pair):
+        pair = ("left_upper_arm", "right_upper_arm")
+    lateral = pos[skeleton.role_index(pair[0])] - pos[skeleton.role_index(pair[1])]
+    lateral = lateral - (lateral @ up) * up
+    n = float(np.linalg.norm(lateral))
+    if n < 1e-9:
+        return np.eye(3)
+    lateral /= n
+    fwd = np.cross(left, up)
+    angle = np.arctan2(lateral @ fwd, lateral @ left)  # the turn taking lateral onto left
+    return rot.to_matrix(rot.from_axis_angle(up, np.array(angle)))
+
+
 def build_upper_body(skeleton: Skeleton, reference: Motion | None = None, frame: int = 0,
                      rest_rotations: np.ndarray | None = None) -> HumanUpperBody:
     """The canonical upper body of ``skeleton`` (with roles).
@@ -191,8 +208,11 @@ def build_upper_body(skeleton: Skeleton, reference: Motion | None = None, frame:
         C = np.asarray(rest_rotations, dtype=np.float64).reshape(len(keep), 4)
     else:
         if reference is not None:
-            _, glob = reference.world()
-            G = rot.to_matrix(glob[frame])
+            pos, glob = reference.world()
+            # the performer's facing in the reference frame is not the T-pose's: turned by it, the trunk
+            # joints could not snap to the axes and the domain kept that heading (a fold's model whose first
+            # clip started 43 deg off pointed every hand 43 deg off the human's)
+            G = _facing_removed(skeleton, pos[frame], up, left) @ rot.to_matrix(glob[frame])
         else:
             G = np.broadcast_to(np.eye(3), (skeleton.n_joints, 3, 3))
         mats = []
