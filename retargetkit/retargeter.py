@@ -55,17 +55,27 @@ class Retargeter(ABC):
 
         ``progress(n)``, where given, is called as frames are done with the number done since
         the last call (the calls add up to ``motion.n_frames``)."""
+        return self.retarget_live(motion, progress)
+
+    def retarget_live(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
+        """:meth:`step` fed ``motion`` one frame at a time after a :meth:`reset`, what teleop sends, as a
+        trajectory (with the root poses where :meth:`root_pose` gives them). ``progress``: as :meth:`retarget`'s."""
         import time
 
         self.reset()
         q = np.empty((motion.n_frames, self.robot.n_joints))
         dt = np.empty(motion.n_frames)
+        roots = []
         for t in range(motion.n_frames):
             t0 = time.perf_counter()
             q[t] = self.step(motion.slice(t, t + 1))
             dt[t] = time.perf_counter() - t0
+            roots.append(self.root_pose())
             if progress is not None:
                 progress(1)
+        if roots and all(r is not None for r in roots):
+            return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=dt,
+                                   root_pos=np.stack([r[0] for r in roots]), root_quat=np.stack([r[1] for r in roots]))
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=dt)
 
     def targets(self, motion: Motion):

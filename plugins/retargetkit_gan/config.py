@@ -3,13 +3,30 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from pathlib import Path
+from typing import Any, ClassVar, Mapping
 
 from retargetkit.config import Checker, Config, PluginConfig
 from retargetkit.errors import ConfigError
 
 #: streaming modes of the gan retargeter's step() (see retargeter.py)
 STREAM_MODES = ("fast", "reference")
+
+
+class FileRecipe:
+    """Mixin of the plugin's recipe files (training, robot data, the fold protocol): the file a config was
+    read from, and the folder its relative paths are also looked up from."""
+
+    #: the file this config was read from (None: built from data)
+    source: ClassVar[str | None] = None
+
+    def check(self, c: Checker, context: Any = None) -> None:
+        self.source = c.path
+
+    @property
+    def base(self) -> Path:
+        """The folder relative paths of the file are also looked up from."""
+        return Path(self.source or ".").parent
 
 
 def _weight(default: float) -> Any:

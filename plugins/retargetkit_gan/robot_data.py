@@ -40,11 +40,13 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from retargetkit.config import Checker, Config
+
+from .config import FileRecipe
 from retargetkit.errors import ConfigError
 from retargetkit.trajectory import JointTrajectory
 
@@ -144,7 +146,7 @@ class RandomClips(Config):
 
 
 @dataclass
-class RobotDataConfig(Config):
+class RobotDataConfig(FileRecipe, Config):
     """A ``retargetkit robot-data`` file (the module docstring)."""
 
     out: str
@@ -154,17 +156,6 @@ class RobotDataConfig(Config):
     split: Any = None
     ik: IKClips = field(default_factory=IKClips)
     random: RandomClips = field(default_factory=RandomClips)
-
-    #: the file this config was read from (None: built from data)
-    source: ClassVar[str | None] = None
-
-    def check(self, c: Checker, context: Any = None) -> None:
-        self.source = c.path
-
-    @property
-    def base(self) -> Path:
-        """The folder relative paths of the file are also looked up from."""
-        return Path(self.source or ".").parent
 
     def record(self) -> dict[str, Any]:
         """The settings as written to ``manifest.json``."""

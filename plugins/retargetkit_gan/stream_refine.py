@@ -380,10 +380,6 @@ class FrameRefiner:
         c, ci = self._axes_q
         return limb, [_qmul1(_qmul1(c, _qmul1(world[k], d)), ci) for k, d in self._hand_q]
 
-    def human_limb(self, f: np.ndarray) -> np.ndarray:
-        """The human's limb-relative end effectors ``(3 ee, 3)`` of one raw human feature frame."""
-        return self.human_targets(f)[0]
-
     # -- one frame ------------------------------------------------------------------------
     def __call__(self, q_net: np.ndarray, human, prev: np.ndarray | None) -> np.ndarray:
         """The refined angles of the newest frame: warm-started from ``prev`` (the robot's last command;

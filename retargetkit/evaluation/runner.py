@@ -74,21 +74,8 @@ def cycle_error(retargeter: Any, motion: Motion, trajectory: Any = None) -> floa
 
 
 def stream_trajectory(retargeter: Any, motion: Motion) -> JointTrajectory:
-    """The retargeter's :meth:`~retargetkit.retargeter.Retargeter.step` fed ``motion`` one frame at a time
-    (what teleop sends; a floating base's root pose read after each step), as a trajectory."""
-    retargeter.reset()
-    n = retargeter.robot.n_joints
-    q, dt = np.empty((motion.n_frames, n)), np.empty(motion.n_frames)
-    roots: list = []
-    for t in range(motion.n_frames):
-        t0 = time.perf_counter()
-        q[t] = retargeter.step(motion.slice(t, t + 1))
-        dt[t] = time.perf_counter() - t0
-        roots.append(retargeter.root_pose() if hasattr(retargeter, "root_pose") else None)
-    if all(r is not None for r in roots) and roots:
-        return JointTrajectory(retargeter.robot.joint_names, motion.times, q, compute_s=dt,
-                               root_pos=np.stack([r[0] for r in roots]), root_quat=np.stack([r[1] for r in roots]))
-    return JointTrajectory(retargeter.robot.joint_names, motion.times, q, compute_s=dt)
+    """The retargeter's live path on ``motion`` (:meth:`~retargetkit.retargeter.Retargeter.retarget_live`)."""
+    return retargeter.retarget_live(motion)
 
 
 def evaluate_clip(robot, retargeter: Any, motion: Motion, targets, human_pos: np.ndarray,

@@ -29,9 +29,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Sequence
+from typing import Any, Sequence
 
-from retargetkit.config import Checker, Config, bounds
+from retargetkit.config import Config, bounds
+
+from ..config import FileRecipe
 
 LISTS = ("test", "unseen", "unseen_external", "external", "validation", "eval")
 
@@ -59,7 +61,7 @@ class Evaluation(Config):
 
 
 @dataclass
-class FoldsConfig(Config):
+class FoldsConfig(FileRecipe, Config):
     """A ``retargetkit gan-folds`` file (the module docstring)."""
 
     name: str = "gan_folds"
@@ -69,17 +71,6 @@ class FoldsConfig(Config):
     training: Recipe = field(default_factory=lambda: Recipe("examples/gan/train_content.yaml"))
     robot_data: Recipe = field(default_factory=lambda: Recipe("examples/gan/robot_data_content.yaml"))
     evaluation: Evaluation = field(default_factory=Evaluation)
-
-    #: the file this config was read from (None: built from data)
-    source: ClassVar[str | None] = None
-
-    def check(self, c: Checker, context: Any = None) -> None:
-        self.source = c.path
-
-    @property
-    def base(self) -> Path:
-        """The folder relative paths of the file are also looked up from."""
-        return Path(self.source or ".").parent
 
 
 def load_folds_config(path: str | Path, overrides: Sequence[str] = ()) -> FoldsConfig:

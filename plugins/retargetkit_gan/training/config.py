@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Sequence
+from typing import Any, Sequence
 
 from retargetkit.config import Checker, Config
+
+from ..config import FileRecipe
 
 from ..losses import LossConfig
 from ..model import ModelConfig
@@ -108,7 +110,7 @@ class Logging(Config):
 
 
 @dataclass
-class TrainConfig(Config):
+class TrainConfig(FileRecipe, Config):
     """The whole training file. Relative paths resolve from the current directory, else from the
     file's folder or a folder above it (:func:`~retargetkit_gan.robot_data.resolve_config_path`)."""
 
@@ -125,18 +127,10 @@ class TrainConfig(Config):
     checkpoint: Checkpoints = field(default_factory=Checkpoints)
     log: Logging = field(default_factory=Logging)
 
-    #: the file this config was read from (None: built from data)
-    source: ClassVar[str | None] = None
-
     def check(self, c: Checker, context: Any = None) -> None:
         if self.run_dir is None:
             self.run_dir = f"runs/{self.name}"
-        self.source = c.path
-
-    @property
-    def base(self) -> Path:
-        """The folder relative paths of the file are also looked up from."""
-        return Path(self.source or ".").parent
+        super().check(c, context)
 
 
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> TrainConfig:
