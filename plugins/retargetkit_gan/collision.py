@@ -32,14 +32,18 @@ def pk_chain(xml_path, dtype=torch.float32):
     """A pytorch-kinematics chain of an MJCF file.
 
     pytorch-kinematics 0.10 keys ``mjcf.JOINT_TYPE_MAP`` by mujoco enum values,
-    which mujoco >= 4 no longer hashes like ints; the map is re-keyed by int once."""
+    which mujoco >= 4 no longer hashes like ints; the map is re-keyed by int once. A floating base's
+    free joint (which it has no type for) is read as fixed: the chain is the robot in its base's
+    frame, where the self-collision distances do not depend on where the base is."""
     from pathlib import Path
 
+    import mujoco
     import pytorch_kinematics as pk
     import pytorch_kinematics.mjcf as pk_mjcf
 
     if any(type(k) is not int for k in pk_mjcf.JOINT_TYPE_MAP):
         pk_mjcf.JOINT_TYPE_MAP = {int(k): v for k, v in pk_mjcf.JOINT_TYPE_MAP.items()}
+    pk_mjcf.JOINT_TYPE_MAP.setdefault(int(mujoco.mjtJoint.mjJNT_FREE), "fixed")
     return pk.build_chain_from_mjcf(Path(xml_path).read_text(encoding="utf-8")).to(dtype=dtype)
 
 

@@ -95,10 +95,11 @@ class WindowSet:
     window: int
     n_slots: int
     sign_per_window: bool  # human: flip per window so frame 0 has w >= 0
+    velocity_root: bool = False  # root: velocity: a time-reversed window's root channels change sign
 
     @classmethod
     def from_clips(cls, clips: Sequence[np.ndarray], names: Sequence[str], window: int, n_slots: int,
-                   sign_per_window: bool) -> "WindowSet":
+                   sign_per_window: bool, velocity_root: bool = False) -> "WindowSet":
         frames, starts, clip_of = [], [], []
         off = 0
         for i, c in enumerate(clips):
@@ -114,7 +115,7 @@ class WindowSet:
             np.concatenate(frames) if frames else np.zeros((0, C), np.float32),
             np.concatenate(starts) if starts else np.zeros(0, int),
             np.concatenate(clip_of) if clip_of else np.zeros(0, int),
-            list(names), window, n_slots, sign_per_window,
+            list(names), window, n_slots, sign_per_window, velocity_root,
         )
 
     def __len__(self) -> int:
@@ -141,6 +142,9 @@ class WindowSet:
             w = self.frames[s:s + self.window]
             if rev[b]:
                 w = w[::-1]
+                if self.velocity_root:
+                    w = w.copy()
+                    w[:, -4:] *= -1.0
             out[b] = window_signs(w, self.n_slots) if self.sign_per_window else w
         return out.transpose(0, 2, 1)
 
@@ -211,8 +215,22 @@ def human_features(motion, upper, domain, fps: float | None = None, mirror: bool
     if mirror:
         hm = mirror_motion(hm, mirror_pairs(hm.skeleton), np.cross(upper.up, upper.forward))
     q = rot.make_continuous(hm.rotations)
+    if domain.root_mode == "velocity":
+        return domain.features(q, human_root_channels(motion, upper, mirror))
     root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
     return domain.features(q, root)
+
+
+def human_root_channels(motion, upper, mirror: bool = False) -> np.ndarray:
+    """``(T, 4)`` the whole body's root channels of a human motion (:mod:`.root`; mirrored: left and turn
+    change sign)."""
+    from . import root as root_channels
+
+    path, yaw = upper.root_track(motion)
+    ch = root_channels.channels(path * motion.skeleton.scale_to_m, yaw, upper.up, upper.forward, motion.fps)
+    if mirror:
+        ch[:, 2:] *= -1.0
+    return ch
 
 
 def human_clip_features(path: str | Path, upper, domain, profile: str = "bandai", fps: float | None = None) -> np.ndarray:
@@ -220,10 +238,33 @@ def human_clip_features(path: str | Path, upper, domain, profile: str = "bandai"
     return human_features(read_human_clip(path, profile), upper, domain, fps)
 
 
-def robot_clip_features(q: np.ndarray, joint_names: Sequence[str], robot, domain) -> np.ndarray:
-    """``(T, C)`` features of a robot joint trajectory ``(T, n)``."""
-    r = robot.intermediate.rotations_from_q(np.asarray(q), list(joint_names))
-    return domain.features(canonical_w(r))
+def robot_clip_features(q: np.ndarray, joint_names: Sequence[str], robot, domain, root_pos=None, root_quat=None,
+                        fps: float = 30.0) -> np.ndarray:
+    """``(T, C)`` features of a robot joint trajectory ``(T, n)``; with ``root: velocity`` (the whole body) its
+    floating base's pose ``root_pos`` (m) and ``root_quat`` (w, x, y, z) too (None: the base stays at its
+    reference pose), at ``fps``."""
+    if domain.root_mode != "velocity":
+        r = robot.intermediate.rotations_from_q(np.asarray(q), list(joint_names))
+        return domain.features(canonical_w(r))
+    from retargetkit.trajectory import JointTrajectory
+
+    from . import root as root_channels
+
+    q = np.asarray(q, dtype=np.float64)
+    traj = JointTrajectory(tuple(joint_names), np.arange(len(q)) / fps, q, root_pos=root_pos, root_quat=root_quat)
+    m = robot.trajectory_motion(traj, fps)
+    up, fwd = robot_axes(robot)
+    r = m.rotations.copy()
+    yaw = root_channels.heading(r[:, 0], up, fwd)
+    r[:, 0] = root_channels.without_heading(r[:, 0], yaw, up)
+    ch = root_channels.channels(m.root_translation * m.skeleton.scale_to_m, yaw, up, fwd, fps)
+    return domain.features(canonical_w(rot.make_continuous(r)), ch)
+
+
+def robot_axes(robot) -> tuple[np.ndarray, np.ndarray]:
+    """(up, forward) of a robot's intermediate skeleton: the robot's z and x (it faces +x) in its axes."""
+    M = np.asarray(robot.intermediate.axes_from_robot, dtype=np.float64)
+    return M @ np.array([0.0, 0.0, 1.0]), M @ np.array([1.0, 0.0, 0.0])
 
 
 def save_arrays(path: Path, **arrays) -> None:

@@ -3,7 +3,8 @@
 Channels: 4 per slot. Edge slot ``k`` holds the quaternion (w, x, y, z) of
 its parent joint's local rotation; the global slot holds the root channels
 (``root: none``: zeros; ``root: window``: the root position relative to the
-window's first frame, in metres, plus a zero pad channel).
+window's first frame, in metres, plus a zero pad channel; ``root: velocity``,
+the whole body: the pelvis's velocity and turn in its heading frame, :mod:`.root`).
 
 Units: all positions here are metres. ``height`` is the rest-pose chain
 length from the root to the head end effector (the paper's "head height
@@ -29,6 +30,9 @@ from retargetkit.kinematics.skeleton import Skeleton
 from .topology import Hierarchy, hierarchy_of
 
 EE_ROLES = ("head", "left_hand", "right_hand")
+#: the whole body's feet (both domains must have them: ``model.body: whole``)
+FOOT_ROLES = ("left_foot", "right_foot")
+ROOT_MODES = ("none", "window", "velocity")
 
 
 @dataclass
@@ -77,14 +81,17 @@ class Domain:
         return s.reshape(-1).astype(np.float32)
 
     # -- numpy: motion -> features ---------------------------------------------------
-    def features(self, rotations: np.ndarray, root_positions: np.ndarray | None = None) -> np.ndarray:
-        """``(T, slots * 4)`` from local rotations ``(T, J, 4)`` (and root positions, skeleton units)."""
+    def features(self, rotations: np.ndarray, root: np.ndarray | None = None) -> np.ndarray:
+        """``(T, slots * 4)`` from local rotations ``(T, J, 4)`` and the root: ``root: window`` its
+        positions ``(T, 3)`` (skeleton units), ``root: velocity`` its channels ``(T, 4)`` (:mod:`.root`)."""
         T = rotations.shape[0]
         out = np.zeros((T, self.n_slots, 4), dtype=np.float64)
         parents = [a for a, _ in self.edges]
         out[:, : len(parents)] = rotations[:, parents]
-        if self.root_mode == "window" and root_positions is not None:
-            out[:, -1, :3] = root_positions * self.skeleton.scale_to_m
+        if self.root_mode == "window" and root is not None:
+            out[:, -1, :3] = root * self.skeleton.scale_to_m
+        elif self.root_mode == "velocity" and root is not None:
+            out[:, -1, :] = root
         return out.reshape(T, -1)
 
     def joint_rotations(self, quats: np.ndarray) -> np.ndarray:
@@ -121,23 +128,28 @@ def _limb_base(sk: Skeleton, h: Hierarchy, role: str, axes: np.ndarray | None = 
             if np.linalg.norm(axes[j]) > 0:
                 return j
         return 0
-    side = role.split("_")[0]
-    if sk.has_role(f"{side}_upper_arm"):
-        return sk.role_index(f"{side}_upper_arm")
+    side, part = role.split("_", 1)
+    upper = f"{side}_upper_leg" if part == "foot" else f"{side}_upper_arm"
+    if sk.has_role(upper):
+        return sk.role_index(upper)
     lv = h.base
     chain = lv.chains[lv.chain_labels.index(role)]
     return lv.edges[chain[0]][1]
 
 
 def make_domain(name: str, skeleton: Skeleton, pools: Sequence[str] = ("pair", "pair", "collapse"),
-                axes: np.ndarray | None = None, root_mode: str = "none", real_joints: list[int] | None = None) -> Domain:
+                axes: np.ndarray | None = None, root_mode: str = "none", real_joints: list[int] | None = None,
+                feet: bool = False) -> Domain:
+    """``feet``: the whole body's feet are end effectors too (after the head and hands)."""
+    if root_mode not in ROOT_MODES:
+        raise ValueError(f"root_mode: expected one of {', '.join(ROOT_MODES)}, got {root_mode!r}")
     h = hierarchy_of(skeleton, pools)
     scale = skeleton.scale_to_m
     ees = []
-    for role in EE_ROLES:
+    for role in EE_ROLES + (FOOT_ROLES if feet else ()):
         # the body role (wrist, head joint) first: the robot's end_effectors are tips beyond them
         j = skeleton.index(skeleton.roles[role]) if role in skeleton.roles else skeleton.role_index(role)
-        b = _limb_base(skeleton, h, role, axes)
+        b = _limb_base(skeleton, h, role, None if root_mode == "velocity" else axes)  # a floating base tilts the head
         ees.append(EndEffector(role, j, b, skeleton.chain_length(b, j) * scale))
     height = ees[0].length  # head limb: root (or first moving joint) -> head
     if real_joints is None:

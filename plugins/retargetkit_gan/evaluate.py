@@ -101,9 +101,30 @@ def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, trajectory: Any) -> f
     with torch.no_grad():
         qt = torch.as_tensor(q, dtype=torch.float32, device=s.device).reshape(N, W, -1)
         p_h = s.positions("h", x_h)
-        p_hrh = s.positions("h", s.robot_to_human(s.robot_features(qt)[0]))
+        if s.cfg.whole and trajectory.has_root:  # the floating base's tilt and travel too
+            x_r = s.normalise("r", torch.as_tensor(_whole_robot_features(gan, trajectory, t_model, N * W),
+                                                   dtype=torch.float32, device=s.device).reshape(N, W, -1).permute(0, 2, 1))
+        else:
+            x_r = s.robot_features(qt)[0]
+        p_hrh = s.positions("h", s.robot_to_human(x_r))
         d = (p_hrh[:, :, real] - p_h[:, :, real]).norm(dim=-1).mean(-1)
         return float((d * mask).sum() / mask.sum().clamp_min(1.0)) * 1000.0
+
+
+def _whole_robot_features(gan: Any, trajectory: Any, t_model: np.ndarray, n: int) -> np.ndarray:
+    """``(n, C)`` raw robot features of a whole-body trajectory at the model's times ``t_model`` (the last
+    frame repeated to ``n``)."""
+    from retargetkit.kinematics import rotations as rot
+
+    from .data import robot_clip_features
+
+    t = np.asarray(trajectory.times, float)
+    lerp = lambda a: np.stack([np.interp(t_model, t, a[:, i]) for i in range(a.shape[1])], 1)
+    q = lerp(gan.robot.trajectory_q(trajectory))
+    pos = lerp(trajectory.root_pos)
+    quat = rot.normalize(lerp(rot.make_continuous(trajectory.root_quat[:, None])[:, 0]))
+    f = robot_clip_features(q, gan.robot.joint_names, gan.robot, gan.setup.dom_r, pos, quat, gan.fps)
+    return np.concatenate([f, np.repeat(f[-1:], n - len(f), 0)]) if n > len(f) else f
 
 
 # -- python -m retargetkit_gan.evaluate ----------------------------------------------------

@@ -37,6 +37,8 @@ from retargetkit.kinematics.motion import Motion
 from retargetkit.kinematics.skeleton import Skeleton, axis_vector
 
 EE_ROLES = ("head", "left_hand", "right_hand")
+#: the whole body's further end effectors (``model.body: whole``)
+LEG_ROLES = ("left_foot", "right_foot")
 TIP_SUFFIX = "_tip"
 
 
@@ -91,6 +93,7 @@ class HumanUpperBody:
     rest_rotations: np.ndarray
     up: np.ndarray
     forward: np.ndarray
+    legs: bool = False  # the whole body: the legs down to the toes kept too
 
     @property
     def real_joints(self) -> list[int]:
@@ -105,6 +108,7 @@ class HumanUpperBody:
             "offsets": self.skeleton.offsets.tolist(),
             "up": self.up.tolist(),
             "forward": self.forward.tolist(),
+            "legs": self.legs,
         }
 
     # -- conversion ------------------------------------------------------------
@@ -136,6 +140,12 @@ class HumanUpperBody:
             out[:, 0] = rot.multiply(qy, out[:, 0])
         return Motion(self.skeleton, rot.normalize(out), root_pos, motion.fps)
 
+    def root_track(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        """The pelvis's world path ``(T, 3)`` (skeleton units, the files' axes) and heading ``(T,)`` (rad,
+        unwrapped) of a source motion: what :meth:`convert` removes for the whole body's root channels."""
+        m = self.convert(motion, remove_heading=False)
+        return m.root_translation, self.heading(m.rotations[:, 0])
+
     def heading(self, root_rotations: np.ndarray) -> np.ndarray:
         """Yaw (rad) about ``up`` of the root's forward axis, per frame (unwrapped)."""
         f = rot.rotate(root_rotations, np.broadcast_to(self.forward, root_rotations.shape[:-1] + (3,)))
@@ -144,8 +154,15 @@ class HumanUpperBody:
         return np.unwrap(yaw) if yaw.ndim == 1 else yaw
 
 
-def _keep_joints(skeleton: Skeleton) -> list[int]:
-    missing = [r for r in ("pelvis",) + EE_ROLES if not skeleton.has_role(r)]
+def _leg_ends(skeleton: Skeleton) -> list[int]:
+    """The last joint of each leg the whole body keeps: the toes where the profile names them, else the foot."""
+    return [skeleton.role_index(f"{s}_toes") if skeleton.has_role(f"{s}_toes") else skeleton.role_index(f"{s}_foot")
+            for s in ("left", "right")]
+
+
+def _keep_joints(skeleton: Skeleton, legs: bool = False) -> list[int]:
+    need = ("pelvis",) + EE_ROLES + (LEG_ROLES if legs else ())
+    missing = [r for r in need if not skeleton.has_role(r)]
     if missing:
         raise ProfileError(
             f"the GAN retargeter needs human roles {', '.join(missing)} (profile {skeleton.profile or 'none'})"
@@ -154,11 +171,24 @@ def _keep_joints(skeleton: Skeleton) -> list[int]:
     keep: set[int] = set()
     for r in EE_ROLES:
         keep.update(skeleton.chain(pelvis, skeleton.role_index(r)))
+    if legs:
+        for end in _leg_ends(skeleton):
+            keep.update(skeleton.chain(pelvis, end))
     return sorted(keep)
 
 
 def _tpose_direction(skeleton: Skeleton, j: int, up: np.ndarray, left: np.ndarray) -> np.ndarray:
-    """Up for trunk/head joints, +-left for joints on the arm chains."""
+    """Up for trunk/head joints, +-left for joints on the arm chains; on a leg chain down, from the
+    foot on forward (the sole flat)."""
+    pelvis = skeleton.role_index("pelvis")
+    for side in ("left", "right"):
+        if not skeleton.has_role(f"{side}_foot"):
+            continue
+        foot = skeleton.role_index(f"{side}_foot")
+        end = skeleton.role_index(f"{side}_toes") if skeleton.has_role(f"{side}_toes") else foot
+        leg = skeleton.chain(pelvis, end)[1:]
+        if j in leg:
+            return np.cross(left, up) if leg.index(j) >= leg.index(foot) else -up
     for side, sign in (("left", 1.0), ("right", -1.0)):
         hand = skeleton.role_index(f"{side}_hand")
         start = skeleton.role_index(f"{side}_shoulder") if skeleton.has_role(f"{side}_shoulder") else None
@@ -192,14 +222,15 @@ def _facing_removed(skeleton: Skeleton, pos: np.ndarray, up: np.ndarray, left: n
 
 
 def build_upper_body(skeleton: Skeleton, reference: Motion | None = None, frame: int = 0,
-                     rest_rotations: np.ndarray | None = None) -> HumanUpperBody:
-    """The canonical upper body of ``skeleton`` (with roles).
+                     rest_rotations: np.ndarray | None = None, legs: bool = False) -> HumanUpperBody:
+    """The canonical upper body of ``skeleton`` (with roles); ``legs``: the whole body (both legs to the
+    toes, or the feet where the profile names no toes, kept as well).
 
     Pass ``reference`` (a motion of ``skeleton``; ``frame`` should be roughly
     upright) to find the rest rotations, or ``rest_rotations`` saved earlier.
     Without either, the source rest pose itself is taken as the T-pose.
     """
-    keep = _keep_joints(skeleton)
+    keep = _keep_joints(skeleton, legs)
     up, fwd = profile_axes(skeleton)
     left = np.cross(up, fwd)
     src_parents = skeleton.parents
@@ -269,12 +300,13 @@ def build_upper_body(skeleton: Skeleton, reference: Motion | None = None, frame:
     for role, joint in skeleton.roles.items():
         if skeleton.index(joint) in new_index:
             roles[role] = joint
-    ee = {r: skeleton.end_effectors[r] for r in EE_ROLES if r in skeleton.end_effectors}
-    for r in EE_ROLES:
+    ee_roles = EE_ROLES + (LEG_ROLES if legs else ())
+    ee = {r: skeleton.end_effectors[r] for r in ee_roles if r in skeleton.end_effectors}
+    for r in ee_roles:
         ee.setdefault(r, skeleton.roles[r])
     sk = Skeleton(tuple(names), tuple(parents), np.array(offsets), skeleton.units, roles, ee,
                   tuple(n for n in skeleton.spine_chain if n in names), {}, skeleton.profile)
-    return HumanUpperBody(sk, tuple(source_index), C, up, fwd)
+    return HumanUpperBody(sk, tuple(source_index), C, up, fwd, legs)
 
 
 def from_metadata(meta: Mapping, profile: str | None = None, units: str = "cm",
@@ -283,7 +315,7 @@ def from_metadata(meta: Mapping, profile: str | None = None, units: str = "cm",
     sk = Skeleton(tuple(meta["names"]), tuple(meta["parents"]), np.array(meta["offsets"]), units,
                   dict(roles or {}), dict(end_effectors or {}), (), {}, profile)
     return HumanUpperBody(sk, tuple(meta["source_index"]), np.array(meta["rest_rotations"]),
-                          np.array(meta["up"]), np.array(meta["forward"]))
+                          np.array(meta["up"]), np.array(meta["forward"]), bool(meta.get("legs", False)))
 
 
 def source_names(meta: Mapping) -> Sequence[str]:

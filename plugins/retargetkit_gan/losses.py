@@ -26,6 +26,9 @@ orient     hand orientation: ``1 - <q_r, q_h>^2`` between each robot hand's rota
            T-pose and the human hand's from the profile's T-pose (:class:`.hands.TorchHands`),
            the executable x_hr vs x_h and x_r vs x_rh (not in the paper: the IK's orientation
            task, the paper's named limit)
+root       the whole body's root motion (``model.root: velocity``): MSE of each domain's pelvis
+           velocity / its leg length and its turn rate, x_hr vs x_h and x_rh vs x_r (a gait
+           keeps its stride per leg length; not in the paper)
 collision  self-collision of the executable x_hr: squared shortfall (m) of every near geom
            pair's distance below 1 cm, summed over pairs, per frame (every 4th frame of each
            window; :mod:`.collision`, MuJoCo distances through pytorch-kinematics FK; not in
@@ -60,13 +63,14 @@ class LossConfig(Config):
     cycle: float = 0.0
     collision: float = 0.0
     orient: float = 0.0
+    root: float = 0.0
     ee_velocity: str = "per_frame"
     ee_normalise: str = "chain"
     rec3_on_retargeted: bool = False
 
     def weight_terms(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in ("rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "limits", "cycle",
-                                              "collision", "orient")}
+                                              "collision", "orient", "root")}
 
 
 class EndEffectorTable:
@@ -96,8 +100,16 @@ def lsgan(pred, target: float):
     return F.mse_loss(pred, torch.full_like(pred, target))
 
 
+def root_motion(ch_a, leg_a: float, ch_b, leg_b: float):
+    """The ``root`` term between two domains' root channels ``(B, T, 4)`` (:mod:`.root`): velocities per leg
+    length, turn rates as they are."""
+    scale_a = ch_a.new_tensor([1.0 / leg_a] * 3 + [1.0])
+    scale_b = ch_b.new_tensor([1.0 / leg_b] * 3 + [1.0])
+    return F.mse_loss(ch_a * scale_a, ch_b * scale_b)
+
+
 def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, limit_excess=None,
-                     collision=None, orient=None) -> dict[str, torch.Tensor]:
+                     collision=None, orient=None, root=None) -> dict[str, torch.Tensor]:
     """Every weighted G term and the total.
 
     ``x``: normalised inputs ``{"h", "r"}``; ``out``: the generators' outputs;
@@ -129,6 +141,7 @@ def generator_losses(cfg: LossConfig, x, out, pos, ee, d_scores, fps: float, lim
     t["limits"] = limit_excess if limit_excess is not None else torch.zeros((), device=t["rec1"].device)
     t["collision"] = collision if collision is not None else torch.zeros((), device=t["rec1"].device)
     t["orient"] = orient if orient is not None else torch.zeros((), device=t["rec1"].device)
+    t["root"] = root if root is not None else torch.zeros((), device=t["rec1"].device)
     w = cfg.weight_terms()
     t["total"] = sum(w[k] * t[k] for k in w)
     return t

@@ -30,19 +30,30 @@ class ModelConfig(Config):
 
     ``window`` frames per window (divisible by 2^len(pools)), ``kernel`` temporal kernel, one
     ``pools`` entry (``pair`` / ``collapse``) per encoder level, ``static_scale`` weight of the static
-    input, ``root``: ``none`` or ``window`` (human root channels relative to the window's first frame;
-    the fixed-base robot has none), ``fps`` the model's frame rate."""
+    input, ``root``: ``none``, ``window`` (human root channels relative to the window's first frame;
+    the fixed-base robot has none) or ``velocity`` (both domains: the pelvis's velocity and turn,
+    :mod:`.root`), ``body``: ``upper`` (head and arms on a fixed base) or ``whole`` (legs and feet too,
+    a floating-base robot; needs ``root: velocity``), ``fps`` the model's frame rate."""
 
     window: int = 64
     kernel: int = 15
     pools: tuple[str, ...] = ("pair", "pair", "collapse")
     static_scale: float = 1.0
-    root: str = field(default="none", metadata={"choices": ("none", "window")})
+    root: str = field(default="none", metadata={"choices": ("none", "window", "velocity")})
+    body: str = field(default="upper", metadata={"choices": ("upper", "whole")})
     fps: float = 30.0
 
     def check(self, c: Checker, context: Any = None) -> None:
         if self.window % (2 ** len(self.pools)) != 0:
             raise c.error(f"{self.window} must be divisible by 2^{len(self.pools)}", c.key_of("window"))
+        if (self.body == "whole") != (self.root == "velocity"):
+            raise c.error(f"body: {self.body} goes with root: {'velocity' if self.body == 'whole' else 'none or window'}"
+                          f" (got root: {self.root})", c.key_of("root"))
+
+    @property
+    def whole(self) -> bool:
+        """The whole body: legs, feet and a travelling, turning root in both domains."""
+        return self.body == "whole"
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -67,9 +78,15 @@ class GANSetup:
         self.cfg = cfg
         self.device = torch.device(device)
         inter = robot.intermediate
-        self.dom_h = make_domain("human", upper.skeleton, cfg.pools, root_mode=cfg.root, real_joints=upper.real_joints)
-        self.dom_r = make_domain("robot", inter.skeleton, cfg.pools, axes=inter.axis)
+        if cfg.whole and not getattr(robot, "floating_base", False):
+            raise CheckpointError(f"a whole-body gan needs a floating-base robot; {robot.name!r} has a fixed base")
+        self.dom_h = make_domain("human", upper.skeleton, cfg.pools, root_mode=cfg.root, real_joints=upper.real_joints,
+                                 feet=cfg.whole)
+        self.dom_r = make_domain("robot", inter.skeleton, cfg.pools, axes=inter.axis,
+                                 root_mode=cfg.root if cfg.whole else "none", feet=cfg.whole)
         check_common_primal(self.dom_h.hierarchy, self.dom_r.hierarchy)
+        #: the robot's edges leaving the root (they carry the floating base's tilt in the whole body)
+        self.root_edges = [k for k, (a, _) in enumerate(self.dom_r.edges) if a == 0]
         n_layers = len(cfg.pools)
         self.G = Generators(self.dom_h.hierarchy, self.dom_r.hierarchy, n_layers, cfg.kernel, cfg.static_scale).to(self.device)
         self.D = (Discriminators(self.dom_h.hierarchy, self.dom_r.hierarchy, n_layers, cfg.kernel, cfg.window).to(self.device)
@@ -121,6 +138,17 @@ class GANSetup:
             mask[i, :n] = 1.0
         return self.human_windows(wins), mask
 
+    def root_channels(self, key: str, x_norm):
+        """``(B, T, 4)`` the global slot's raw channels of normalised features (:mod:`.root` for the whole body)."""
+        y = self.denormalise(key, x_norm)
+        B, _, T = y.shape
+        return y.reshape(B, -1, 4, T)[:, -1].permute(0, 2, 1)
+
+    def leg_length(self, key: str) -> float:
+        """The whole body's leg length (m, hip to ankle at rest) of a domain: the left foot's limb."""
+        dom = self.dom_h if key == "h" else self.dom_r
+        return next(e.length for e in dom.end_effectors if e.role == "left_foot")
+
     # -- kinematics --------------------------------------------------------------------
     def positions(self, key: str, x_norm, project: bool = False):
         return self.kin[key](self.denormalise(key, x_norm), project=project)
@@ -152,13 +180,28 @@ class GANSetup:
         hi = torch.as_tensor(self.jmap.hi, dtype=raw.dtype, device=raw.device)
         beyond = ((raw < lo - 1e-6) | (raw > hi + 1e-6)).float().mean()
         ang = torch.minimum(torch.maximum(raw, lo), hi)
-        return self.robot_features(ang)[0], ang, beyond
+        root = self.robot_root(x_r) if self.cfg.whole else None
+        return self.robot_features(ang, root)[0], ang, beyond
 
-    def robot_features(self, angles):
-        """Joint values ``(B, T, n)`` -> normalised robot features ``(B, C, T)`` and edge quaternions ``(B, T, E, 4)``."""
+    def robot_root(self, x_r):
+        """The floating base of normalised robot features: its tilt (the first root edge's unit
+        quaternion, ``(B, T, 4)``) and root channels ``(B, T, 4)`` (:mod:`.root`)."""
+        q, _ = self.kin["r"].quats(self.denormalise("r", x_r))
+        return q[:, :, self.root_edges[0]], self.root_channels("r", x_r)
+
+    def robot_features(self, angles, root=None):
+        """Joint values ``(B, T, n)`` -> normalised robot features ``(B, C, T)`` and edge quaternions
+        ``(B, T, E, 4)``; ``root``: the floating base's ``(tilt (B, T, 4), channels (B, T, 4))`` (the whole
+        body; :meth:`robot_root`), else the root edges stay the identity and the channels zero."""
         eq = self.jmap.torch_edge_quats(angles, self.kin["r"].E)
         B, T = eq.shape[:2]
-        feat = torch.cat([eq, eq.new_zeros(B, T, 1, 4)], dim=2).reshape(B, T, -1).permute(0, 2, 1)
+        g = eq.new_zeros(B, T, 1, 4)
+        if root is not None:
+            tilt, ch = root
+            eq = eq.clone()
+            eq[:, :, self.root_edges] = tilt[:, :, None]
+            g = ch[:, :, None]
+        feat = torch.cat([eq, g], dim=2).reshape(B, T, -1).permute(0, 2, 1)
         return self.normalise("r", feat), eq
 
     # -- identity ----------------------------------------------------------------------

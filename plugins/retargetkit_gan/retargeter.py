@@ -52,6 +52,10 @@ skeleton must be of the model's layout, or of another profile with the roles
 of the model's skeleton: then each motion is adapted onto it by roles
 (:mod:`retargetkit_gan.inputs`, :mod:`retargetkit.humans.adapter`; e.g. mocopi input
 to a Bandai model).
+
+A whole-body model (``model.body: whole``, a floating-base robot) also gives the floating base
+and holds the planted feet offline (:mod:`retargetkit_gan.whole_body`); its streaming step is not
+built yet and says so.
 """
 
 from __future__ import annotations
@@ -142,7 +146,7 @@ class GANRetargeter(Retargeter):
         ub = hmeta.get("upper_body", {})
         try:
             rest = np.asarray(ub["rest_rotations"], dtype=np.float64)
-            self.upper = build_upper_body(self._input.skeleton, rest_rotations=rest)
+            self.upper = build_upper_body(self._input.skeleton, rest_rotations=rest, legs=bool(ub.get("legs", False)))
         except (KeyError, ValueError) as e:
             raise CheckpointError(f"{self.checkpoint}: the human skeleton does not fit this checkpoint ({e})") from None
         want = list(hmeta.get("names", []))
@@ -160,6 +164,15 @@ class GANRetargeter(Retargeter):
         except KeyError as e:
             raise CheckpointError(f"{self.checkpoint}: normalisation statistics missing ({e})") from None
         self.setup.G.eval()
+        self.whole = None  # the whole body's targets (contacts, heading, start) and foot refinement
+        if self.cfg.whole:
+            from retargetkit.retargeting.targets import TargetBuilder
+            from retargetkit.retargeting.whole_body import WholeBodyTargetBuilder
+
+            from .whole_body import FootPlanter
+
+            self.whole = WholeBodyTargetBuilder(robot, human, TargetBuilder(robot, human, heading="per_frame"))
+            self.planter = FootPlanter(robot)
         self.meta = meta
         self.window = self.cfg.window
         self.fps = float(self.cfg.fps)
@@ -183,19 +196,29 @@ class GANRetargeter(Retargeter):
 
     def _features(self, motion: Motion) -> np.ndarray:
         """``(T, C)`` human features at the motion's own frame rate (sign-continuous)."""
-        hm = self.upper.convert(self._human_motion(motion))
+        src = self._human_motion(motion)
+        hm = self.upper.convert(src)
         q = rot.make_continuous(hm.rotations)
+        if self.cfg.whole:
+            from .data import human_root_channels
+
+            return self.setup.dom_h.features(q, human_root_channels(src, self.upper))
         root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
         return self.setup.dom_h.features(q, root)
 
     @torch.no_grad()
-    def _translate(self, windows: np.ndarray) -> np.ndarray:
-        """``(N, T, C_h)`` raw human windows -> ``(N, T, E_r, 4)`` robot edge quaternions."""
+    def _translate(self, windows: np.ndarray, with_root: bool = False):
+        """``(N, T, C_h)`` raw human windows -> ``(N, T, E_r, 4)`` robot edge quaternions (``with_root``: and
+        the robot's root channels ``(N, T, 4)``)."""
         s = self.setup
         x = s.human_windows(windows)
         y = s.denormalise("r", s.human_to_robot(x))
         q, _ = s.kin["r"].quats(y)
-        return q.cpu().numpy().astype(np.float64)
+        q = q.cpu().numpy().astype(np.float64)
+        if not with_root:
+            return q
+        B, _, T = y.shape
+        return q, y.reshape(B, -1, 4, T)[:, -1].permute(0, 2, 1).cpu().numpy().astype(np.float64)
 
     def _frame_features(self, motion: Motion) -> np.ndarray:
         """``(C,)`` human features of the last frame of ``motion`` (streaming)."""
@@ -255,8 +278,18 @@ class GANRetargeter(Retargeter):
         self._ring[i + W] = f
         self._head = (i + 1) % W
 
+    def targets(self, motion: Motion):
+        """A whole-body model's targets (the human's contacts, heading and scaled path, as mink's whole body
+        reads them: what the whole-body metrics score against); None for the upper body."""
+        return self.whole.build(motion).upper if self.whole is not None else None
+
     def step(self, motion: Motion) -> np.ndarray:
         """Joint values for the last frame of ``motion`` (streaming)."""
+        if self.whole is not None:
+            from retargetkit.errors import RetargetkitError
+
+            raise RetargetkitError(f"{self.checkpoint}: the whole-body gan retargets clips offline only; its live "
+                                   "step (causal root channels and contacts) is not built yet")
         f = self._frame_features(motion)
         if self._last_feat is not None:
             # keep each slot's quaternion on the same hemisphere as the buffer's last frame
@@ -308,28 +341,55 @@ class GANRetargeter(Retargeter):
         if starts[-1] != Tp - W:
             starts.append(Tp - W)
         out = np.zeros((Tp, self.setup.kin["r"].E, 4))
+        root_out = np.zeros((Tp, 4))
         wsum = np.zeros(Tp)
         tri = 1.0 - np.abs(np.arange(W) - (W - 1) / 2) / (W / 2) + 1e-3
+        whole = self.whole is not None
         for b in range(0, len(starts), 64):
             chunk = starts[b:b + 64]
-            q = self._translate(np.stack([padded[s:s + W] for s in chunk]))
-            for s, qq in zip(chunk, q):
+            res = self._translate(np.stack([padded[s:s + W] for s in chunk]), with_root=whole)
+            q, ch = res if whole else (res, None)
+            for i, (s, qq) in enumerate(zip(chunk, q)):
                 qq = np.where(qq[..., :1] < 0, -qq, qq)
                 out[s:s + W] += tri[:, None, None] * qq
                 wsum[s:s + W] += tri
+                if whole:
+                    root_out[s:s + W] += tri[:, None] * ch[i]
         quats = rot.normalize(out / wsum[:, None, None])[:T]
         q = self._angles(quats)
         info: dict[str, Any] = {"gan_checkpoint": str(self.checkpoint)}
         if self.refiner is not None:
             x_h, mask = self.setup.clip_windows([feat])
             q, info["gan_refine_losses"] = self.refiner.refine_clip(q, x_h, mask)
+        back = lambda a: np.stack([np.interp(motion.times, src.times, a[:, i]) for i in range(a.shape[1])], 1)
         if src is not motion:
-            # back to the clip's own frames (linear in joint space)
-            q = np.stack([np.interp(motion.times, src.times, q[:, i]) for i in range(q.shape[1])], 1)
+            q = back(q)  # back to the clip's own frames (linear in joint space)
         if self.vmax.any():
             q = limit_velocity(q, motion.times, self.vmax)
+        root = None
+        if whole:  # the base and the planted feet, on the clip's own frames, after the velocity limits
+            tilt = rot.make_continuous(quats[:, self.setup.root_edges[0]])
+            ch = (root_out / wsum[:, None])[:T]
+            if src is not motion:
+                tilt, ch = rot.normalize(back(tilt)), back(ch)
+            q, root = self._base(motion, tilt, ch, q, info)
         dt = (time.perf_counter() - t0) / max(motion.n_frames, 1)
         if progress is not None:
             progress(motion.n_frames)
         return JointTrajectory(self.robot.joint_names, motion.times, q, compute_s=np.full(motion.n_frames, dt),
-                               info={**info, "beyond_limits_before_clamp": int(self._beyond)})
+                               info={**info, "beyond_limits_before_clamp": int(self._beyond)},
+                               root_pos=None if root is None else root[0], root_quat=None if root is None else root[1])
+
+    def _base(self, motion: Motion, tilt: np.ndarray, ch: np.ndarray, q: np.ndarray,
+              info: dict) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """The whole body on ``motion``'s frames: the joints ``q`` with the legs refined and the base pose,
+        from the network's base ``tilt`` and root channels ``ch`` and the planted feet
+        (:mod:`.whole_body`)."""
+        from .whole_body import base_pose
+
+        wb = self.whole.build(motion)
+        pos, quat = base_pose(self.robot, tilt, ch, wb.root_yaw, wb.root_position[0], float(motion.fps))
+        if self.planter is not None:  # None: the network's base as it is (for comparison)
+            contact = {s: f.contact for s, f in wb.feet.items()}
+            q, pos, quat, info["gan_feet"] = self.planter.run(q, pos, quat, contact)
+        return q, (pos, quat)

@@ -104,17 +104,24 @@ def _write_clip(folder: Path, robot, traj: JointTrajectory, fps: float) -> None:
     tmp.rename(folder)
 
 
-def load_robot_clips(root: str | Path, robot) -> tuple[list[np.ndarray], list[str]]:
-    """Every ``joints.csv`` under ``root`` as ``(T, n)`` arrays in the robot's joint order."""
+def load_robot_trajectories(root: str | Path, robot) -> tuple[list[JointTrajectory], list[str]]:
+    """Every ``joints.csv`` under ``root``, its joints in the robot's order (with its root pose, if any)."""
     from retargetkit.formats.runfolder import read_joints_csv
 
-    clips, names = [], []
+    trajs, names = [], []
     for csv in sorted(Path(root).glob("*/*/joints.csv")):
         traj = read_joints_csv(csv)
         idx = [traj.joint_names.index(n) for n in robot.joint_names]
-        clips.append(traj.q[:, idx])
+        trajs.append(JointTrajectory(tuple(robot.joint_names), traj.times, traj.q[:, idx],
+                                     root_pos=traj.root_pos, root_quat=traj.root_quat))
         names.append(f"{csv.parent.parent.name}/{csv.parent.name}")
-    return clips, names
+    return trajs, names
+
+
+def load_robot_clips(root: str | Path, robot) -> tuple[list[np.ndarray], list[str]]:
+    """Every ``joints.csv`` under ``root`` as ``(T, n)`` arrays in the robot's joint order."""
+    trajs, names = load_robot_trajectories(root, robot)
+    return [t.q for t in trajs], names
 
 
 @dataclass
@@ -249,7 +256,9 @@ def build_robot_data(cfg: RobotDataConfig, progress: bool = True) -> dict:
             traj = retargeter.retarget(m)
             seconds += time.perf_counter() - t0
             frames += traj.n_frames
-            _write_clip(folder, robot, JointTrajectory(traj.joint_names, traj.times, traj.q), m.fps)
+            # a floating base's root pose is kept (the whole-body gan learns how the pelvis travels)
+            _write_clip(folder, robot, JointTrajectory(traj.joint_names, traj.times, traj.q,
+                                                       root_pos=traj.root_pos, root_quat=traj.root_quat), m.fps)
         summary["ik"] = {"clips": len(names), "new_frames": frames,
                          "ms_per_frame": 1000 * seconds / frames if frames else None,
                          "retargeter": cfg.ik.retargeter}

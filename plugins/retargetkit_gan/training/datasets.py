@@ -23,7 +23,7 @@ from ..data import (DEFAULT_SPLIT, WindowSet, human_features, load_arrays, load_
                     robot_clip_features, save_arrays, validation_subset)
 from ..domain import make_domain
 from ..human import build_upper_body
-from ..robot_data import load_robot_clips, resolve_config_path
+from ..robot_data import load_robot_trajectories, resolve_config_path
 from .config import TrainConfig
 
 
@@ -86,10 +86,10 @@ def load_training_data(cfg: TrainConfig, robot, meta: Mapping | None = None, pro
         ref = read_human_clip(locate(train_names[0]), hc.profile)
     if meta is not None:
         rest = np.array(meta["human_skeleton"]["upper_body"]["rest_rotations"])
-        upper = build_upper_body(ref.skeleton, rest_rotations=rest)
+        upper = build_upper_body(ref.skeleton, rest_rotations=rest, legs=model.whole)
     else:
-        upper = build_upper_body(ref.skeleton, None if sk else ref)
-    dom_h = make_domain("human", upper.skeleton, model.pools, root_mode=model.root)
+        upper = build_upper_body(ref.skeleton, None if sk else ref, legs=model.whole)
+    dom_h = make_domain("human", upper.skeleton, model.pools, root_mode=model.root, feet=model.whole)
     variants = [(False, 1.0)]
     if hc.augment.mirror:
         variants.append((True, 1.0))
@@ -127,14 +127,19 @@ def load_training_data(cfg: TrainConfig, robot, meta: Mapping | None = None, pro
         if writer:
             save_arrays(cache, names=np.array(all_keys), **{f"clip_{i}": f for i, f in enumerate(feats)})
     W = model.window
-    human_train = WindowSet.from_clips(feats[:len(items)], keys, W, dom_h.n_slots, True)
+    human_train = WindowSet.from_clips(feats[:len(items)], keys, W, dom_h.n_slots, True, model.whole)
     val = [(n, f) for n, f in zip(val_names, feats[len(items):])]
     rdir = resolve_config_path(cfg.robot_data, base)
-    clips, rnames = load_robot_clips(rdir, robot)
-    if not clips:
+    trajs, rnames = load_robot_trajectories(rdir, robot)
+    if not trajs:
         raise ConfigError(f"no robot clips (*/*/joints.csv) under {rdir}; run 'retargetkit robot-data' first",
                           where, "robot_data")
-    dom_r = make_domain("robot", robot.intermediate.skeleton, model.pools, axes=robot.intermediate.axis)
-    rfeats = [robot_clip_features(q, robot.joint_names, robot, dom_r).astype(np.float32) for q in clips]
-    robot_train = WindowSet.from_clips(rfeats, rnames, W, dom_r.n_slots, False)
+    if model.whole and not any(t.has_root for t in trajs):
+        raise ConfigError(f"model.body: whole needs robot clips with a root pose (a floating-base IK); those under "
+                          f"{rdir} have none", where, "robot_data")
+    dom_r = make_domain("robot", robot.intermediate.skeleton, model.pools, axes=robot.intermediate.axis,
+                        root_mode=model.root if model.whole else "none", feet=model.whole)
+    rfeats = [robot_clip_features(t.q, robot.joint_names, robot, dom_r, t.root_pos, t.root_quat,
+                                  t.fps or model.fps).astype(np.float32) for t in trajs]
+    robot_train = WindowSet.from_clips(rfeats, rnames, W, dom_r.n_slots, False, model.whole)
     return TrainingData(upper, human_train, robot_train, val, ref.skeleton)

@@ -29,7 +29,7 @@ from retargetkit.errors import CheckpointError, ConfigError
 
 from .. import checkpoint as ckpt
 from ..distributed import agree, mean_over_ranks, pick_device, rank0_first
-from ..losses import discriminator_loss, generator_losses
+from ..losses import discriminator_loss, generator_losses, root_motion
 from ..model import GANSetup, window_root
 from . import state
 from .config import TrainConfig
@@ -121,6 +121,14 @@ class Trainer:
         rh = th.targets(quats("h", out["rh"]))
         return th.cost(hr, target_h).mean() + th.cost(real_r, rh).mean()
 
+    def _root_term(self, x, out):
+        """``loss.root``: x_hr's root motion against x_h's, x_rh's against x_r's (per leg length)."""
+        s = self.setup
+        ch = lambda key, f: s.root_channels(key, f)
+        leg_h, leg_r = s.leg_length("h"), s.leg_length("r")
+        return (root_motion(ch("r", out["hr"]), leg_r, ch("h", x["h"]), leg_h)
+                + root_motion(ch("h", out["rh"]), leg_h, ch("r", x["r"]), leg_r))
+
     def _batch(self, ws, key: str, B: int):
         x = torch.from_numpy(ws.sample(self.rng, B, float(self.cfg.train.reverse_p))).to(self.device)
         if key == "h":
@@ -164,7 +172,9 @@ class Trainer:
             ang = s.feasible_robot(out["hr"])[1]  # (B, T, n) what the robot would execute
             coll = self._collision.cost(ang[:, ::4].reshape(-1, ang.shape[-1]))
         orient = self._orient_term(x, out) if self.loss_cfg.orient > 0 else None
-        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess, coll, orient)
+        root = self._root_term(x, out) if self.loss_cfg.root > 0 and self.model_cfg.whole else None
+        terms = generator_losses(self.loss_cfg, x, out, pos, s.ee, scores, self.model_cfg.fps, excess, coll, orient,
+                                 root)
         set_learning_rate((self.opt_g, self.opt_d), self.lr_at(self.step))
         self.opt_g.zero_grad(set_to_none=True)
         terms["total"].backward()

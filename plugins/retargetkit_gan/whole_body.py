@@ -1,0 +1,200 @@
+"""The whole body at inference (``model.body: whole``): the floating base, then planted feet.
+
+**The base.** The network gives, per frame, the robot's posture (every joint, legs included, and
+the base's tilt with the heading removed) and its root channels: the pelvis's velocity and turn in
+its heading frame (:mod:`.root`). The heading is the human's own (the robot faces where the
+performer faces; integrating the turn rate would drift), and the path is the network's velocity,
+integrated in that heading from the standing start of the whole-body targets
+(:class:`retargetkit.retargeting.whole_body.WholeBodyTargetBuilder`).
+
+**Planted feet** (:class:`FootPlanter`). The network knows gaits, not the floor: integrated
+velocities slide and drift, and a stance leg's length is only as right as the network. So the
+refinement holds each sole that the human's foot has planted (the whole-body targets' contacts,
+the same that score the IK) by its toe edge where it landed, on the floor (the heel may roll up
+about it, as the IK's planted soles do), and keeps every collision geom
+above the floor, frame by frame, by damped least squares over the base (6 dof) and the legs
+(both hips, knees and ankles), staying close to the network's legs and to the base's path (whose
+correction is carried on from frame to frame, so a held foot moves the path, not the gait). The
+arms, waist and head are the network's (and the upper-body refinement's) as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from retargetkit.kinematics import rotations as rot
+from retargetkit.retargeting.ik.ground_rows import FloorRows
+
+from . import root as root_channels
+from .data import robot_axes
+
+Z, X = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+
+
+def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: np.ndarray,
+              fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """The base's world pose ``(T, 3)`` m and ``(T, 4)`` (w, x, y, z) from the network's ``tilt`` (the root's
+    rotation in the intermediate skeleton's axes, heading removed), root channels ``ch`` and the heading
+    ``yaw`` (rad about the robot's z, its forward x at 0), the path starting at ``start``."""
+    up, _ = robot_axes(robot)
+    kin = robot.kinematics
+    M = np.asarray(robot.intermediate.axes_from_robot, dtype=np.float64)
+    qm = rot.from_matrix(M)
+    q0 = rot.normalize(kin.model.qpos0[kin.root_adr + 3:kin.root_adr + 7])
+    turn = rot.multiply(rot.from_axis_angle(up, np.asarray(yaw)), rot.normalize(tilt))
+    # BVH root turn = (qm q) (qm q0)^-1  (RobotBundle.bvh_root), so q = qm^-1 turn qm q0
+    quat = rot.normalize(rot.multiply(rot.multiply(rot.conjugate(qm), turn), rot.multiply(qm, q0)))
+    path, _ = root_channels.integrate(ch, Z, X, fps, start=start, yaw=yaw)
+    return path, quat
+
+
+@dataclass
+class PlanterConfig:
+    """Weights of the foot refinement's rows (squared metres, radians) and its iterations per frame."""
+
+    iterations: int = 8
+    plant: float = 300.0     # a planted sole's toe corners on their held places
+    floor: float = 300.0     # every collision geom's lowest point at or above the floor (held on it once under)
+    legs: float = 0.05       # the legs' joints near the network's
+    base: float = 1.0        # the base near its path (position, m) ...
+    base_turn: float = 0.3   # ... and its rotation (rad)
+    damping: float = 1e-3
+    max_step: float = 0.2    # the largest step of one iteration (m and rad together: a trust region)
+
+
+class FootPlanter:
+    """Planted soles held, the floor kept, frame by frame (the module docstring)."""
+
+    def __init__(self, robot, cfg: PlanterConfig | None = None):
+        self.robot = robot
+        self.cfg = cfg or PlanterConfig()
+        kin = robot.kinematics
+        self.model = kin.model
+        self.data = mujoco.MjData(self.model)
+        self.qadr = kin.qpos_adr
+        self.root_adr = kin.root_adr
+        free = [j for j in range(self.model.njnt) if int(self.model.jnt_qposadr[j]) == kin.root_adr][0]
+        root_dof = int(self.model.jnt_dofadr[free])
+        names = list(robot.joint_names)
+        self.leg_joints = np.array([names.index(j) for side in robot.legs for j in robot.legs[side]], dtype=int)
+        self.dofs = np.concatenate([np.arange(root_dof, root_dof + 6), kin.dof_adr[self.leg_joints]])
+        self.root_dof = root_dof
+        self.floor = FloorRows(self.model)
+        self.soles = {}
+        for side, sole in robot.feet.items():
+            f = robot.frames[sole.frame]
+            self.soles[side] = (kin.body_id(f.body), np.asarray(f.pos, dtype=np.float64), sole.corners())
+        self.lo = robot.joint_ranges[self.leg_joints, 0]
+        self.hi = robot.joint_ranges[self.leg_joints, 1]
+        self._jacp = np.zeros((3, self.model.nv))
+        self._jacr = np.zeros((3, self.model.nv))
+
+    def corners(self, side: str) -> np.ndarray:
+        """``(4, 3)`` world corners of a sole at the current configuration."""
+        body, pos, corners = self.soles[side]
+        R = self.data.xmat[body].reshape(3, 3)
+        return self.data.xpos[body] + (pos + corners) @ R.T
+
+    def _set(self, q: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray) -> None:
+        d = self.data
+        d.qpos[:] = self.model.qpos0
+        d.qpos[self.qadr] = q
+        d.qpos[self.root_adr:self.root_adr + 3] = root_pos
+        d.qpos[self.root_adr + 3:self.root_adr + 7] = root_quat
+        self._forward()
+
+    def _forward(self) -> None:
+        """Kinematics and the com-based dofs the Jacobians read."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    def run(self, q: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray,
+            contact: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+        """The refined ``(q, root_pos, root_quat)`` of a clip and what the refinement did; ``contact``: side ->
+        ``(T,)`` the human foot's contact flags (a sole is planted from its first contact frame on)."""
+        c = self.cfg
+        T = len(q)
+        q, root_pos, root_quat = q.copy(), root_pos.copy(), root_quat.copy()
+        held: dict[str, np.ndarray] = {}   # side -> (2, 3) the held toe corners
+        last: dict[str, np.ndarray] = {}   # side -> (2, 3) the toe corners of the frame before
+        offset = np.zeros(3)
+        nd = len(self.dofs)
+        moved = np.zeros(T)
+        for t in range(T):
+            want_pos = root_pos[t] + offset
+            want_quat = root_quat[t]
+            q_net = q[t, self.leg_joints].copy()
+            self._set(q[t], want_pos, want_quat)
+            for side in self.soles:
+                # held on the contact frames and the one after (so the sole leaves the floor after the
+                # human's last contact frame, not on it), from where its toe edge was the frame before
+                # (so the landing frame does not still carry the swing's speed)
+                if bool(contact[side][t]) or (t > 0 and bool(contact[side][t - 1])):
+                    if side not in held:
+                        p = (last[side] if side in last else self.corners(side)[:2]).copy()
+                        p[:, 2] = 0.0
+                        held[side] = p
+                else:
+                    held.pop(side, None)
+            active = np.zeros(len(self.floor.geoms), dtype=bool)
+            for _ in range(c.iterations):
+                rows, errs, weights = [], [], []
+                for side, target in held.items():
+                    body, _, _ = self.soles[side]
+                    for k, p in enumerate(self.corners(side)[:2]):
+                        mujoco.mj_jac(self.model, self.data, self._jacp, None, p, body)
+                        rows.append(self._jacp[:, self.dofs].copy())
+                        errs.append(target[k] - p)
+                        weights.append(np.full(3, c.plant))
+                # every geom found under the floor in this frame stays in the rows (an active set: dropped
+                # once above, the base's pull would sink it again): raised to the floor while under it,
+                # kept from moving down once above it
+                low = self.floor.lowest_points(self.data)
+                active |= low[:, 2] < 0.0
+                for k in np.flatnonzero(active):
+                    mujoco.mj_jac(self.model, self.data, self._jacp, None, low[k],
+                                  int(self.model.geom_bodyid[self.floor.geoms[k]]))
+                    rows.append(self._jacp[2:3, self.dofs].copy())
+                    errs.append(np.array([max(-low[k, 2], 0.0)]))
+                    weights.append(np.array([c.floor]))
+                # the legs near the network's, the base near its path
+                cur = self.data.qpos[self.qadr][self.leg_joints]
+                leg_rows = np.zeros((len(self.leg_joints), nd))
+                leg_rows[:, 6:] = np.eye(len(self.leg_joints))
+                rows.append(leg_rows)
+                errs.append(q_net - cur)
+                weights.append(np.full(len(self.leg_joints), c.legs))
+                base_rows = np.zeros((6, nd))
+                base_rows[:, :6] = np.eye(6)
+                rows.append(base_rows)
+                dq_rot = np.zeros(3)
+                cur_quat = self.data.qpos[self.root_adr + 3:self.root_adr + 7].copy()
+                mujoco.mju_subQuat(dq_rot, want_quat, cur_quat)  # in the base's frame (free joint's angular dofs)
+                errs.append(np.concatenate([want_pos - self.data.qpos[self.root_adr:self.root_adr + 3], dq_rot]))
+                weights.append(np.array([c.base] * 3 + [c.base_turn] * 3))
+                J = np.concatenate([r.reshape(-1, nd) for r in rows])
+                e = np.concatenate([np.ravel(x) for x in errs])
+                w = np.concatenate(weights)
+                A = J.T @ (J * w[:, None]) + c.damping * np.eye(nd)
+                dx = np.linalg.solve(A, J.T @ (w * e))
+                norm = float(np.linalg.norm(dx))
+                if norm > c.max_step:  # conflicting rows far from their linearisation: a short step
+                    dx *= c.max_step / norm
+                v = np.zeros(self.model.nv)
+                v[self.dofs] = dx
+                mujoco.mj_integratePos(self.model, self.data.qpos, v, 1.0)
+                legs = self.data.qpos[self.qadr][self.leg_joints]
+                self.data.qpos[self.qadr[self.leg_joints]] = np.clip(legs, self.lo, self.hi)
+                self._forward()
+            last = {side: self.corners(side)[:2].copy() for side in self.soles}
+            new_pos = self.data.qpos[self.root_adr:self.root_adr + 3].copy()
+            offset = new_pos - root_pos[t]
+            moved[t] = float(np.linalg.norm(new_pos - want_pos))
+            q[t, self.leg_joints] = self.data.qpos[self.qadr][self.leg_joints]
+            root_pos[t] = new_pos
+            root_quat[t] = rot.normalize(self.data.qpos[self.root_adr + 3:self.root_adr + 7])
+        return q, root_pos, root_quat, {"base_moved_cm_mean": 100.0 * float(moved.mean()),
+                                        "base_offset_cm_end": 100.0 * float(np.linalg.norm(offset))}
