@@ -13,7 +13,6 @@ torch = pytest.importorskip("torch")
 
 from conftest import load_robot, shared_clip  # noqa: E402
 
-from retargetkit.kinematics import rotations as rot  # noqa: E402
 
 WALK = "bandai2/dataset-2_walk_active_001.bvh"
 
