@@ -35,7 +35,7 @@ def plot_run(run_dir: str | Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.5))
     ax = axes[0]
     if tr:
-        for k in ("total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "d_human", "d_robot", "limits", "cycle", "collision", "orient"):
+        for k in ("total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb", "d_human", "d_robot", "limits", "cycle", "collision", "orient", "root"):
             if k in tr and any(v > 0 for v in tr[k]):
                 ax.plot(tr["step"], tr[k], label=k, lw=1)
         ax.set_yscale("log")

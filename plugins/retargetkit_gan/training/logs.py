@@ -10,7 +10,7 @@ from typing import Mapping
 from .validation import METRICS
 
 TRAIN_COLUMNS = ["step", "wall_s", "windows_per_s", "total", "rec1", "rec2", "rec3", "ltc", "adv", "ee", "limb",
-                 "d_human", "d_robot", "limits", "cycle", "collision", "orient"]
+                 "d_human", "d_robot", "limits", "cycle", "collision", "orient", "root"]
 VAL_COLUMNS = ["step", "wall_s", *METRICS]
 
 
