@@ -37,7 +37,8 @@ loss:
                          # the network's hands 43/42 -> 33/30 deg off on the test list, cycle unchanged. The
                          # shipped models predate it (orient: 0 reproduces them)
 train:
-  steps: 4500            # two runs side by side on the 2-core dev machine: about 1.7 h each
+  steps: 3000            # the shipped model's budget (train_content.yaml's is 4,500); beside another training
+                         # on the 2-core dev machine, about 1.4 h
   batch: 32              # windows per domain
   lr: 2.0e-4
   lr_decay_start: 0.6     # from 60 % of the steps, linear down to ...

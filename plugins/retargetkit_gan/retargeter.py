@@ -173,6 +173,9 @@ class GANRetargeter(Retargeter):
 
             self.whole = WholeBodyTargetBuilder(robot, human, TargetBuilder(robot, human, heading="per_frame"))
             self.planter = FootPlanter(robot)
+            #: per frame, the share of the gap between the base's integrated path and the scaled human's
+            #: that is closed (:func:`.whole_body.base_pose`)
+            self.path_pull = 0.05
         self.meta = meta
         self.window = self.cfg.window
         self.fps = float(self.cfg.fps)
@@ -388,8 +391,10 @@ class GANRetargeter(Retargeter):
         from .whole_body import base_pose
 
         wb = self.whole.build(motion)
-        pos, quat = base_pose(self.robot, tilt, ch, wb.root_yaw, wb.root_position[0], float(motion.fps))
+        pos, quat = base_pose(self.robot, tilt, ch, wb.root_yaw, wb.root_position[0], float(motion.fps),
+                              anchor=wb.root_position, pull=self.path_pull)
         if self.planter is not None:  # None: the network's base as it is (for comparison)
             contact = {s: f.contact for s, f in wb.feet.items()}
-            q, pos, quat, info["gan_feet"] = self.planter.run(q, pos, quat, contact)
+            q, pos, quat, info["gan_feet"] = self.planter.run(q, pos, quat, contact,
+                                                              self.vmax if self.vmax.any() else None, float(motion.fps))
         return q, (pos, quat)

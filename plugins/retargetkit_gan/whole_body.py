@@ -35,10 +35,14 @@ Z, X = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
 
 
 def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: np.ndarray,
-              fps: float) -> tuple[np.ndarray, np.ndarray]:
+              fps: float, anchor: np.ndarray | None = None, pull: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The base's world pose ``(T, 3)`` m and ``(T, 4)`` (w, x, y, z) from the network's ``tilt`` (the root's
     rotation in the intermediate skeleton's axes, heading removed), root channels ``ch`` and the heading
-    ``yaw`` (rad about the robot's z, its forward x at 0), the path starting at ``start``."""
+    ``yaw`` (rad about the robot's z, its forward x at 0), the path starting at ``start``.
+
+    ``anchor``: a path ``(T, 3)`` the horizontal position is drawn to by ``pull`` of the gap per frame (a
+    complementary filter: the network's velocity from frame to frame, the anchor's place over seconds, so
+    the integrated velocity does not drift away from where the performer went)."""
     up, _ = robot_axes(robot)
     kin = robot.kinematics
     M = np.asarray(robot.intermediate.axes_from_robot, dtype=np.float64)
@@ -48,6 +52,13 @@ def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: n
     # BVH root turn = (qm q) (qm q0)^-1  (RobotBundle.bvh_root), so q = qm^-1 turn qm q0
     quat = rot.normalize(rot.multiply(rot.multiply(rot.conjugate(qm), turn), rot.multiply(qm, q0)))
     path, _ = root_channels.integrate(ch, Z, X, fps, start=start, yaw=yaw)
+    if anchor is not None and pull > 0.0:
+        step = np.diff(path, axis=0)
+        out = path.copy()
+        for t in range(1, len(path)):
+            out[t] = out[t - 1] + step[t - 1]
+            out[t, :2] += pull * (anchor[t, :2] - out[t, :2])
+        path = out
     return path, quat
 
 
@@ -111,10 +122,11 @@ class FootPlanter:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
-    def run(self, q: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray,
-            contact: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    def run(self, q: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray, contact: dict[str, np.ndarray],
+            vmax: np.ndarray | None = None, fps: float = 30.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         """The refined ``(q, root_pos, root_quat)`` of a clip and what the refinement did; ``contact``: side ->
-        ``(T,)`` the human foot's contact flags (a sole is planted from its first contact frame on)."""
+        ``(T,)`` the human foot's contact flags; ``vmax``: joint speed limits (rad/s, all joints) the legs keep
+        from frame to frame at ``fps`` (None: none)."""
         c = self.cfg
         T = len(q)
         q, root_pos, root_quat = q.copy(), root_pos.copy(), root_quat.copy()
@@ -123,6 +135,8 @@ class FootPlanter:
         offset = np.zeros(3)
         nd = len(self.dofs)
         moved = np.zeros(T)
+        step_max = None if vmax is None else np.asarray(vmax, dtype=np.float64)[self.leg_joints] / float(fps)
+        prev_legs = None
         for t in range(T):
             want_pos = root_pos[t] + offset
             want_quat = root_quat[t]
@@ -186,14 +200,16 @@ class FootPlanter:
                 v = np.zeros(self.model.nv)
                 v[self.dofs] = dx
                 mujoco.mj_integratePos(self.model, self.data.qpos, v, 1.0)
-                legs = self.data.qpos[self.qadr][self.leg_joints]
-                self.data.qpos[self.qadr[self.leg_joints]] = np.clip(legs, self.lo, self.hi)
+                legs = np.clip(self.data.qpos[self.qadr][self.leg_joints], self.lo, self.hi)
+                if step_max is not None and prev_legs is not None:  # the speed limits, frame to frame
+                    legs = np.clip(legs, prev_legs - step_max, prev_legs + step_max)
+                self.data.qpos[self.qadr[self.leg_joints]] = legs
                 self._forward()
             last = {side: self.corners(side)[:2].copy() for side in self.soles}
             new_pos = self.data.qpos[self.root_adr:self.root_adr + 3].copy()
             offset = new_pos - root_pos[t]
             moved[t] = float(np.linalg.norm(new_pos - want_pos))
-            q[t, self.leg_joints] = self.data.qpos[self.qadr][self.leg_joints]
+            q[t, self.leg_joints] = prev_legs = self.data.qpos[self.qadr][self.leg_joints].copy()
             root_pos[t] = new_pos
             root_quat[t] = rot.normalize(self.data.qpos[self.root_adr + 3:self.root_adr + 7])
         return q, root_pos, root_quat, {"base_moved_cm_mean": 100.0 * float(moved.mean()),
