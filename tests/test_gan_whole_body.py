@@ -182,7 +182,6 @@ def test_whole_body_training_has_the_root_term(tiny_whole):
 
 
 def test_whole_body_gan_retargets_a_walk_with_its_base(g1, walk, tiny_whole):
-    from retargetkit.errors import RetargetkitError
     from retargetkit.evaluation.whole_body import whole_body_metrics
     from retargetkit_gan.retargeter import GANRetargeter
 
@@ -200,8 +199,26 @@ def test_whole_body_gan_retargets_a_walk_with_its_base(g1, walk, tiny_whole):
     # whatever the (barely trained) network says, the refinement holds the planted toes and the floor
     assert w["foot_sliding_share"] < 0.1 < raw["foot_sliding_share"], (w["foot_sliding_share"], raw["foot_sliding_share"])
     assert w["penetration_share"] < raw["penetration_share"] or raw["penetration_share"] == 0.0
-    with pytest.raises(RetargetkitError, match="offline only"):
-        gan.step(walk.slice(0, 1))
+
+
+def test_whole_body_gan_streams_with_its_base(g1, walk, tiny_whole):
+    """Live, frame by frame (what teleop sends): causal contacts and heading, the base integrated step by
+    step, the feet held; the first root pose is the standing one."""
+    from retargetkit.evaluation.whole_body import whole_body_metrics
+    from retargetkit_gan.retargeter import GANRetargeter
+
+    tr, _ = tiny_whole
+    gan = GANRetargeter(g1, walk.skeleton, tr.run_dir / "model.safetensors")
+    gan.reset()
+    standing = gan.root_pose()
+    np.testing.assert_allclose(standing[0], g1.kinematics.model.qpos0[:3])
+    live = gan.retarget_live(walk)
+    assert live.has_root and np.isfinite(live.root_pos).all() and np.isfinite(live.q).all()
+    # a standing pelvis all along (the barely trained network does not stride: its held feet keep it in place)
+    assert 0.5 < live.root_pos[:, 2].min() and live.root_pos[:, 2].max() < 0.95
+    w = whole_body_metrics(g1, live, gan.targets(walk).whole_body)
+    assert w["foot_sliding_share"] < 0.15, w["foot_sliding_share"]
+    assert w["penetration_share"] < 0.05, w["penetration_share"]
 
 
 def test_whole_body_model_config_pairs_body_and_root():

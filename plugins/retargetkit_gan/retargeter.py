@@ -54,8 +54,9 @@ of the model's skeleton: then each motion is adapted onto it by roles
 to a Bandai model).
 
 A whole-body model (``model.body: whole``, a floating-base robot) also gives the floating base
-and holds the planted feet offline (:mod:`retargetkit_gan.whole_body`); its streaming step is not
-built yet and says so.
+and holds the planted feet (:mod:`retargetkit_gan.whole_body`), offline and live; live, it runs the
+plain path on the window (its root channels are not in the fast one), with causal contacts and
+heading (:class:`retargetkit.retargeting.whole_body.WholeBodyStream`) and no upper-body refinement.
 """
 
 from __future__ import annotations
@@ -183,12 +184,14 @@ class GANRetargeter(Retargeter):
         self.jmap = self.setup.jmap
         self.n_slots = self.setup.dom_h.n_slots
         # streaming fast path (constants derived once from the loaded weights)
-        self._net = StreamNet(self.setup, self.window) if stream == "fast" else None
+        # (the whole body streams on the plain path: its root channels are not in the fast one)
+        self._net = StreamNet(self.setup, self.window) if stream == "fast" and self.whole is None else None
         self._frame_angles = FrameAngles(self.jmap, self.setup.kin["r"].E)
         self._frame_feat: FrameFeatures | None = None
         self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None, self._input.skeleton)
                         if refine is not None else None)
-        self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
+        self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0
+                                  and self.whole is None)  # the whole body's live step: the feet's refinement only
         self._frame_refiner = self.refiner.frame_refiner() if self.stream_refine else None
         self.reset()
 
@@ -273,6 +276,16 @@ class GANRetargeter(Retargeter):
         self._out: np.ndarray | None = None
         self._target: np.ndarray | None = None
         self._beyond = 0
+        if getattr(self, "whole", None) is not None:  # the whole body's live state
+            from retargetkit.retargeting.whole_body import WholeBodyStream
+
+            self._wb_stream = WholeBodyStream(self.whole)
+            if self.planter is not None:
+                self.planter.reset()
+            self._track: tuple[np.ndarray, float] | None = None  # the human pelvis's last place and heading
+            self._net_base: tuple[np.ndarray, np.ndarray] | None = None  # the network's last tilt and channels
+            self._path: np.ndarray | None = None  # the base's integrated path, before the feet's correction
+            self._root: tuple[np.ndarray, np.ndarray] | None = None
 
     def _push(self, f: np.ndarray) -> None:
         W = self.window
@@ -288,12 +301,7 @@ class GANRetargeter(Retargeter):
 
     def step(self, motion: Motion) -> np.ndarray:
         """Joint values for the last frame of ``motion`` (streaming)."""
-        if self.whole is not None:
-            from retargetkit.errors import RetargetkitError
-
-            raise RetargetkitError(f"{self.checkpoint}: the whole-body gan retargets clips offline only; its live "
-                                   "step (causal root channels and contacts) is not built yet")
-        f = self._frame_features(motion)
+        f = self._whole_frame_features(motion) if self.whole is not None else self._frame_features(motion)
         if self._last_feat is not None:
             # keep each slot's quaternion on the same hemisphere as the buffer's last frame
             v, u = f.reshape(self.n_slots, 4), self._last_feat.reshape(self.n_slots, 4)
@@ -315,7 +323,7 @@ class GANRetargeter(Retargeter):
                 n_new += 1
         self._last_feat = f
         if n_new or self._target is None:
-            q = self._latest_angles()
+            q = self._latest_whole() if self.whole is not None else self._latest_angles()
             if self.stream_refine:
                 q = self._frame_refiner(q, self._frame_refiner.human_targets(f), self._out)
                 self._prev = q.copy()
@@ -327,7 +335,73 @@ class GANRetargeter(Retargeter):
         else:
             lim = self.vmax / max(float(motion.fps), 1e-9)
             self._out = self._out + np.clip(self._target - self._out, -lim, lim)
+        if self.whole is not None:
+            self._out = self._advance_base(motion, self._out)
         return self._out.copy()
+
+    # -- the whole body, live ----------------------------------------------------------
+    def _whole_frame_features(self, motion: Motion) -> np.ndarray:
+        """``(C,)`` the whole body's human features of ``motion``'s newest frame, the root channels from the
+        pelvis's place and heading on the frame before (backward differences, as in training)."""
+        from . import root as root_channels
+
+        last = motion.slice(motion.n_frames - 1, motion.n_frames)
+        f = self._features(last)[0]
+        src = self._human_motion(last)
+        path, yaw = self.upper.root_track(src)
+        p, y = path[0] * src.skeleton.scale_to_m, float(yaw[0])
+        if self._track is not None:
+            p0, y0 = self._track
+            y = y0 + float(np.angle(np.exp(1j * (y - y0))))  # unwrapped against the frame before
+            f[-4:] = root_channels.channels(np.stack([p0, p]), np.array([y0, y]), self.upper.up, self.upper.forward,
+                                            float(motion.fps))[1]
+        self._track = (p, y)
+        return f
+
+    def _latest_whole(self) -> np.ndarray:
+        """``(n,)`` joint values of the window's last frame, keeping its base (tilt, root channels)."""
+        window = self._ring[self._head:self._head + self.window]
+        quats, ch = self._translate(window[None], with_root=True)
+        self._net_base = (quats[0, -1, self.setup.root_edges[0]], ch[0, -1])
+        return self._angles(quats[0, -1:])[0]
+
+    def _advance_base(self, motion: Motion, q: np.ndarray) -> np.ndarray:
+        """The base one input frame on (the network's velocity in the human's heading, drawn to the scaled human's
+        path), then the feet's refinement of this frame; ``q`` with its legs refined."""
+        from .whole_body import Z, base_pose
+
+        wb = self._wb_stream(motion)
+        tilt, ch = self._net_base
+        yaw = float(wb.root_yaw[0])
+        anchor = wb.root_position[0]
+        if self._path is None:
+            path = anchor.copy()
+        else:
+            fwd = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            v = ch[0] * fwd + ch[1] * Z + ch[2] * np.cross(Z, fwd)
+            path = self._path + v / float(motion.fps)
+            path[:2] += self.path_pull * (anchor[:2] - path[:2])
+        self._path = path
+        _, quat = base_pose(self.robot, tilt[None], ch[None], np.array([yaw]), path, float(motion.fps))
+        if self.planter is None:  # the network's base as it is (for comparison)
+            self._root = (path.copy(), quat[0])
+            return q
+        contact = {s: bool(f.contact[0]) for s, f in wb.feet.items()}
+        q, pos, quat = self.planter.step(q, path, quat[0], contact, self.vmax if self.vmax.any() else None,
+                                         float(motion.fps))
+        self._root = (pos, quat)
+        return q
+
+    def root_pose(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A whole-body model's base after the last :meth:`step` (before the first: the bundle's standing pose);
+        None for the upper body."""
+        if self.whole is None:
+            return None
+        if self._root is None:
+            kin = self.robot.kinematics
+            q0 = kin.model.qpos0
+            return q0[kin.root_adr:kin.root_adr + 3].copy(), q0[kin.root_adr + 3:kin.root_adr + 7].copy()
+        return self._root[0].copy(), self._root[1].copy()
 
     def retarget(self, motion: Motion, progress: Callable[[int], None] | None = None) -> JointTrajectory:
         """Whole clip, offline (sliding windows, blended); ``progress`` hears of all frames at the end."""

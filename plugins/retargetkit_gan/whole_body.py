@@ -101,7 +101,7 @@ class FootPlanter:
         self.lo = robot.joint_ranges[self.leg_joints, 0]
         self.hi = robot.joint_ranges[self.leg_joints, 1]
         self._jacp = np.zeros((3, self.model.nv))
-        self._jacr = np.zeros((3, self.model.nv))
+        self.reset()
 
     def corners(self, side: str) -> np.ndarray:
         """``(4, 3)`` world corners of a sole at the current configuration."""
@@ -122,95 +122,109 @@ class FootPlanter:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
+    def reset(self) -> None:
+        """Forget the held soles, the carried correction and the last legs (a new clip or stream)."""
+        self.held: dict[str, np.ndarray] = {}   # side -> (2, 3) the held toe corners
+        self.last: dict[str, np.ndarray] = {}   # side -> (2, 3) the toe corners of the frame before
+        self.was: dict[str, bool] = {}          # side -> in contact on the frame before
+        self.offset = np.zeros(3)               # the base's correction, carried to the next frame
+        self.prev_legs: np.ndarray | None = None
+
     def run(self, q: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray, contact: dict[str, np.ndarray],
             vmax: np.ndarray | None = None, fps: float = 30.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         """The refined ``(q, root_pos, root_quat)`` of a clip and what the refinement did; ``contact``: side ->
         ``(T,)`` the human foot's contact flags; ``vmax``: joint speed limits (rad/s, all joints) the legs keep
         from frame to frame at ``fps`` (None: none)."""
-        c = self.cfg
-        T = len(q)
+        self.reset()
         q, root_pos, root_quat = q.copy(), root_pos.copy(), root_quat.copy()
-        held: dict[str, np.ndarray] = {}   # side -> (2, 3) the held toe corners
-        last: dict[str, np.ndarray] = {}   # side -> (2, 3) the toe corners of the frame before
-        offset = np.zeros(3)
+        moved = np.zeros(len(q))
+        for t in range(len(q)):
+            want = root_pos[t] + self.offset
+            q[t], root_pos[t], root_quat[t] = self.step(q[t], root_pos[t], root_quat[t],
+                                                        {s: bool(c[t]) for s, c in contact.items()}, vmax, fps)
+            moved[t] = float(np.linalg.norm(root_pos[t] - want))
+        return q, root_pos, root_quat, {"base_moved_cm_mean": 100.0 * float(moved.mean()) if len(q) else 0.0,
+                                        "base_offset_cm_end": 100.0 * float(np.linalg.norm(self.offset))}
+
+    def step(self, q: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray, contact: dict[str, bool],
+             vmax: np.ndarray | None = None, fps: float = 30.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One frame (after :meth:`reset`, frames in order): the refined ``(q (n,), root_pos (3,), root_quat (4,))``
+        of the network's, ``contact``: side -> the human foot in contact on this frame."""
+        c = self.cfg
         nd = len(self.dofs)
-        moved = np.zeros(T)
         step_max = None if vmax is None else np.asarray(vmax, dtype=np.float64)[self.leg_joints] / float(fps)
-        prev_legs = None
-        for t in range(T):
-            want_pos = root_pos[t] + offset
-            want_quat = root_quat[t]
-            q_net = q[t, self.leg_joints].copy()
-            self._set(q[t], want_pos, want_quat)
-            for side in self.soles:
-                # held on the contact frames and the one after (so the sole leaves the floor after the
-                # human's last contact frame, not on it), from where its toe edge was the frame before
-                # (so the landing frame does not still carry the swing's speed)
-                if bool(contact[side][t]) or (t > 0 and bool(contact[side][t - 1])):
-                    if side not in held:
-                        p = (last[side] if side in last else self.corners(side)[:2]).copy()
-                        p[:, 2] = 0.0
-                        held[side] = p
-                else:
-                    held.pop(side, None)
-            active = np.zeros(len(self.floor.geoms), dtype=bool)
-            for _ in range(c.iterations):
-                rows, errs, weights = [], [], []
-                for side, target in held.items():
-                    body, _, _ = self.soles[side]
-                    for k, p in enumerate(self.corners(side)[:2]):
-                        mujoco.mj_jac(self.model, self.data, self._jacp, None, p, body)
-                        rows.append(self._jacp[:, self.dofs].copy())
-                        errs.append(target[k] - p)
-                        weights.append(np.full(3, c.plant))
-                # every geom found under the floor in this frame stays in the rows (an active set: dropped
-                # once above, the base's pull would sink it again): raised to the floor while under it,
-                # kept from moving down once above it
-                low = self.floor.lowest_points(self.data)
-                active |= low[:, 2] < 0.0
-                for k in np.flatnonzero(active):
-                    mujoco.mj_jac(self.model, self.data, self._jacp, None, low[k],
-                                  int(self.model.geom_bodyid[self.floor.geoms[k]]))
-                    rows.append(self._jacp[2:3, self.dofs].copy())
-                    errs.append(np.array([max(-low[k, 2], 0.0)]))
-                    weights.append(np.array([c.floor]))
-                # the legs near the network's, the base near its path
-                cur = self.data.qpos[self.qadr][self.leg_joints]
-                leg_rows = np.zeros((len(self.leg_joints), nd))
-                leg_rows[:, 6:] = np.eye(len(self.leg_joints))
-                rows.append(leg_rows)
-                errs.append(q_net - cur)
-                weights.append(np.full(len(self.leg_joints), c.legs))
-                base_rows = np.zeros((6, nd))
-                base_rows[:, :6] = np.eye(6)
-                rows.append(base_rows)
-                dq_rot = np.zeros(3)
-                cur_quat = self.data.qpos[self.root_adr + 3:self.root_adr + 7].copy()
-                mujoco.mju_subQuat(dq_rot, want_quat, cur_quat)  # in the base's frame (free joint's angular dofs)
-                errs.append(np.concatenate([want_pos - self.data.qpos[self.root_adr:self.root_adr + 3], dq_rot]))
-                weights.append(np.array([c.base] * 3 + [c.base_turn] * 3))
-                J = np.concatenate([r.reshape(-1, nd) for r in rows])
-                e = np.concatenate([np.ravel(x) for x in errs])
-                w = np.concatenate(weights)
-                A = J.T @ (J * w[:, None]) + c.damping * np.eye(nd)
-                dx = np.linalg.solve(A, J.T @ (w * e))
-                norm = float(np.linalg.norm(dx))
-                if norm > c.max_step:  # conflicting rows far from their linearisation: a short step
-                    dx *= c.max_step / norm
-                v = np.zeros(self.model.nv)
-                v[self.dofs] = dx
-                mujoco.mj_integratePos(self.model, self.data.qpos, v, 1.0)
-                legs = np.clip(self.data.qpos[self.qadr][self.leg_joints], self.lo, self.hi)
-                if step_max is not None and prev_legs is not None:  # the speed limits, frame to frame
-                    legs = np.clip(legs, prev_legs - step_max, prev_legs + step_max)
-                self.data.qpos[self.qadr[self.leg_joints]] = legs
-                self._forward()
-            last = {side: self.corners(side)[:2].copy() for side in self.soles}
-            new_pos = self.data.qpos[self.root_adr:self.root_adr + 3].copy()
-            offset = new_pos - root_pos[t]
-            moved[t] = float(np.linalg.norm(new_pos - want_pos))
-            q[t, self.leg_joints] = prev_legs = self.data.qpos[self.qadr][self.leg_joints].copy()
-            root_pos[t] = new_pos
-            root_quat[t] = rot.normalize(self.data.qpos[self.root_adr + 3:self.root_adr + 7])
-        return q, root_pos, root_quat, {"base_moved_cm_mean": 100.0 * float(moved.mean()),
-                                        "base_offset_cm_end": 100.0 * float(np.linalg.norm(offset))}
+        q = np.array(q, dtype=np.float64)
+        want_pos = np.asarray(root_pos, dtype=np.float64) + self.offset
+        want_quat = np.asarray(root_quat, dtype=np.float64)
+        q_net = q[self.leg_joints].copy()
+        self._set(q, want_pos, want_quat)
+        held, last = self.held, self.last
+        for side in self.soles:
+            # held on the contact frames and the one after (so the sole leaves the floor after the
+            # human's last contact frame, not on it), from where its toe edge was the frame before
+            # (so the landing frame does not still carry the swing's speed)
+            if bool(contact[side]) or self.was.get(side, False):
+                if side not in held:
+                    p = (last[side] if side in last else self.corners(side)[:2]).copy()
+                    p[:, 2] = 0.0
+                    held[side] = p
+            else:
+                held.pop(side, None)
+            self.was[side] = bool(contact[side])
+        active = np.zeros(len(self.floor.geoms), dtype=bool)
+        for _ in range(c.iterations):
+            rows, errs, weights = [], [], []
+            for side, target in held.items():
+                body, _, _ = self.soles[side]
+                for k, p in enumerate(self.corners(side)[:2]):
+                    mujoco.mj_jac(self.model, self.data, self._jacp, None, p, body)
+                    rows.append(self._jacp[:, self.dofs].copy())
+                    errs.append(target[k] - p)
+                    weights.append(np.full(3, c.plant))
+            # every geom found under the floor in this frame stays in the rows (an active set: dropped
+            # once above, the base's pull would sink it again): raised to the floor while under it,
+            # kept from moving down once above it
+            low = self.floor.lowest_points(self.data)
+            active |= low[:, 2] < 0.0
+            for k in np.flatnonzero(active):
+                mujoco.mj_jac(self.model, self.data, self._jacp, None, low[k],
+                              int(self.model.geom_bodyid[self.floor.geoms[k]]))
+                rows.append(self._jacp[2:3, self.dofs].copy())
+                errs.append(np.array([max(-low[k, 2], 0.0)]))
+                weights.append(np.array([c.floor]))
+            # the legs near the network's, the base near its path
+            cur = self.data.qpos[self.qadr][self.leg_joints]
+            leg_rows = np.zeros((len(self.leg_joints), nd))
+            leg_rows[:, 6:] = np.eye(len(self.leg_joints))
+            rows.append(leg_rows)
+            errs.append(q_net - cur)
+            weights.append(np.full(len(self.leg_joints), c.legs))
+            base_rows = np.zeros((6, nd))
+            base_rows[:, :6] = np.eye(6)
+            rows.append(base_rows)
+            dq_rot = np.zeros(3)
+            cur_quat = self.data.qpos[self.root_adr + 3:self.root_adr + 7].copy()
+            mujoco.mju_subQuat(dq_rot, want_quat, cur_quat)  # in the base's frame (free joint's angular dofs)
+            errs.append(np.concatenate([want_pos - self.data.qpos[self.root_adr:self.root_adr + 3], dq_rot]))
+            weights.append(np.array([c.base] * 3 + [c.base_turn] * 3))
+            J = np.concatenate([r.reshape(-1, nd) for r in rows])
+            e = np.concatenate([np.ravel(x) for x in errs])
+            w = np.concatenate(weights)
+            A = J.T @ (J * w[:, None]) + c.damping * np.eye(nd)
+            dx = np.linalg.solve(A, J.T @ (w * e))
+            norm = float(np.linalg.norm(dx))
+            if norm > c.max_step:  # conflicting rows far from their linearisation: a short step
+                dx *= c.max_step / norm
+            v = np.zeros(self.model.nv)
+            v[self.dofs] = dx
+            mujoco.mj_integratePos(self.model, self.data.qpos, v, 1.0)
+            legs = np.clip(self.data.qpos[self.qadr][self.leg_joints], self.lo, self.hi)
+            if step_max is not None and self.prev_legs is not None:  # the speed limits, frame to frame
+                legs = np.clip(legs, self.prev_legs - step_max, self.prev_legs + step_max)
+            self.data.qpos[self.qadr[self.leg_joints]] = legs
+            self._forward()
+        self.last = {side: self.corners(side)[:2].copy() for side in self.soles}
+        new_pos = self.data.qpos[self.root_adr:self.root_adr + 3].copy()
+        self.offset = new_pos - np.asarray(root_pos, dtype=np.float64)
+        q[self.leg_joints] = self.prev_legs = self.data.qpos[self.qadr][self.leg_joints].copy()
+        return q, new_pos, rot.normalize(self.data.qpos[self.root_adr + 3:self.root_adr + 7].copy())
