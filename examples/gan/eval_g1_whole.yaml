@@ -12,5 +12,5 @@ human:
   subsets: [test, unseen]
   clips: 10              # per list, spread evenly over the sorted names (null: all)
 retargeters:
-  - {type: gan, checkpoint: runs/gan/g1_whole/model.safetensors}
+  - {type: gan}          # the bundle's shipped model (your own run: checkpoint: runs/gan/g1_whole/model.safetensors)
   - {type: mink}

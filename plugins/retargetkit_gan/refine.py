@@ -76,6 +76,10 @@ class Refiner:
         self.hands, self.hands_status = (hand_terms(setup, robot, source) if source is not None
                                          else (None, "no human skeleton given"))
         self.torch_hands = TorchHands(setup, self.hands) if self.hands is not None else None
+        #: a whole-body model's legs stay the network's here (the feet's refinement places them: refined with
+        #: the upper body, they slid 22 % of the contact frames on a turning walk, against 2 %)
+        self.legs = (torch.tensor([robot.joint_names.index(j) for side in robot.legs for j in robot.legs[side]],
+                                  device=dev) if setup.cfg.whole else None)
 
     # -- pieces ------------------------------------------------------------------------
     def robot_limb(self, eq: torch.Tensor) -> torch.Tensor:
@@ -141,6 +145,8 @@ class Refiner:
             opt.step()
             with torch.no_grad():
                 q.copy_(torch.minimum(torch.maximum(q, self.lo), self.hi))
+                if self.legs is not None:
+                    q[:, self.legs] = q0p[:, self.legs]
                 if self.vmax is not None and T > 1:
                     qn = limit_velocity(q[:T].cpu().numpy(), times, self.vmax)
                     q[:T] = torch.as_tensor(qn, dtype=q.dtype, device=q.device)
