@@ -102,7 +102,7 @@ def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, trajectory: Any) -> f
         qt = torch.as_tensor(q, dtype=torch.float32, device=s.device).reshape(N, W, -1)
         p_h = s.positions("h", x_h)
         if s.cfg.whole and trajectory.has_root:  # the floating base's tilt and travel too
-            x_r = s.normalise("r", torch.as_tensor(_whole_robot_features(gan, trajectory, t_model, N * W),
+            x_r = s.normalise("r", torch.as_tensor(_whole_robot_features(gan, trajectory, q, t_model),
                                                    dtype=torch.float32, device=s.device).reshape(N, W, -1).permute(0, 2, 1))
         else:
             x_r = s.robot_features(qt)[0]
@@ -111,20 +111,19 @@ def trajectory_cycle_error_mm(gan: Any, feats: np.ndarray, trajectory: Any) -> f
         return float((d * mask).sum() / mask.sum().clamp_min(1.0)) * 1000.0
 
 
-def _whole_robot_features(gan: Any, trajectory: Any, t_model: np.ndarray, n: int) -> np.ndarray:
-    """``(n, C)`` raw robot features of a whole-body trajectory at the model's times ``t_model`` (the last
-    frame repeated to ``n``)."""
+def _whole_robot_features(gan: Any, trajectory: Any, q: np.ndarray, t_model: np.ndarray) -> np.ndarray:
+    """``(len(q), C)`` raw robot features of a whole-body trajectory: its joints ``q`` already at the model's
+    times ``t_model`` (padded past them with the last frame), its root pose resampled to them and padded alike."""
     from retargetkit.kinematics import rotations as rot
 
     from .data import robot_clip_features
 
     t = np.asarray(trajectory.times, float)
-    lerp = lambda a: np.stack([np.interp(t_model, t, a[:, i]) for i in range(a.shape[1])], 1)
-    q = lerp(gan.robot.trajectory_q(trajectory))
+    pad = lambda a: np.concatenate([a, np.repeat(a[-1:], len(q) - len(a), 0)]) if len(q) > len(a) else a
+    lerp = lambda a: pad(np.stack([np.interp(t_model, t, a[:, i]) for i in range(a.shape[1])], 1))
     pos = lerp(trajectory.root_pos)
     quat = rot.normalize(lerp(rot.make_continuous(trajectory.root_quat[:, None])[:, 0]))
-    f = robot_clip_features(q, gan.robot.joint_names, gan.robot, gan.setup.dom_r, pos, quat, gan.fps)
-    return np.concatenate([f, np.repeat(f[-1:], n - len(f), 0)]) if n > len(f) else f
+    return robot_clip_features(q, gan.robot.joint_names, gan.robot, gan.setup.dom_r, pos, quat, gan.fps)
 
 
 # -- python -m retargetkit_gan.evaluate ----------------------------------------------------

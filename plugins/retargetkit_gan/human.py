@@ -36,6 +36,8 @@ from retargetkit.errors import ProfileError
 from retargetkit.kinematics.motion import Motion
 from retargetkit.kinematics.skeleton import Skeleton, axis_vector
 
+from . import root as root_channels
+
 EE_ROLES = ("head", "left_hand", "right_hand")
 #: the whole body's further end effectors (``model.body: whole``)
 LEG_ROLES = ("left_foot", "right_foot")
@@ -135,9 +137,7 @@ class HumanUpperBody:
                 out[:, j] = rot.multiply(rot.multiply(C_of[sp], local), rot.conjugate(C_of[s]))
         root_pos = pos[:, self.source_index[0]].copy()
         if remove_heading:
-            yaw = self.heading(out[:, 0])
-            qy = rot.from_axis_angle(self.up, -yaw)
-            out[:, 0] = rot.multiply(qy, out[:, 0])
+            out[:, 0] = root_channels.without_heading(out[:, 0], self.heading(out[:, 0]), self.up)
         return Motion(self.skeleton, rot.normalize(out), root_pos, motion.fps)
 
     def root_track(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
@@ -147,11 +147,8 @@ class HumanUpperBody:
         return m.root_translation, self.heading(m.rotations[:, 0])
 
     def heading(self, root_rotations: np.ndarray) -> np.ndarray:
-        """Yaw (rad) about ``up`` of the root's forward axis, per frame (unwrapped)."""
-        f = rot.rotate(root_rotations, np.broadcast_to(self.forward, root_rotations.shape[:-1] + (3,)))
-        left = np.cross(self.up, self.forward)
-        yaw = np.arctan2(f @ left, f @ self.forward)
-        return np.unwrap(yaw) if yaw.ndim == 1 else yaw
+        """Yaw (rad) about ``up`` of the root's forward axis, per frame (unwrapped): :func:`.root.heading`."""
+        return root_channels.heading(root_rotations, self.up, self.forward)
 
 
 def _leg_ends(skeleton: Skeleton) -> list[int]:

@@ -172,10 +172,13 @@ class GANRetargeter(Retargeter):
 
             from .whole_body import FootPlanter
 
+            from retargetkit.retargeting.whole_body import WholeBodyStream
+
             self.whole = WholeBodyTargetBuilder(robot, human, TargetBuilder(robot, human, heading="per_frame"))
+            self._wb_stream = WholeBodyStream(self.whole)  # the live step's causal targets
             self.planter = FootPlanter(robot)
             #: per frame, the share of the gap between the base's integrated path and the scaled human's
-            #: that is closed (:func:`.whole_body.base_pose`)
+            #: that is closed (:func:`.whole_body.next_path`)
             self.path_pull = 0.05
         self.meta = meta
         self.window = self.cfg.window
@@ -202,13 +205,17 @@ class GANRetargeter(Retargeter):
 
     def _features(self, motion: Motion) -> np.ndarray:
         """``(T, C)`` human features at the motion's own frame rate (sign-continuous)."""
-        src = self._human_motion(motion)
+        return self._source_features(self._human_motion(motion))
+
+    def _source_features(self, src: Motion, root: np.ndarray | None = None) -> np.ndarray:
+        """``(T, C)`` human features of a motion already on the model's source skeleton; ``root``: the whole
+        body's root channels ``(T, 4)`` when the caller has them (None: from ``src``)."""
         hm = self.upper.convert(src)
         q = rot.make_continuous(hm.rotations)
         if self.cfg.whole:
             from .data import human_root_channels
 
-            return self.setup.dom_h.features(q, human_root_channels(src, self.upper))
+            return self.setup.dom_h.features(q, human_root_channels(src, self.upper) if root is None else root)
         root = hm.root_translation - hm.root_translation[:1] * np.array([1.0, 0.0, 1.0])
         return self.setup.dom_h.features(q, root)
 
@@ -217,14 +224,12 @@ class GANRetargeter(Retargeter):
         """``(N, T, C_h)`` raw human windows -> ``(N, T, E_r, 4)`` robot edge quaternions (``with_root``: and
         the robot's root channels ``(N, T, 4)``)."""
         s = self.setup
-        x = s.human_windows(windows)
-        y = s.denormalise("r", s.human_to_robot(x))
-        q, _ = s.kin["r"].quats(y)
+        x_r = s.human_to_robot(s.human_windows(windows))
+        q, _ = s.kin["r"].quats(s.denormalise("r", x_r))
         q = q.cpu().numpy().astype(np.float64)
         if not with_root:
             return q
-        B, _, T = y.shape
-        return q, y.reshape(B, -1, 4, T)[:, -1].permute(0, 2, 1).cpu().numpy().astype(np.float64)
+        return q, s.root_channels("r", x_r).cpu().numpy().astype(np.float64)
 
     def _frame_features(self, motion: Motion) -> np.ndarray:
         """``(C,)`` human features of the last frame of ``motion`` (streaming)."""
@@ -276,10 +281,8 @@ class GANRetargeter(Retargeter):
         self._out: np.ndarray | None = None
         self._target: np.ndarray | None = None
         self._beyond = 0
-        if getattr(self, "whole", None) is not None:  # the whole body's live state
-            from retargetkit.retargeting.whole_body import WholeBodyStream
-
-            self._wb_stream = WholeBodyStream(self.whole)
+        if self.whole is not None:  # the whole body's live state
+            self._wb_stream.reset()
             if self.planter is not None:
                 self.planter.reset()
             self._track: tuple[np.ndarray, float] | None = None  # the human pelvis's last place and heading
@@ -345,18 +348,17 @@ class GANRetargeter(Retargeter):
         pelvis's place and heading on the frame before (backward differences, as in training)."""
         from . import root as root_channels
 
-        last = motion.slice(motion.n_frames - 1, motion.n_frames)
-        f = self._features(last)[0]
-        src = self._human_motion(last)
+        src = self._human_motion(motion.slice(motion.n_frames - 1, motion.n_frames))
         path, yaw = self.upper.root_track(src)
         p, y = path[0] * src.skeleton.scale_to_m, float(yaw[0])
+        ch = np.zeros((1, 4))  # the first frame has none before it
         if self._track is not None:
             p0, y0 = self._track
             y = y0 + float(np.angle(np.exp(1j * (y - y0))))  # unwrapped against the frame before
-            f[-4:] = root_channels.channels(np.stack([p0, p]), np.array([y0, y]), self.upper.up, self.upper.forward,
-                                            float(motion.fps))[1]
+            ch[0] = root_channels.channels(np.stack([p0, p]), np.array([y0, y]), self.upper.up, self.upper.forward,
+                                           float(motion.fps))[1]
         self._track = (p, y)
-        return f
+        return self._source_features(src, ch)[0]
 
     def _latest_whole(self) -> np.ndarray:
         """``(n,)`` joint values of the window's last frame, keeping its base (tilt, root channels)."""
@@ -368,26 +370,21 @@ class GANRetargeter(Retargeter):
     def _advance_base(self, motion: Motion, q: np.ndarray) -> np.ndarray:
         """The base one input frame on (the network's velocity in the human's heading, drawn to the scaled human's
         path), then the feet's refinement of this frame; ``q`` with its legs refined."""
-        from .whole_body import Z, base_pose
+        from .whole_body import base_rotation, next_path
 
         wb = self._wb_stream(motion)
         tilt, ch = self._net_base
         yaw = float(wb.root_yaw[0])
         anchor = wb.root_position[0]
-        if self._path is None:
-            path = anchor.copy()
-        else:
-            fwd = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-            v = ch[0] * fwd + ch[1] * Z + ch[2] * np.cross(Z, fwd)
-            path = self._path + v / float(motion.fps)
-            path[:2] += self.path_pull * (anchor[:2] - path[:2])
+        path = anchor.copy() if self._path is None else next_path(self._path, ch, yaw, float(motion.fps), anchor,
+                                                                  self.path_pull)
         self._path = path
-        _, quat = base_pose(self.robot, tilt[None], ch[None], np.array([yaw]), path, float(motion.fps))
+        quat = base_rotation(self.robot, tilt, np.array(yaw))
         if self.planter is None:  # the network's base as it is (for comparison)
-            self._root = (path.copy(), quat[0])
+            self._root = (path.copy(), quat)
             return q
         contact = {s: bool(f.contact[0]) for s, f in wb.feet.items()}
-        q, pos, quat = self.planter.step(q, path, quat[0], contact, self.vmax if self.vmax.any() else None,
+        q, pos, quat = self.planter.step(q, path, quat, contact, self.vmax if self.vmax.any() else None,
                                          float(motion.fps))
         self._root = (pos, quat)
         return q

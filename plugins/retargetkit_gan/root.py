@@ -21,10 +21,11 @@ from retargetkit.kinematics import rotations as rot
 
 
 def heading(root_rotations: np.ndarray, up: np.ndarray, forward: np.ndarray) -> np.ndarray:
-    """``(T,)`` yaw (rad, unwrapped) about ``up`` of the root's forward axis."""
+    """Yaw (rad) about ``up`` of the root's forward axis, per frame (unwrapped over a ``(T, 4)`` clip)."""
     f = rot.rotate(root_rotations, np.broadcast_to(forward, root_rotations.shape[:-1] + (3,)))
     left = np.cross(up, forward)
-    return np.unwrap(np.arctan2(f @ left, f @ forward))
+    yaw = np.arctan2(f @ left, f @ forward)
+    return np.unwrap(yaw) if yaw.ndim == 1 else yaw
 
 
 def without_heading(root_rotations: np.ndarray, yaw: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -63,13 +64,19 @@ def integrate(ch: np.ndarray, up: np.ndarray, forward: np.ndarray, fps: float, s
     T = len(ch)
     if yaw is None:
         yaw = yaw0 + np.concatenate([[0.0], np.cumsum(ch[1:, 3]) / fps])
-    left = np.cross(up, forward)
-    c, s = np.cos(yaw), np.sin(yaw)
-    fwd_t = c[:, None] * forward + s[:, None] * left
-    left_t = -s[:, None] * forward + c[:, None] * left
-    v = ch[:, 0:1] * fwd_t + ch[:, 1:2] * up + ch[:, 2:3] * left_t
+    v = velocity(ch, yaw, up, forward)
     path = np.zeros((T, 3))
     path[1:] = np.cumsum(v[1:], axis=0) / fps
     if start is not None:
         path = path + np.asarray(start, dtype=np.float64)
     return path, np.asarray(yaw, dtype=np.float64)
+
+
+def velocity(ch: np.ndarray, yaw: np.ndarray, up: np.ndarray, forward: np.ndarray) -> np.ndarray:
+    """``(..., 3)`` world velocity (m/s) of root channels ``(..., 4)`` in the heading ``yaw`` ``(...)``."""
+    ch = np.asarray(ch, dtype=np.float64)
+    yaw = np.asarray(yaw, dtype=np.float64)[..., None]
+    left = np.cross(up, forward)
+    fwd_t = np.cos(yaw) * forward + np.sin(yaw) * left
+    left_t = -np.sin(yaw) * forward + np.cos(yaw) * left
+    return ch[..., 0:1] * fwd_t + ch[..., 1:2] * up + ch[..., 2:3] * left_t

@@ -34,15 +34,9 @@ from .data import robot_axes
 Z, X = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
 
 
-def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: np.ndarray,
-              fps: float, anchor: np.ndarray | None = None, pull: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """The base's world pose ``(T, 3)`` m and ``(T, 4)`` (w, x, y, z) from the network's ``tilt`` (the root's
-    rotation in the intermediate skeleton's axes, heading removed), root channels ``ch`` and the heading
-    ``yaw`` (rad about the robot's z, its forward x at 0), the path starting at ``start``.
-
-    ``anchor``: a path ``(T, 3)`` the horizontal position is drawn to by ``pull`` of the gap per frame (a
-    complementary filter: the network's velocity from frame to frame, the anchor's place over seconds, so
-    the integrated velocity does not drift away from where the performer went)."""
+def base_rotation(robot, tilt: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """``(T, 4)`` (w, x, y, z) the base's world rotation from the network's ``tilt`` (the root's rotation in the
+    intermediate skeleton's axes, heading removed) turned by ``yaw`` (rad about the robot's z)."""
     up, _ = robot_axes(robot)
     kin = robot.kinematics
     M = np.asarray(robot.intermediate.axes_from_robot, dtype=np.float64)
@@ -50,15 +44,34 @@ def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: n
     q0 = rot.normalize(kin.model.qpos0[kin.root_adr + 3:kin.root_adr + 7])
     turn = rot.multiply(rot.from_axis_angle(up, np.asarray(yaw)), rot.normalize(tilt))
     # BVH root turn = (qm q) (qm q0)^-1  (RobotBundle.bvh_root), so q = qm^-1 turn qm q0
-    quat = rot.normalize(rot.multiply(rot.multiply(rot.conjugate(qm), turn), rot.multiply(qm, q0)))
-    path, _ = root_channels.integrate(ch, Z, X, fps, start=start, yaw=yaw)
+    return rot.normalize(rot.multiply(rot.multiply(rot.conjugate(qm), turn), rot.multiply(qm, q0)))
+
+
+def next_path(prev: np.ndarray, ch: np.ndarray, yaw: float, fps: float, anchor: np.ndarray | None = None,
+              pull: float = 0.0) -> np.ndarray:
+    """The base's path one frame on from ``prev`` by root channels ``ch`` ``(4,)`` in the heading ``yaw``; its
+    horizontal place drawn to ``anchor`` by ``pull`` of the gap (a complementary filter: the network's velocity
+    from frame to frame, the anchor's place over seconds, so the integrated velocity does not drift away from
+    where the performer went)."""
+    p = np.asarray(prev, dtype=np.float64) + root_channels.velocity(ch, yaw, Z, X) / fps
     if anchor is not None and pull > 0.0:
-        step = np.diff(path, axis=0)
-        out = path.copy()
-        for t in range(1, len(path)):
-            out[t] = out[t - 1] + step[t - 1]
-            out[t, :2] += pull * (anchor[t, :2] - out[t, :2])
-        path = out
+        p[:2] += pull * (np.asarray(anchor)[:2] - p[:2])
+    return p
+
+
+def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: np.ndarray,
+              fps: float, anchor: np.ndarray | None = None, pull: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The base's world pose ``(T, 3)`` m and ``(T, 4)`` (w, x, y, z) from the network's ``tilt``, root channels
+    ``ch`` and the heading ``yaw`` (:func:`base_rotation`), the path starting at ``start`` and drawn to
+    ``anchor`` ``(T, 3)`` by ``pull`` (:func:`next_path`)."""
+    quat = base_rotation(robot, tilt, yaw)
+    if anchor is None or pull <= 0.0:
+        path, _ = root_channels.integrate(ch, Z, X, fps, start=start, yaw=yaw)
+        return path, quat
+    path = np.empty((len(ch), 3))
+    path[0] = start
+    for t in range(1, len(ch)):
+        path[t] = next_path(path[t - 1], ch[t], yaw[t], fps, anchor[t], pull)
     return path, quat
 
 
@@ -101,6 +114,11 @@ class FootPlanter:
         self.lo = robot.joint_ranges[self.leg_joints, 0]
         self.hi = robot.joint_ranges[self.leg_joints, 1]
         self._jacp = np.zeros((3, self.model.nv))
+        nd, nl = len(self.dofs), len(self.leg_joints)
+        self._leg_rows = np.zeros((nl, nd))      # the legs' prior: the identity on their dofs
+        self._leg_rows[:, 6:] = np.eye(nl)
+        self._base_rows = np.zeros((6, nd))      # the base's prior: the identity on its 6 dofs
+        self._base_rows[:, :6] = np.eye(6)
         self.reset()
 
     def corners(self, side: str) -> np.ndarray:
@@ -194,14 +212,10 @@ class FootPlanter:
                 weights.append(np.array([c.floor]))
             # the legs near the network's, the base near its path
             cur = self.data.qpos[self.qadr][self.leg_joints]
-            leg_rows = np.zeros((len(self.leg_joints), nd))
-            leg_rows[:, 6:] = np.eye(len(self.leg_joints))
-            rows.append(leg_rows)
+            rows.append(self._leg_rows)
             errs.append(q_net - cur)
             weights.append(np.full(len(self.leg_joints), c.legs))
-            base_rows = np.zeros((6, nd))
-            base_rows[:, :6] = np.eye(6)
-            rows.append(base_rows)
+            rows.append(self._base_rows)
             dq_rot = np.zeros(3)
             cur_quat = self.data.qpos[self.root_adr + 3:self.root_adr + 7].copy()
             mujoco.mju_subQuat(dq_rot, want_quat, cur_quat)  # in the base's frame (free joint's angular dofs)

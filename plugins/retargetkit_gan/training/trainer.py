@@ -124,10 +124,9 @@ class Trainer:
     def _root_term(self, x, out):
         """``loss.root``: x_hr's root motion against x_h's, x_rh's against x_r's (per leg length)."""
         s = self.setup
-        ch = lambda key, f: s.root_channels(key, f)
         leg_h, leg_r = s.leg_length("h"), s.leg_length("r")
-        return (root_motion(ch("r", out["hr"]), leg_r, ch("h", x["h"]), leg_h)
-                + root_motion(ch("h", out["rh"]), leg_h, ch("r", x["r"]), leg_r))
+        return (root_motion(s.root_channels("r", out["hr"]), leg_r, s.root_channels("h", x["h"]), leg_h)
+                + root_motion(s.root_channels("h", out["rh"]), leg_h, s.root_channels("r", x["r"]), leg_r))
 
     def _batch(self, ws, key: str, B: int):
         x = torch.from_numpy(ws.sample(self.rng, B, float(self.cfg.train.reverse_p))).to(self.device)
