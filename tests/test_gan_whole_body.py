@@ -107,10 +107,27 @@ def test_robot_features_rebuild_mink_base(g1, mink_walk):
     assert angle.max() < 2.0, angle.max()
 
 
+def test_bounded_step_lets_the_other_joints_make_up_for_one_at_its_limit():
+    """Two leg joints reach one target together; the first may move at most 0.1: the second takes the rest,
+    where clipping the free solution afterwards would leave the target short."""
+    from retargetkit_gan.whole_body import bounded_step
+
+    J = np.zeros((1, 8))
+    J[0, 6:] = 1.0          # the base's 6 dofs first (unbounded, not in this row), then two leg joints
+    e = np.array([1.0])
+    lo, hi = np.array([-0.1, -1.0]), np.array([0.1, 1.0])
+    free = np.linalg.solve(J.T @ J + 1e-6 * np.eye(8), J.T @ e)
+    assert free[6] > 0.1    # the unbounded step would carry the first joint past its bound
+    dx = bounded_step(J, e, np.ones(1), 1e-6, lo, hi)
+    assert dx[6] == pytest.approx(0.1) and dx[7] == pytest.approx(0.9, abs=1e-4)
+    assert abs(float(J[0] @ dx) - 1.0) < 1e-4
+    assert abs(float(J[0] @ np.clip(free, np.r_[[-np.inf] * 6, lo], np.r_[[np.inf] * 6, hi])) - 1.0) < 0.45
+
+
 def test_foot_planter_holds_the_planted_toes(g1, mink_walk):
     """The base rebuilt from the features leaves millimetres of error, which slides every planted sole by
-    more than 1 cm/s; the foot refinement holds them (the IK's own share is 0). What slides after it is
-    the double support where the drift made a stride longer than the legs reach (6 % here)."""
+    more than 1 cm/s; the foot refinement holds them all, as the IK does (before its joint limits were
+    inside the solve, the double support where a limit undid the step slid 6 % here)."""
     from retargetkit.evaluation.whole_body import whole_body_metrics
     from retargetkit.trajectory import JointTrajectory
     from retargetkit_gan.data import robot_clip_features
@@ -131,7 +148,7 @@ def test_foot_planter_holds_the_planted_toes(g1, mink_walk):
     q2, p2, r2, info = FootPlanter(g1).run(traj.q, pos, quat, {s: ft.contact for s, ft in wb.feet.items()})
     after = score(q2, p2, r2)
     assert before["foot_sliding_share"] > 0.3
-    assert after["foot_sliding_share"] < 0.08, after["foot_sliding_share"]
+    assert after["foot_sliding_share"] == 0.0, after["foot_sliding_share"]
     assert after["penetration_share"] == 0.0
     assert info["base_moved_cm_mean"] > 0.0
     # the arms and waist are left as they were
@@ -197,7 +214,7 @@ def test_whole_body_gan_retargets_a_walk_with_its_base(g1, walk, tiny_whole):
     gan.planter = None  # the network's own base, no planted feet
     raw = whole_body_metrics(g1, gan.retarget(walk), targets)
     # whatever the (barely trained) network says, the refinement holds the planted toes and the floor
-    assert w["foot_sliding_share"] < 0.1 < raw["foot_sliding_share"], (w["foot_sliding_share"], raw["foot_sliding_share"])
+    assert w["foot_sliding_share"] == 0.0 < raw["foot_sliding_share"], (w["foot_sliding_share"], raw["foot_sliding_share"])
     assert w["penetration_share"] < raw["penetration_share"] or raw["penetration_share"] == 0.0
 
 

@@ -13,7 +13,8 @@ refinement holds each sole that the human's foot has planted (the whole-body tar
 the same that score the IK) by its toe edge where it landed, on the floor (the heel may roll up
 about it, as the IK's planted soles do), and keeps every collision geom
 above the floor, frame by frame, by damped least squares over the base (6 dof) and the legs
-(both hips, knees and ankles), staying close to the network's legs and to the base's path (whose
+(both hips, knees and ankles; their joint and speed limits are bounds inside the solve, so the rest of
+a leg makes up for an ankle at its limit), staying close to the network's legs and to the base's path (whose
 correction is carried on from frame to frame, so a held foot moves the path, not the gait). The
 arms, waist and head are the network's (and the upper-body refinement's) as they are.
 """
@@ -73,6 +74,31 @@ def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: n
     for t in range(1, len(ch)):
         path[t] = next_path(path[t - 1], ch[t], yaw[t], fps, anchor[t], pull)
     return path, quat
+
+
+def bounded_step(J: np.ndarray, e: np.ndarray, w: np.ndarray, damping: float, lo: np.ndarray,
+                 hi: np.ndarray, passes: int = 4) -> np.ndarray:
+    """The damped weighted least-squares step ``dx`` of ``J dx = e`` (row weights ``w``) whose last ``len(lo)``
+    entries (the legs; the base's 6 come first, unbounded) stay in ``[lo, hi]``: a joint the step would carry past
+    its bound is fixed there and the others solve again (an active set), so the rest of the leg makes up for a
+    joint at its limit instead of the limit undoing the step afterwards."""
+    nd = J.shape[1]
+    nb = nd - len(lo)
+    lo_all = np.concatenate([np.full(nb, -np.inf), lo])
+    hi_all = np.concatenate([np.full(nb, np.inf), hi])
+    free = np.ones(nd, dtype=bool)
+    dx = np.zeros(nd)
+    Jw = J * w[:, None]
+    for _ in range(passes):
+        r = e - J[:, ~free] @ dx[~free]
+        Jf = J[:, free]
+        dx[free] = np.linalg.solve(Jw[:, free].T @ Jf + damping * np.eye(int(free.sum())), Jw[:, free].T @ r)
+        over = free & ((dx < lo_all) | (dx > hi_all))
+        if not over.any():
+            break
+        dx[over] = np.clip(dx[over], lo_all[over], hi_all[over])
+        free &= ~over
+    return np.clip(dx, lo_all, hi_all)
 
 
 @dataclass
@@ -224,8 +250,10 @@ class FootPlanter:
             J = np.concatenate([r.reshape(-1, nd) for r in rows])
             e = np.concatenate([np.ravel(x) for x in errs])
             w = np.concatenate(weights)
-            A = J.T @ (J * w[:, None]) + c.damping * np.eye(nd)
-            dx = np.linalg.solve(A, J.T @ (w * e))
+            lo, hi = self.lo, self.hi
+            if step_max is not None and self.prev_legs is not None:
+                lo, hi = np.maximum(lo, self.prev_legs - step_max), np.minimum(hi, self.prev_legs + step_max)
+            dx = bounded_step(J, e, w, c.damping, lo - cur, hi - cur)
             norm = float(np.linalg.norm(dx))
             if norm > c.max_step:  # conflicting rows far from their linearisation: a short step
                 dx *= c.max_step / norm
