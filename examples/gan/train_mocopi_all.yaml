@@ -1,0 +1,63 @@
+# Train the mocopi-skeleton GAN retargeter (the gan's model for mocopi input, the live teleoperation
+# source) on every shared motion content: all bandai2 + bandai1 clips of split splits/folds/all.json
+# (nothing held out; eval/validation/test by hash) re-expressed on the mocopi skeleton by the adapter,
+# plus both mocopi recordings, the same hyper-parameters as train_all.yaml. Usage:
+#   retargetkit robot-data examples/gan/robot_data_all.yaml      # once (shared with train_all.yaml)
+#   retargetkit train examples/gan/train_mocopi_all.yaml [--resume]
+name: torobo_mocopi_all
+run_dir: runs/gan/torobo_mocopi_all
+robot: torobo
+human:
+  dir: [../shared/data/human/bandai2, ../shared/data/human/bandai1]
+  profile: bandai
+  split: plugins/retargetkit_gan/splits/folds/all.json
+  skeleton: {path: ../shared/data/human/mocopi/jump.bvh, profile: mocopi}   # the model's human skeleton
+  extra: [{path: ../shared/data/human/mocopi/jump.bvh, profile: mocopi},
+          {path: ../shared/data/human/mocopi/chair.bvh, profile: mocopi}]
+  augment: {mirror: true, time_scale: [0.8, 1.25]}
+robot_data: runs/robot_data/torobo_all
+cache_dir: runs/cache
+model:
+  window: 64
+  kernel: 15
+  pools: [pair, pair, collapse]
+  root: none             # fixed-base robot: no root channels
+  fps: 30.0
+loss:
+  rec1: 5.0
+  rec2: 2000.0
+  rec3: 1000.0
+  ltc: 5.0
+  adv: 3.5
+  ee: 225.0
+  limb: 200.0            # limb-relative end-effector position consistency (not in the paper)
+  ee_velocity: per_frame # displacement per frame ...
+  ee_normalise: chain    # ... divided by each end effector's limb length
+  rec3_on_retargeted: true  # f_r consistency on x_hr too (the robot executes x_hr; paper: x_rr only)
+  limits: 100.0          # joint-limit hinge on the twist angles of x_hr and x_rr (not in the paper)
+  cycle: 2000.0          # h -> r (executable) -> h position cycle, trained directly (not in the paper)
+  orient: 20.0           # hand orientation against the profile's T-pose (not in the paper; issue 21): at 600 steps
+                         # the network's hands 43/42 -> 33/30 deg off on the test list, cycle unchanged. The
+                         # shipped models predate it (orient: 0 reproduces them)
+train:
+  steps: 3000            # the shipped model's budget (train_content.yaml's is 4,500); beside another training
+                         # on the 2-core dev machine, about 1.4 h
+  batch: 32              # windows per domain
+  lr: 2.0e-4
+  lr_decay_start: 0.6     # from 60 % of the steps, linear down to ...
+  lr_final: 0.1           # ... 0.1 x lr at the last step
+  betas: [0.9, 0.999]
+  seed: 0
+  reverse_p: 0.5
+  history: 50
+  threads: 1             # 1: on a shared, busy CPU two OpenMP threads spin-wait (7x the CPU per step measured)
+  device: auto
+  ema: 0.998              # validation and the exported models use an exponential moving average of G's weights
+validate:
+  every: 500
+  clips: 20
+checkpoint:
+  every: 500
+  keep: 3
+log:
+  every: 25
