@@ -107,23 +107,6 @@ def test_robot_features_rebuild_mink_base(g1, mink_walk):
     assert angle.max() < 2.0, angle.max()
 
 
-def test_bounded_step_lets_the_other_joints_make_up_for_one_at_its_limit():
-    """Two leg joints reach one target together; the first may move at most 0.1: the second takes the rest,
-    where clipping the free solution afterwards would leave the target short."""
-    from retargetkit_gan.whole_body import bounded_step
-
-    J = np.zeros((1, 8))
-    J[0, 6:] = 1.0          # the base's 6 dofs first (unbounded, not in this row), then two leg joints
-    e = np.array([1.0])
-    lo, hi = np.array([-0.1, -1.0]), np.array([0.1, 1.0])
-    free = np.linalg.solve(J.T @ J + 1e-6 * np.eye(8), J.T @ e)
-    assert free[6] > 0.1    # the unbounded step would carry the first joint past its bound
-    dx = bounded_step(J, e, np.ones(1), 1e-6, lo, hi)
-    assert dx[6] == pytest.approx(0.1) and dx[7] == pytest.approx(0.9, abs=1e-4)
-    assert abs(float(J[0] @ dx) - 1.0) < 1e-4
-    assert abs(float(J[0] @ np.clip(free, np.r_[[-np.inf] * 6, lo], np.r_[[np.inf] * 6, hi])) - 1.0) < 0.45
-
-
 def test_foot_planter_holds_the_planted_toes(g1, mink_walk):
     """The base rebuilt from the features leaves millimetres of error, which slides every planted sole by
     more than 1 cm/s; the foot refinement holds them all, as the IK does (before its joint limits were
@@ -155,6 +138,26 @@ def test_foot_planter_holds_the_planted_toes(g1, mink_walk):
     legs = [g1.joint_names.index(j) for side in g1.legs for j in g1.legs[side]]
     others = np.setdiff1d(np.arange(g1.n_joints), legs)
     np.testing.assert_array_equal(q2[:, others], traj.q[:, others])
+
+
+def test_foot_planter_keeps_the_legs_apart(g1):
+    """Knees crossed 6 cm into each other (both hips rolled inward), no foot planted: one frame of the
+    foot refinement parts them to about the margin; the arms and waist are not its to move."""
+    from retargetkit_gan.whole_body import FootPlanter
+
+    planter = FootPlanter(g1)
+    names = list(g1.joint_names)
+    q = np.array(g1.home, dtype=np.float64)
+    q[names.index("left_hip_roll_joint")], q[names.index("right_hip_roll_joint")] = -0.3, 0.3
+    assert planter.legs_apart.contact_rows(q, 0.0)[1].min() < -0.05
+    kin = g1.kinematics
+    q0 = kin.model.qpos0
+    out, _, _ = planter.step(q, q0[kin.root_adr:kin.root_adr + 3] + [0.0, 0.0, 0.1],
+                             q0[kin.root_adr + 3:kin.root_adr + 7], {"left": False, "right": False})
+    _, dist = planter.legs_apart.contact_rows(out, 0.0)
+    assert len(dist) == 0, dist  # no pair in contact
+    others = np.setdiff1d(np.arange(g1.n_joints), planter.leg_joints)
+    np.testing.assert_array_equal(out[others], q[others])
 
 
 # -- a tiny whole-body training, then the retargeter on the walk ------------------------------
@@ -236,6 +239,26 @@ def test_whole_body_gan_streams_with_its_base(g1, walk, tiny_whole):
     w = whole_body_metrics(g1, live, gan.targets(walk).whole_body)
     assert w["foot_sliding_share"] < 0.15, w["foot_sliding_share"]
     assert w["penetration_share"] < 0.05, w["penetration_share"]
+
+
+def test_whole_body_live_refinement_holds_the_legs(g1, walk, tiny_whole):
+    """Live, the upper body is refined on the newest frame (hands, orientation, self-contact) while the legs
+    stay the network's: the feet's refinement places them after."""
+    from retargetkit_gan.refine import RefineConfig
+    from retargetkit_gan.retargeter import GANRetargeter
+
+    tr, _ = tiny_whole
+    gan = GANRetargeter(g1, walk.skeleton, tr.run_dir / "model.safetensors", refine=RefineConfig())
+    assert gan.stream_refine
+    fr = gan._frame_refiner
+    assert sorted(fr.frozen) == sorted(gan.planter.leg_joints)
+    q_net = np.array(g1.home, dtype=np.float64)
+    f = gan._whole_frame_features(walk.slice(0, 1))
+    q = fr(q_net, fr.human_targets(f), q_net + 0.05)
+    np.testing.assert_array_equal(q[fr.frozen], q_net[fr.frozen])
+    assert np.abs(np.delete(q - q_net, fr.frozen)).max() > 1e-3  # the rest moved
+    live = gan.retarget_live(walk)
+    assert live.has_root and np.isfinite(live.q).all()
 
 
 def test_whole_body_model_config_pairs_body_and_root():

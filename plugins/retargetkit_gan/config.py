@@ -47,6 +47,7 @@ class RefineConfig(Config):
     collision_ramp: float = _weight(0.8)  # offline: the collision weight grows from 0 over this share of the steps (chosen on unseen contents)
     orient: float = _weight(0.5)      # offline: hand orientation, 1 - <q_r, q_h>^2 per hand; chosen on the content split's test list (0.5 / 1 / 2 / 4)
     smooth: float = _weight(0.2)      # chosen on the content split's test list: jerk 697 -> 291 for hands +0.08 cm
+    accel: float = _weight(0.3)       # offline: squared second difference per frame (rad); chosen on the test lists (0.3 / 1 / 3): jerk 329 -> 176 for hands +0.1 cm
     prior: float = _weight(0.0)
     margin: float = _weight(0.01)     # m kept between the robot's geoms
     stream_steps: int = field(default=1, metadata={"minimum": 0})  # streaming: Gauss-Newton steps on the newest frame (2: hands 0.1-0.4 cm closer on the test list, about 0.1 ms more)

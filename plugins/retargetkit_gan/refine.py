@@ -27,6 +27,8 @@ orient     hand orientation: ``1 - <q_r, q_h>^2`` (``sin^2`` of half the angle) 
            domains' edge FK (their rest poses are T-poses: :mod:`.hands`), the target
            the IK's orientation task tracks
 smooth     squared joint change per frame (rad)
+accel      squared second difference of the joints per frame (rad): what the jerk metric's third
+           difference sees, and the velocity term leaves
 prior      squared distance to the network's own angles (rad)
 =========  =========================================================================
 
@@ -132,6 +134,8 @@ class Refiner:
                 terms["collision"] = c.collision * ramp * self.collision.cost(q[:T])
             if c.smooth > 0 and T > 1:
                 terms["smooth"] = c.smooth * (q[1:T] - q[:T - 1]).pow(2).sum(-1).mean()
+            if c.accel > 0 and T > 2:
+                terms["accel"] = c.accel * (q[2:T] - 2.0 * q[1:T - 1] + q[:T - 2]).pow(2).sum(-1).mean()
             if c.prior > 0:
                 terms["prior"] = c.prior * (q[:T] - q0).pow(2).sum(-1).mean()
             loss = sum(terms.values())
@@ -157,4 +161,5 @@ class Refiner:
 
     # -- streaming ---------------------------------------------------------------------
     def frame_refiner(self) -> "FrameRefiner":
-        return FrameRefiner(self.robot, self.s, self.cfg, self.collision, self.hands)
+        return FrameRefiner(self.robot, self.s, self.cfg, self.collision, self.hands,
+                            None if self.legs is None else self.legs.cpu().numpy())

@@ -193,8 +193,8 @@ class GANRetargeter(Retargeter):
         self._frame_feat: FrameFeatures | None = None
         self.refiner = (Refiner(self.setup, robot, refine, self.vmax if self.vmax.any() else None, self._input.skeleton)
                         if refine is not None else None)
-        self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0
-                                  and self.whole is None)  # the whole body's live step: the feet's refinement only
+        # (a whole body's live step: the upper body refined with the legs held, then the feet's refinement)
+        self.stream_refine = bool(stream_refine and refine is not None and refine.stream_steps > 0)
         self._frame_refiner = self.refiner.frame_refiner() if self.stream_refine else None
         self.reset()
 

@@ -259,9 +259,12 @@ def rotation_vector(target, current) -> tuple[float, float, float]:
 class FrameRefiner:
     """Streaming: the newest frame's angles by damped Gauss-Newton steps (the module docstring)."""
 
-    def __init__(self, robot, setup, cfg: RefineConfig, collision=None, hands=None):
-        """``hands``: the :class:`~.hands.HandEdges` of the orientation term (None: no such term)."""
+    def __init__(self, robot, setup, cfg: RefineConfig, collision=None, hands=None, frozen=None):
+        """``hands``: the :class:`~.hands.HandEdges` of the orientation term (None: no such term);
+        ``frozen``: indices of joints left at the network's values (a whole body's legs, which the feet's
+        refinement places)."""
         self.cfg = cfg
+        self.frozen = None if frozen is None or not len(frozen) else np.asarray(frozen, dtype=int)
         self.collision = collision
         self.robot = robot
         self.setup = setup
@@ -394,6 +397,11 @@ class FrameRefiner:
         limb_h = np.asarray(limb_h, dtype=np.float64).reshape(-1, 3)
         q_net = np.asarray(q_net, dtype=np.float64)
         q = np.clip(q_net if prev is None else np.asarray(prev, dtype=np.float64), self.lo, self.hi)
+        lo, hi = self.lo, self.hi
+        if self.frozen is not None:  # held at the network's values: a box of zero width
+            q[self.frozen] = np.clip(q_net[self.frozen], self.lo[self.frozen], self.hi[self.frozen])
+            lo, hi = self.lo.copy(), self.hi.copy()
+            lo[self.frozen] = hi[self.frozen] = q[self.frozen]
         diag = c.stream_prior + (c.stream_previous if prev is not None else 0.0) + 1e-6
         contacts = None
         if self.collision is not None:  # measured once, at the warm start (the module docstring)
@@ -437,7 +445,7 @@ class FrameRefiner:
                     H = AtA + wc * Ra.T @ Ra
                     g = g0 + wc * Ra.T @ (margin - d[active])
                     dq = np.linalg.solve(H, g)
-            q = q + bounded_step(H, g, dq, self.lo - q, self.hi - q)
+            q = q + bounded_step(H, g, dq, lo - q, hi - q)
         return q
 
 

@@ -31,6 +31,7 @@ from retargetkit.retargeting.ik.ground_rows import FloorRows
 
 from . import root as root_channels
 from .data import robot_axes
+from .stream_refine import bounded_step
 
 Z, X = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
 
@@ -76,31 +77,6 @@ def base_pose(robot, tilt: np.ndarray, ch: np.ndarray, yaw: np.ndarray, start: n
     return path, quat
 
 
-def bounded_step(J: np.ndarray, e: np.ndarray, w: np.ndarray, damping: float, lo: np.ndarray,
-                 hi: np.ndarray, passes: int = 4) -> np.ndarray:
-    """The damped weighted least-squares step ``dx`` of ``J dx = e`` (row weights ``w``) whose last ``len(lo)``
-    entries (the legs; the base's 6 come first, unbounded) stay in ``[lo, hi]``: a joint the step would carry past
-    its bound is fixed there and the others solve again (an active set), so the rest of the leg makes up for a
-    joint at its limit instead of the limit undoing the step afterwards."""
-    nd = J.shape[1]
-    nb = nd - len(lo)
-    lo_all = np.concatenate([np.full(nb, -np.inf), lo])
-    hi_all = np.concatenate([np.full(nb, np.inf), hi])
-    free = np.ones(nd, dtype=bool)
-    dx = np.zeros(nd)
-    Jw = J * w[:, None]
-    for _ in range(passes):
-        r = e - J[:, ~free] @ dx[~free]
-        Jf = J[:, free]
-        dx[free] = np.linalg.solve(Jw[:, free].T @ Jf + damping * np.eye(int(free.sum())), Jw[:, free].T @ r)
-        over = free & ((dx < lo_all) | (dx > hi_all))
-        if not over.any():
-            break
-        dx[over] = np.clip(dx[over], lo_all[over], hi_all[over])
-        free &= ~over
-    return np.clip(dx, lo_all, hi_all)
-
-
 @dataclass
 class PlanterConfig:
     """Weights of the foot refinement's rows (squared metres, radians) and its iterations per frame."""
@@ -111,6 +87,8 @@ class PlanterConfig:
     legs: float = 0.05       # the legs' joints near the network's
     base: float = 1.0        # the base near its path (position, m) ...
     base_turn: float = 0.3   # ... and its rotation (rad)
+    apart: float = 30.0      # each pair of left-leg and right-leg geoms at least ``margin`` apart
+    margin: float = 0.01     # m
     damping: float = 1e-3
     max_step: float = 0.2    # the largest step of one iteration (m and rad together: a trust region)
 
@@ -137,6 +115,7 @@ class FootPlanter:
         for side, sole in robot.feet.items():
             f = robot.frames[sole.frame]
             self.soles[side] = (kin.body_id(f.body), np.asarray(f.pos, dtype=np.float64), sole.corners())
+        self.legs_apart = self._legs_apart(robot)
         self.lo = robot.joint_ranges[self.leg_joints, 0]
         self.hi = robot.joint_ranges[self.leg_joints, 1]
         self._jacp = np.zeros((3, self.model.nv))
@@ -146,6 +125,29 @@ class FootPlanter:
         self._base_rows = np.zeros((6, nd))      # the base's prior: the identity on its 6 dofs
         self._base_rows[:, :6] = np.eye(6)
         self.reset()
+
+    def _legs_apart(self, robot):
+        """The distances of every left-leg geom to every right-leg geom (:class:`~.collision.SelfCollision` over
+        those body pairs; None for fewer than two legs)."""
+        from .collision import SelfCollision
+
+        m = self.model
+        sides = []
+        for side in robot.legs:
+            top = {int(m.jnt_bodyid[m.joint(j).id]) for j in robot.legs[side]}
+            below = set()
+            for b in range(1, m.nbody):  # a leg's bodies: those at or under one of its joints' bodies
+                k = b
+                while k > 0 and k not in top:
+                    k = int(m.body_parentid[k])
+                if k > 0:
+                    below.add(m.body(b).name)
+            sides.append(sorted(below))
+        if len(sides) != 2:
+            return None
+        pairs = [(a, b) for a in sides[0] for b in sides[1]]
+        apart = SelfCollision(robot, robot.joint_names, self.cfg.margin, body_pairs=pairs)
+        return apart if apart.n_pairs else None
 
     def corners(self, side: str) -> np.ndarray:
         """``(4, 3)`` world corners of a sole at the current configuration."""
@@ -216,6 +218,7 @@ class FootPlanter:
                 held.pop(side, None)
             self.was[side] = bool(contact[side])
         active = np.zeros(len(self.floor.geoms), dtype=bool)
+        apart_active = False
         for _ in range(c.iterations):
             rows, errs, weights = [], [], []
             for side, target in held.items():
@@ -236,6 +239,19 @@ class FootPlanter:
                 rows.append(self._jacp[2:3, self.dofs].copy())
                 errs.append(np.array([max(-low[k, 2], 0.0)]))
                 weights.append(np.array([c.floor]))
+            # the two legs kept apart, on the legs' columns: once a pair is nearer than the margin in this
+            # frame, every pair within 5 cm more keeps a row (pushed out to the margin while nearer, kept
+            # from closing once there: without them the legs' prior pulled the knees back together on the
+            # next iteration, an oscillation)
+            if self.legs_apart is not None and c.apart > 0:
+                Rc, dist = self.legs_apart.contact_rows(self.data.qpos[self.qadr], c.margin + 0.05)
+                apart_active |= bool((dist < c.margin).any())
+                if apart_active and len(dist):
+                    r = np.zeros((len(dist), nd))
+                    r[:, 6:] = Rc[:, self.leg_joints]
+                    rows.append(r)
+                    errs.append(np.maximum(c.margin - dist, 0.0))
+                    weights.append(np.full(len(dist), c.apart))
             # the legs near the network's, the base near its path
             cur = self.data.qpos[self.qadr][self.leg_joints]
             rows.append(self._leg_rows)
@@ -253,7 +269,12 @@ class FootPlanter:
             lo, hi = self.lo, self.hi
             if step_max is not None and self.prev_legs is not None:
                 lo, hi = np.maximum(lo, self.prev_legs - step_max), np.minimum(hi, self.prev_legs + step_max)
-            dx = bounded_step(J, e, w, c.damping, lo - cur, hi - cur)
+            # the step within the legs' bounds (the base's 6 dofs unbounded)
+            H = J.T @ (J * w[:, None]) + c.damping * np.eye(nd)
+            g = J.T @ (w * e)
+            free = np.full(6, np.inf)
+            dx = bounded_step(H, g, np.linalg.solve(H, g), np.concatenate([-free, lo - cur]),
+                              np.concatenate([free, hi - cur]))
             norm = float(np.linalg.norm(dx))
             if norm > c.max_step:  # conflicting rows far from their linearisation: a short step
                 dx *= c.max_step / norm
