@@ -146,6 +146,11 @@ def main(argv=None) -> int:
                     "e.g. one drafted by robot init from the peer's own G1 model, so that both are scored on the "
                     "same geometry")
     ap.add_argument("--no-peer", action="store_true", help="retargetkit only")
+    ap.add_argument("--peer-eval-only", action="store_true",
+                    help="score retargetkit's outputs with the peer's evaluator, without running its retargeter")
+    ap.add_argument("--names", default=None, metavar="CLIP,...",
+                    help="these clips (paths under ../shared/data/human, e.g. bandai1/dataset-1_run_sad_001.bvh) "
+                         "instead of --clip-set")
     ap.add_argument("--demo", action=argparse.BooleanOptionalAction, default=True,
                     help="also the peer's OMOMO demo sequences (default on)")
     ap.add_argument("--demo-scale", choices=("peer", "ours"), default="peer",
@@ -179,10 +184,13 @@ def main(argv=None) -> int:
     out = Path(args.out)
     data_dir = out / "in"
     chosen = {"default": CLIPS, "held-out": HELD_OUT, "blind": BLIND}[args.clip_set]
+    if args.names:
+        chosen = tuple(c.strip() for c in args.names.split(",") if c.strip())
     clips = [c for c in chosen if (peer.HUMAN / c).is_file()][: args.clips]
     peer.prepare_clips(clips, data_dir, frames=args.frames)
     names = [r.strip() for r in args.retargeters.split(",") if r.strip()]
-    rows: dict[str, dict] = {n: {} for n in names + ([] if args.no_peer else ["holosoma"])}
+    run_peer = not (args.no_peer or args.peer_eval_only)
+    rows: dict[str, dict] = {n: {} for n in names + (["holosoma"] if run_peer else [])}
     motions = {}
     for clip in clips:
         task = task_name(clip)
@@ -195,13 +203,14 @@ def main(argv=None) -> int:
             w = metrics["whole_body"]
             rows[n][task] = {"ms_per_frame": ms, "frames": m.n_frames, "ours": our_figures(w),
                              "joint_limit_violations": metrics["joint_limit_violations"],
-                             "ground_fallbacks": traj.info["whole_body"]["ground_fallbacks"]}
+                             "ground_fallbacks": traj.info.get("whole_body", {}).get("ground_fallbacks")}
             print(f"{n:9s} {task:40s} {ms:6.2f} ms/frame  sliding {100 * w['foot_sliding_share']:.1f}%  "
                   f"below floor {100 * w['penetration_share']:.1f}%", file=sys.stderr)
     evals = {}
     if not args.no_peer:
         venv = peer.ensure_venv(args.holosoma_venv)
         evals = {n: peer.evaluate(out / n, data_dir, venv=venv) for n in names}
+    if run_peer:
         timings = _peer_timings(args.reuse_peer, [task_name(c) for c in clips], out / "holosoma", data_dir, venv)
         evals["holosoma"] = peer.evaluate(out / "holosoma", data_dir, venv=venv)
         from retargetkit_mink.retargeter import MinkRetargeter
@@ -214,7 +223,7 @@ def main(argv=None) -> int:
             rt = MinkRetargeter(robot, m.skeleton)  # only for the human's contacts and targets
             rows["holosoma"][task] = {"ms_per_frame": t.get("cpu_ms_per_frame") or t.get("ms_per_frame"),
                                       "frames": t["frames"], "ours": ours_on_peer(robot, traj, rt, m)}
-    if args.demo and not args.no_peer:
+    if args.demo and run_peer:
         demo_dir = peer.demo_data_dir(venv)
         tasks = [t for t in peer.DEMO_TASKS if (demo_dir / f"{t}.pt").is_file()]
         scales = peer.demo_scales(tasks, venv) if args.demo_scale == "peer" else {}
