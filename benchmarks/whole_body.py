@@ -186,6 +186,9 @@ def main(argv=None) -> int:
     chosen = {"default": CLIPS, "held-out": HELD_OUT, "blind": BLIND}[args.clip_set]
     if args.names:
         chosen = tuple(c.strip() for c in args.names.split(",") if c.strip())
+        missing = [c for c in chosen if not (peer.HUMAN / c).is_file()]
+        if missing:
+            ap.error(f"--names: not under {peer.HUMAN}: {', '.join(missing)}")
     clips = [c for c in chosen if (peer.HUMAN / c).is_file()][: args.clips]
     peer.prepare_clips(clips, data_dir, frames=args.frames)
     names = [r.strip() for r in args.retargeters.split(",") if r.strip()]

@@ -135,7 +135,7 @@ def test_foot_planter_holds_the_planted_toes(g1, mink_walk):
     assert after["penetration_share"] == 0.0
     assert info["base_moved_cm_mean"] > 0.0
     # the arms and waist are left as they were
-    legs = [g1.joint_names.index(j) for side in g1.legs for j in g1.legs[side]]
+    legs = g1.leg_joint_indices()
     others = np.setdiff1d(np.arange(g1.n_joints), legs)
     np.testing.assert_array_equal(q2[:, others], traj.q[:, others])
 

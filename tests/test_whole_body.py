@@ -30,6 +30,13 @@ def _retarget(robot, motion):
     return rt, traj, evaluate(robot, traj, rt.targets(motion))
 
 
+def test_leg_joint_indices_name_the_legs_hip_to_ankle(g1):
+    idx = g1.leg_joint_indices()
+    assert [g1.joint_names[i] for i in idx] == [j for side in g1.legs for j in g1.legs[side]]
+    assert len(set(idx)) == len(idx) == 12
+    assert load_robot("torobo").leg_joint_indices() == []  # a fixed base has none
+
+
 @pytest.mark.parametrize("clip", ["dataset-2_walk_active_001.bvh", "dataset-2_run_active_001.bvh",
                                   "dataset-2_walk-turn-left_active_001.bvh"])
 def test_the_g1_walks_with_planted_feet_and_nothing_below_the_floor(g1, clip):

@@ -35,7 +35,7 @@ loss:
   cycle: 2000.0          # h -> r (executable) -> h position cycle, trained directly (not in the paper)
   orient: 20.0           # hand orientation against the profile's T-pose (not in the paper; issue 21): at 600 steps
                          # the network's hands 43/42 -> 33/30 deg off on the test list, cycle unchanged. The
-                         # shipped models predate it (orient: 0 reproduces them)
+                         # shipped gan.safetensors was trained with it
 train:
   steps: 3000            # the shipped model's budget (train_content.yaml's is 4,500); beside another training
                          # on the 2-core dev machine, about 1.4 h

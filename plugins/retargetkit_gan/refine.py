@@ -80,8 +80,7 @@ class Refiner:
         self.torch_hands = TorchHands(setup, self.hands) if self.hands is not None else None
         #: a whole-body model's legs stay the network's here (the feet's refinement places them: refined with
         #: the upper body, they slid 22 % of the contact frames on a turning walk, against 2 %)
-        self.legs = (torch.tensor([robot.joint_names.index(j) for side in robot.legs for j in robot.legs[side]],
-                                  device=dev) if setup.cfg.whole else None)
+        self.legs = torch.tensor(robot.leg_joint_indices(), device=dev) if setup.cfg.whole else None
 
     # -- pieces ------------------------------------------------------------------------
     def robot_limb(self, eq: torch.Tensor) -> torch.Tensor:

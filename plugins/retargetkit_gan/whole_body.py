@@ -106,8 +106,7 @@ class FootPlanter:
         self.root_adr = kin.root_adr
         free = [j for j in range(self.model.njnt) if int(self.model.jnt_qposadr[j]) == kin.root_adr][0]
         root_dof = int(self.model.jnt_dofadr[free])
-        names = list(robot.joint_names)
-        self.leg_joints = np.array([names.index(j) for side in robot.legs for j in robot.legs[side]], dtype=int)
+        self.leg_joints = np.array(robot.leg_joint_indices(), dtype=int)
         self.dofs = np.concatenate([np.arange(root_dof, root_dof + 6), kin.dof_adr[self.leg_joints]])
         self.root_dof = root_dof
         self.floor = FloorRows(self.model)
@@ -124,6 +123,7 @@ class FootPlanter:
         self._leg_rows[:, 6:] = np.eye(nl)
         self._base_rows = np.zeros((6, nd))      # the base's prior: the identity on its 6 dofs
         self._base_rows[:, :6] = np.eye(6)
+        self._base_free = np.full(6, np.inf)     # the base's dofs are unbounded in the step
         self.reset()
 
     def _legs_apart(self, robot):
@@ -217,6 +217,10 @@ class FootPlanter:
             else:
                 held.pop(side, None)
             self.was[side] = bool(contact[side])
+        # the legs' joint ranges and, from the frame before, their speed limits: bounds of every iteration's step
+        lo, hi = self.lo, self.hi
+        if step_max is not None and self.prev_legs is not None:
+            lo, hi = np.maximum(lo, self.prev_legs - step_max), np.minimum(hi, self.prev_legs + step_max)
         active = np.zeros(len(self.floor.geoms), dtype=bool)
         apart_active = False
         for _ in range(c.iterations):
@@ -266,25 +270,20 @@ class FootPlanter:
             J = np.concatenate([r.reshape(-1, nd) for r in rows])
             e = np.concatenate([np.ravel(x) for x in errs])
             w = np.concatenate(weights)
-            lo, hi = self.lo, self.hi
-            if step_max is not None and self.prev_legs is not None:
-                lo, hi = np.maximum(lo, self.prev_legs - step_max), np.minimum(hi, self.prev_legs + step_max)
             # the step within the legs' bounds (the base's 6 dofs unbounded)
             H = J.T @ (J * w[:, None]) + c.damping * np.eye(nd)
             g = J.T @ (w * e)
-            free = np.full(6, np.inf)
-            dx = bounded_step(H, g, np.linalg.solve(H, g), np.concatenate([-free, lo - cur]),
-                              np.concatenate([free, hi - cur]))
+            dx = bounded_step(H, g, np.linalg.solve(H, g), np.concatenate([-self._base_free, lo - cur]),
+                              np.concatenate([self._base_free, hi - cur]))
             norm = float(np.linalg.norm(dx))
             if norm > c.max_step:  # conflicting rows far from their linearisation: a short step
                 dx *= c.max_step / norm
             v = np.zeros(self.model.nv)
             v[self.dofs] = dx
             mujoco.mj_integratePos(self.model, self.data.qpos, v, 1.0)
-            legs = np.clip(self.data.qpos[self.qadr][self.leg_joints], self.lo, self.hi)
-            if step_max is not None and self.prev_legs is not None:  # the speed limits, frame to frame
-                legs = np.clip(legs, self.prev_legs - step_max, self.prev_legs + step_max)
-            self.data.qpos[self.qadr[self.leg_joints]] = legs
+            # (a leg that began outside its bounds, the network's beyond the speed box, can stay outside
+            # after the trust region's shortened step)
+            self.data.qpos[self.qadr[self.leg_joints]] = np.clip(self.data.qpos[self.qadr][self.leg_joints], lo, hi)
             self._forward()
         self.last = {side: self.corners(side)[:2].copy() for side in self.soles}
         new_pos = self.data.qpos[self.root_adr:self.root_adr + 3].copy()

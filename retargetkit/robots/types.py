@@ -148,6 +148,11 @@ class RobotBundle:
         except ValueError:
             raise KeyError(f"robot {self.name!r} has no joint {name!r} (joints: {', '.join(self.joint_names)})") from None
 
+    def leg_joint_indices(self) -> list[int]:
+        """Indices in :attr:`joint_names` of the legs' hinges, side by side as :attr:`legs` lists them, hip to
+        ankle (empty for a robot without legs)."""
+        return [self.joint_index(j) for side in self.legs for j in self.legs[side]]
+
     def q_from_mapping(self, values: Mapping[str, float]) -> np.ndarray:
         """Joint vector from a name -> value mapping (others 0); unknown names raise."""
         q = np.zeros(self.n_joints)
